@@ -1,0 +1,169 @@
+//! A small reader for ROS 2's serialization, OMG CDR (XCDR1 and plain XCDR2), covering the
+//! field types of the messages physquant reads. Every read is bounds-checked; sequence
+//! lengths are checked against the bytes left before anything is allocated.
+
+pub type CdrResult<T> = Result<T, String>;
+
+pub struct Cdr<'a> {
+    body: &'a [u8],
+    pos: usize,
+    little_endian: bool,
+    /// XCDR2 aligns 8-byte values to 4.
+    max_align: usize,
+}
+
+impl<'a> Cdr<'a> {
+    /// Checks the 4-byte encapsulation header and positions at the body.
+    pub fn new(data: &'a [u8]) -> CdrResult<Self> {
+        if data.len() < 4 {
+            return Err(format!(
+                "{} bytes is too short for a CDR message (4-byte encapsulation header)",
+                data.len()
+            ));
+        }
+        let (little_endian, max_align) = match (data[0], data[1]) {
+            (0x00, 0x00) => (false, 8),
+            (0x00, 0x01) => (true, 8),
+            (0x00, 0x06) => (false, 4),
+            (0x00, 0x07) => (true, 4),
+            (a, b) => {
+                return Err(format!(
+                    "unsupported CDR encapsulation {a:#04x} {b:#04x} (expected plain CDR or XCDR2)"
+                ))
+            }
+        };
+        Ok(Self {
+            body: &data[4..],
+            pos: 0,
+            little_endian,
+            max_align,
+        })
+    }
+
+    fn align(&mut self, n: usize) {
+        let n = n.min(self.max_align);
+        let rem = self.pos % n;
+        if rem != 0 {
+            self.pos += n - rem;
+        }
+    }
+
+    fn take(&mut self, n: usize, field: &str) -> CdrResult<&'a [u8]> {
+        let end = self.pos.checked_add(n);
+        match end {
+            Some(end) if end <= self.body.len() => {
+                let out = &self.body[self.pos..end];
+                self.pos = end;
+                Ok(out)
+            }
+            _ => Err(format!(
+                "field `{field}` needs {n} bytes at offset {} but the message has {} left",
+                self.pos + 4,
+                self.body.len().saturating_sub(self.pos)
+            )),
+        }
+    }
+
+    fn fixed<const N: usize>(&mut self, field: &str) -> CdrResult<[u8; N]> {
+        self.align(N);
+        let b = self.take(N, field)?;
+        let mut out = [0u8; N];
+        out.copy_from_slice(b);
+        if !self.little_endian {
+            out.reverse();
+        }
+        Ok(out)
+    }
+
+    pub fn u8(&mut self, field: &str) -> CdrResult<u8> {
+        Ok(self.take(1, field)?[0])
+    }
+
+    pub fn u32(&mut self, field: &str) -> CdrResult<u32> {
+        Ok(u32::from_le_bytes(self.fixed(field)?))
+    }
+
+    pub fn i32(&mut self, field: &str) -> CdrResult<i32> {
+        Ok(i32::from_le_bytes(self.fixed(field)?))
+    }
+
+    pub fn f64(&mut self, field: &str) -> CdrResult<f64> {
+        Ok(f64::from_le_bytes(self.fixed(field)?))
+    }
+
+    pub fn string(&mut self, field: &str) -> CdrResult<String> {
+        let len = self.u32(field)? as usize;
+        let raw = self.take(len, field)?;
+        let raw = raw.strip_suffix(&[0]).unwrap_or(raw);
+        String::from_utf8(raw.to_vec()).map_err(|_| format!("field `{field}` is not valid UTF-8"))
+    }
+
+    /// `uint8[]`: borrowed, no copy.
+    pub fn bytes(&mut self, field: &str) -> CdrResult<&'a [u8]> {
+        let len = self.u32(field)? as usize;
+        self.take(len, field)
+    }
+
+    /// Offset of the next byte within the whole message (for zero-copy slicing by the caller).
+    pub fn message_offset(&self) -> usize {
+        self.pos + 4
+    }
+
+    pub fn f64_seq(&mut self, field: &str) -> CdrResult<Vec<f64>> {
+        let len = self.u32(field)? as usize;
+        self.check_count(len, 8, field)?;
+        (0..len).map(|_| self.f64(field)).collect()
+    }
+
+    pub fn f64_array<const N: usize>(&mut self, field: &str) -> CdrResult<[f64; N]> {
+        let mut out = [0f64; N];
+        for v in &mut out {
+            *v = self.f64(field)?;
+        }
+        Ok(out)
+    }
+
+    pub fn string_seq(&mut self, field: &str) -> CdrResult<Vec<String>> {
+        let len = self.u32(field)? as usize;
+        self.check_count(len, 4, field)?;
+        (0..len).map(|_| self.string(field)).collect()
+    }
+
+    /// A sequence length of `count` elements of at least `min_size` bytes must fit.
+    pub fn check_count(&self, count: usize, min_size: usize, field: &str) -> CdrResult<()> {
+        let left = self.body.len().saturating_sub(self.pos);
+        if count.saturating_mul(min_size) > left {
+            return Err(format!(
+                "field `{field}` declares {count} elements but only {left} bytes are left"
+            ));
+        }
+        Ok(())
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn aligns_relative_to_the_body() {
+        // header LE, u8 then u32 aligned to 4 within the body.
+        let data = [0, 1, 0, 0, 7, 0xAA, 0xAA, 0xAA, 5, 0, 0, 0];
+        let mut c = Cdr::new(&data).unwrap();
+        assert_eq!(c.u8("a").unwrap(), 7);
+        assert_eq!(c.u32("b").unwrap(), 5);
+    }
+
+    #[test]
+    fn big_endian() {
+        let data = [0, 0, 0, 0, 0, 0, 1, 2];
+        assert_eq!(Cdr::new(&data).unwrap().u32("x").unwrap(), 0x0102);
+    }
+
+    #[test]
+    fn oversized_sequences_fail_before_allocating() {
+        let data = [0, 1, 0, 0, 0xFF, 0xFF, 0xFF, 0x7F];
+        let err = Cdr::new(&data).unwrap().f64_seq("d").unwrap_err();
+        assert!(err.contains("declares"), "{err}");
+    }
+}

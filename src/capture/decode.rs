@@ -1,0 +1,855 @@
+//! Decoding the message types of a capture into neutral types: images (color or depth in
+//! metres), camera models and transforms. Pure functions over bytes; no I/O.
+//!
+//! Supported (DESIGN.md, "Captures"): ROS 2 CDR `sensor_msgs/msg/{Image, CompressedImage,
+//! CameraInfo, JointState}`, `tf2_msgs/msg/TFMessage`, `geometry_msgs/msg/PoseStamped`, and the
+//! Foxglove `RawImage`, `CompressedImage`, `CameraCalibration`, `FrameTransform(s)` and
+//! `PoseInFrame` in protobuf and in JSON encoding.
+
+use base64::Engine as _;
+use bytes::Bytes;
+use image::RgbImage;
+use prost::Message as _;
+use serde_json::Value;
+
+use super::cdr::Cdr;
+
+/// Largest image side accepted from a message (guards allocations from damaged headers).
+pub const MAX_IMAGE_SIDE: u32 = 16_384;
+
+/// What a channel carries, from its schema name and encodings.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum MessageKind {
+    RosImage,
+    RosCompressedImage,
+    RosCameraInfo,
+    RosTfMessage,
+    RosPoseStamped,
+    RosJointState,
+    FoxgloveRawImage { json: bool },
+    FoxgloveCompressedImage { json: bool },
+    FoxgloveCameraCalibration { json: bool },
+    FoxgloveFrameTransform { json: bool },
+    FoxgloveFrameTransforms { json: bool },
+    FoxglovePoseInFrame { json: bool },
+    /// A JSON channel of some other type (robot state, annotations, ...).
+    OtherJson,
+    Other,
+}
+
+impl MessageKind {
+    pub fn classify(schema_name: &str, message_encoding: &str) -> Self {
+        let json = message_encoding == "json";
+        match (message_encoding, schema_name) {
+            ("cdr", "sensor_msgs/msg/Image") => Self::RosImage,
+            ("cdr", "sensor_msgs/msg/CompressedImage") => Self::RosCompressedImage,
+            ("cdr", "sensor_msgs/msg/CameraInfo") => Self::RosCameraInfo,
+            ("cdr", "tf2_msgs/msg/TFMessage") => Self::RosTfMessage,
+            ("cdr", "geometry_msgs/msg/PoseStamped") => Self::RosPoseStamped,
+            ("cdr", "sensor_msgs/msg/JointState") => Self::RosJointState,
+            ("protobuf" | "json", name) => match name {
+                "foxglove.RawImage" => Self::FoxgloveRawImage { json },
+                "foxglove.CompressedImage" => Self::FoxgloveCompressedImage { json },
+                "foxglove.CameraCalibration" => Self::FoxgloveCameraCalibration { json },
+                "foxglove.FrameTransform" => Self::FoxgloveFrameTransform { json },
+                "foxglove.FrameTransforms" => Self::FoxgloveFrameTransforms { json },
+                "foxglove.PoseInFrame" => Self::FoxglovePoseInFrame { json },
+                _ if json => Self::OtherJson,
+                _ => Self::Other,
+            },
+            _ => Self::Other,
+        }
+    }
+
+    pub fn is_raw_image(self) -> bool {
+        matches!(self, Self::RosImage | Self::FoxgloveRawImage { .. })
+    }
+
+    pub fn is_compressed_image(self) -> bool {
+        matches!(
+            self,
+            Self::RosCompressedImage | Self::FoxgloveCompressedImage { .. }
+        )
+    }
+
+    pub fn is_camera_model(self) -> bool {
+        matches!(
+            self,
+            Self::RosCameraInfo | Self::FoxgloveCameraCalibration { .. }
+        )
+    }
+
+    pub fn is_transform(self) -> bool {
+        matches!(
+            self,
+            Self::RosTfMessage
+                | Self::RosPoseStamped
+                | Self::FoxgloveFrameTransform { .. }
+                | Self::FoxgloveFrameTransforms { .. }
+                | Self::FoxglovePoseInFrame { .. }
+        )
+    }
+}
+
+/// A depth image in metres; 0 marks "no depth".
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthMap {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<f32>,
+}
+
+impl DepthMap {
+    pub fn new(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            data: vec![0.0; width as usize * height as usize],
+        }
+    }
+
+    #[inline]
+    pub fn get(&self, x: u32, y: u32) -> f32 {
+        self.data[y as usize * self.width as usize + x as usize]
+    }
+
+    #[inline]
+    pub fn set(&mut self, x: u32, y: u32, v: f32) {
+        let w = self.width as usize;
+        self.data[y as usize * w + x as usize] = v;
+    }
+
+    /// Share of pixels with depth.
+    pub fn valid_fraction(&self) -> f64 {
+        if self.data.is_empty() {
+            return 0.0;
+        }
+        self.data.iter().filter(|d| **d > 0.0).count() as f64 / self.data.len() as f64
+    }
+}
+
+/// Sanitises one depth value: non-finite or non-positive means "no depth".
+#[inline]
+pub fn clean_depth(v: f32) -> f32 {
+    if v.is_finite() && v > 0.0 {
+        v
+    } else {
+        0.0
+    }
+}
+
+#[derive(Debug, Clone, PartialEq)]
+pub enum ImageData {
+    Color(RgbImage),
+    Depth(DepthMap),
+}
+
+impl ImageData {
+    pub fn dimensions(&self) -> (u32, u32) {
+        match self {
+            ImageData::Color(c) => c.dimensions(),
+            ImageData::Depth(d) => (d.width, d.height),
+        }
+    }
+}
+
+/// A decoded image message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ImageMsg {
+    pub stamp_ns: u64,
+    pub frame_id: String,
+    pub image: ImageData,
+}
+
+/// What an image message declares, without decoding pixels (for topic roles).
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct ImageHeader {
+    pub frame_id: String,
+    pub width: u32,
+    pub height: u32,
+    /// The raw encoding (`rgb8`, `16UC1`, ...) or the compressed format (`jpeg`, `png`).
+    pub encoding: String,
+}
+
+impl ImageHeader {
+    /// Whether this encoding carries depth.
+    pub fn is_depth(&self) -> bool {
+        is_depth_encoding(&self.encoding)
+    }
+}
+
+pub fn is_depth_encoding(encoding: &str) -> bool {
+    matches!(
+        encoding.to_ascii_lowercase().as_str(),
+        "16uc1" | "mono16" | "32fc1"
+    ) || encoding.contains("compressedDepth")
+}
+
+/// A pinhole camera model (distortion is kept but not applied).
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct CameraModel {
+    pub stamp_ns: u64,
+    pub frame_id: String,
+    pub width: u32,
+    pub height: u32,
+    pub fx: f64,
+    pub fy: f64,
+    pub cx: f64,
+    pub cy: f64,
+    pub distortion_model: String,
+    pub distortion: Vec<f64>,
+}
+
+/// A rigid transform `parent_from_child`, quaternion scalar-last.
+#[derive(Debug, Clone, PartialEq, serde::Serialize)]
+pub struct TransformMsg {
+    pub stamp_ns: u64,
+    pub parent: String,
+    /// Empty for poses (PoseStamped, PoseInFrame): the pose of "the camera" in `parent`.
+    pub child: String,
+    pub translation: [f64; 3],
+    pub rotation_xyzw: [f64; 4],
+}
+
+fn stamp(sec: i64, nsec: u64) -> u64 {
+    if sec < 0 {
+        return 0;
+    }
+    (sec as u64).saturating_mul(1_000_000_000).saturating_add(nsec)
+}
+
+fn ros_header(c: &mut Cdr<'_>) -> Result<(u64, String), String> {
+    let sec = c.i32("header.stamp.sec")?;
+    let nsec = c.u32("header.stamp.nanosec")?;
+    let frame_id = c.string("header.frame_id")?;
+    Ok((stamp(sec.into(), nsec.into()), frame_id))
+}
+
+/// Reads just the declared size and encoding of an image message.
+pub fn image_header(kind: MessageKind, data: &[u8]) -> Result<ImageHeader, String> {
+    match kind {
+        MessageKind::RosImage => {
+            let mut c = Cdr::new(data)?;
+            let (_, frame_id) = ros_header(&mut c)?;
+            let height = c.u32("height")?;
+            let width = c.u32("width")?;
+            let encoding = c.string("encoding")?;
+            Ok(ImageHeader {
+                frame_id,
+                width,
+                height,
+                encoding,
+            })
+        }
+        MessageKind::RosCompressedImage => {
+            let mut c = Cdr::new(data)?;
+            let (_, frame_id) = ros_header(&mut c)?;
+            let format = c.string("format")?;
+            Ok(ImageHeader {
+                frame_id,
+                width: 0,
+                height: 0,
+                encoding: format,
+            })
+        }
+        MessageKind::FoxgloveRawImage { json: false } => {
+            let m = foxglove::schemas::RawImage::decode(data).map_err(pb_err)?;
+            Ok(ImageHeader {
+                frame_id: m.frame_id,
+                width: m.width,
+                height: m.height,
+                encoding: m.encoding,
+            })
+        }
+        MessageKind::FoxgloveCompressedImage { json: false } => {
+            let m = foxglove::schemas::CompressedImage::decode(data).map_err(pb_err)?;
+            Ok(ImageHeader {
+                frame_id: m.frame_id,
+                width: 0,
+                height: 0,
+                encoding: m.format,
+            })
+        }
+        MessageKind::FoxgloveRawImage { json: true }
+        | MessageKind::FoxgloveCompressedImage { json: true } => {
+            let v = json_value(data)?;
+            let raw = matches!(kind, MessageKind::FoxgloveRawImage { .. });
+            Ok(ImageHeader {
+                frame_id: json_str(&v, "frame_id").unwrap_or_default(),
+                width: if raw { json_u32(&v, "width")? } else { 0 },
+                height: if raw { json_u32(&v, "height")? } else { 0 },
+                encoding: json_str(&v, if raw { "encoding" } else { "format" })?,
+            })
+        }
+        _ => Err(format!("{kind:?} is not an image message")),
+    }
+}
+
+fn pb_err(e: prost::DecodeError) -> String {
+    format!("protobuf decoding failed: {e}")
+}
+
+/// Decodes an image message (raw or compressed) into color or depth.
+pub fn decode_image(kind: MessageKind, data: &Bytes) -> Result<ImageMsg, String> {
+    match kind {
+        MessageKind::RosImage => {
+            let mut c = Cdr::new(data)?;
+            let (stamp_ns, frame_id) = ros_header(&mut c)?;
+            let height = c.u32("height")?;
+            let width = c.u32("width")?;
+            let encoding = c.string("encoding")?;
+            let big_endian = c.u8("is_bigendian")? != 0;
+            let step = c.u32("step")?;
+            let pixels = c.bytes("data")?;
+            let image = raw_image(width, height, &encoding, step, big_endian, pixels)?;
+            Ok(ImageMsg {
+                stamp_ns,
+                frame_id,
+                image,
+            })
+        }
+        MessageKind::RosCompressedImage => {
+            let mut c = Cdr::new(data)?;
+            let (stamp_ns, frame_id) = ros_header(&mut c)?;
+            let format = c.string("format")?;
+            let bytes = c.bytes("data")?;
+            Ok(ImageMsg {
+                stamp_ns,
+                frame_id,
+                image: compressed_image(&format, bytes)?,
+            })
+        }
+        MessageKind::FoxgloveRawImage { json: false } => {
+            let m = foxglove::schemas::RawImage::decode(data.clone()).map_err(pb_err)?;
+            let image = raw_image(m.width, m.height, &m.encoding, m.step, false, &m.data)?;
+            Ok(ImageMsg {
+                stamp_ns: m.timestamp.map(ts_ns).unwrap_or(0),
+                frame_id: m.frame_id,
+                image,
+            })
+        }
+        MessageKind::FoxgloveCompressedImage { json: false } => {
+            let m = foxglove::schemas::CompressedImage::decode(data.clone()).map_err(pb_err)?;
+            Ok(ImageMsg {
+                stamp_ns: m.timestamp.map(ts_ns).unwrap_or(0),
+                frame_id: m.frame_id,
+                image: compressed_image(&m.format, &m.data)?,
+            })
+        }
+        MessageKind::FoxgloveRawImage { json: true } => {
+            let v = json_value(data)?;
+            let pixels = json_b64(&v, "data")?;
+            let image = raw_image(
+                json_u32(&v, "width")?,
+                json_u32(&v, "height")?,
+                &json_str(&v, "encoding")?,
+                json_u32(&v, "step")?,
+                false,
+                &pixels,
+            )?;
+            Ok(ImageMsg {
+                stamp_ns: json_stamp(&v),
+                frame_id: json_str(&v, "frame_id").unwrap_or_default(),
+                image,
+            })
+        }
+        MessageKind::FoxgloveCompressedImage { json: true } => {
+            let v = json_value(data)?;
+            let bytes = json_b64(&v, "data")?;
+            Ok(ImageMsg {
+                stamp_ns: json_stamp(&v),
+                frame_id: json_str(&v, "frame_id").unwrap_or_default(),
+                image: compressed_image(&json_str(&v, "format").unwrap_or_default(), &bytes)?,
+            })
+        }
+        _ => Err(format!("{kind:?} is not an image message")),
+    }
+}
+
+fn ts_ns(t: foxglove::schemas::Timestamp) -> u64 {
+    stamp(t.sec().into(), t.nsec().into())
+}
+
+/// Decodes raw pixels. `step` is the row stride in bytes.
+pub fn raw_image(
+    width: u32,
+    height: u32,
+    encoding: &str,
+    step: u32,
+    big_endian: bool,
+    data: &[u8],
+) -> Result<ImageData, String> {
+    if width == 0 || height == 0 {
+        return Err(format!("the image is {width}x{height}: no pixels"));
+    }
+    if width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
+        return Err(format!(
+            "the image declares {width}x{height}, beyond the {MAX_IMAGE_SIDE}-pixel limit"
+        ));
+    }
+    let enc = encoding.to_ascii_lowercase();
+    let bpp: usize = match enc.as_str() {
+        "rgb8" | "bgr8" => 3,
+        "rgba8" | "bgra8" => 4,
+        "mono8" | "8uc1" => 1,
+        "16uc1" | "mono16" => 2,
+        "32fc1" => 4,
+        _ => {
+            return Err(format!(
+                "unsupported image encoding {encoding:?} (supported: rgb8, bgr8, rgba8, bgra8, \
+                 mono8, 16UC1, mono16, 32FC1)"
+            ))
+        }
+    };
+    let (w, h) = (width as usize, height as usize);
+    let row = w * bpp;
+    let step = step as usize;
+    if step < row {
+        return Err(format!(
+            "{width}x{height} {encoding} needs rows of {row} bytes but `step` is {step}"
+        ));
+    }
+    let needed = step * (h - 1) + row;
+    if data.len() < needed {
+        return Err(format!(
+            "{width}x{height} {encoding} with step {step} needs {needed} bytes of pixel data, \
+             the message has {}",
+            data.len()
+        ));
+    }
+    let rows = (0..h).map(|y| &data[y * step..y * step + row]);
+    match enc.as_str() {
+        "rgb8" | "bgr8" | "rgba8" | "bgra8" | "mono8" | "8uc1" => {
+            let mut out = Vec::with_capacity(w * h * 3);
+            for r in rows {
+                match enc.as_str() {
+                    "rgb8" => out.extend_from_slice(r),
+                    "bgr8" => r.chunks_exact(3).for_each(|p| out.extend([p[2], p[1], p[0]])),
+                    "rgba8" => r.chunks_exact(4).for_each(|p| out.extend([p[0], p[1], p[2]])),
+                    "bgra8" => r.chunks_exact(4).for_each(|p| out.extend([p[2], p[1], p[0]])),
+                    _ => r.iter().for_each(|&g| out.extend([g, g, g])),
+                }
+            }
+            RgbImage::from_raw(width, height, out)
+                .map(ImageData::Color)
+                .ok_or_else(|| "internal: pixel buffer size".to_owned())
+        }
+        "16uc1" | "mono16" => {
+            let mut out = Vec::with_capacity(w * h);
+            for r in rows {
+                out.extend(r.chunks_exact(2).map(|b| {
+                    let mm = if big_endian {
+                        u16::from_be_bytes([b[0], b[1]])
+                    } else {
+                        u16::from_le_bytes([b[0], b[1]])
+                    };
+                    mm as f32 * 0.001
+                }));
+            }
+            Ok(ImageData::Depth(DepthMap {
+                width,
+                height,
+                data: out,
+            }))
+        }
+        _ => {
+            let mut out = Vec::with_capacity(w * h);
+            for r in rows {
+                out.extend(r.chunks_exact(4).map(|b| {
+                    let b = [b[0], b[1], b[2], b[3]];
+                    clean_depth(if big_endian {
+                        f32::from_be_bytes(b)
+                    } else {
+                        f32::from_le_bytes(b)
+                    })
+                }));
+            }
+            Ok(ImageData::Depth(DepthMap {
+                width,
+                height,
+                data: out,
+            }))
+        }
+    }
+}
+
+/// Image-decoding limits: no decoder may allocate more than this for one frame.
+fn limits() -> image::Limits {
+    let mut l = image::Limits::default();
+    l.max_image_width = Some(MAX_IMAGE_SIDE);
+    l.max_image_height = Some(MAX_IMAGE_SIDE);
+    l.max_alloc = Some(512 * 1024 * 1024);
+    l
+}
+
+/// Decodes a JPEG or PNG; a 16-bit grayscale PNG is depth in millimetres.
+pub fn compressed_image(format: &str, data: &[u8]) -> Result<ImageData, String> {
+    let data = if format.contains("compressedDepth") {
+        // image_transport's compressedDepth: a 12-byte configuration header, then a 16-bit PNG.
+        if data.len() > 12 && data[12..].starts_with(b"\x89PNG") {
+            &data[12..]
+        } else {
+            return Err(format!(
+                "compressedDepth format {format:?} without a 16-bit PNG payload is not supported"
+            ));
+        }
+    } else {
+        data
+    };
+    let fmt = if data.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        image::ImageFormat::Jpeg
+    } else if data.starts_with(b"\x89PNG\r\n\x1a\n") {
+        image::ImageFormat::Png
+    } else {
+        return Err(format!(
+            "the {} bytes of this {format:?} image are neither JPEG nor PNG",
+            data.len()
+        ));
+    };
+    let mut reader = image::ImageReader::with_format(std::io::Cursor::new(data), fmt);
+    reader.limits(limits());
+    let img = reader
+        .decode()
+        .map_err(|e| format!("cannot decode the {} bytes of {format:?} data: {e}", data.len()))?;
+    Ok(match img {
+        image::DynamicImage::ImageLuma16(d) => {
+            let (width, height) = d.dimensions();
+            ImageData::Depth(DepthMap {
+                width,
+                height,
+                data: d.into_raw().into_iter().map(|mm| mm as f32 * 0.001).collect(),
+            })
+        }
+        image::DynamicImage::ImageRgb8(c) => ImageData::Color(c),
+        other => ImageData::Color(other.to_rgb8()),
+    })
+}
+
+/// Decodes a camera model message.
+pub fn decode_camera(kind: MessageKind, data: &Bytes) -> Result<CameraModel, String> {
+    let (stamp_ns, frame_id, width, height, distortion_model, distortion, k) = match kind {
+        MessageKind::RosCameraInfo => {
+            let mut c = Cdr::new(data)?;
+            let (stamp_ns, frame_id) = ros_header(&mut c)?;
+            let height = c.u32("height")?;
+            let width = c.u32("width")?;
+            let model = c.string("distortion_model")?;
+            let d = c.f64_seq("d")?;
+            let k: [f64; 9] = c.f64_array("k")?;
+            (stamp_ns, frame_id, width, height, model, d, k.to_vec())
+        }
+        MessageKind::FoxgloveCameraCalibration { json: false } => {
+            let m = foxglove::schemas::CameraCalibration::decode(data.clone()).map_err(pb_err)?;
+            (
+                m.timestamp.map(ts_ns).unwrap_or(0),
+                m.frame_id,
+                m.width,
+                m.height,
+                m.distortion_model,
+                m.d,
+                m.k,
+            )
+        }
+        MessageKind::FoxgloveCameraCalibration { json: true } => {
+            let v = json_value(data)?;
+            (
+                json_stamp(&v),
+                json_str(&v, "frame_id").unwrap_or_default(),
+                json_u32(&v, "width")?,
+                json_u32(&v, "height")?,
+                json_str(&v, "distortion_model").unwrap_or_default(),
+                json_f64s(&v, "D").or_else(|_| json_f64s(&v, "d")).unwrap_or_default(),
+                json_f64s(&v, "K").or_else(|_| json_f64s(&v, "k"))?,
+            )
+        }
+        _ => return Err(format!("{kind:?} is not a camera model message")),
+    };
+    if k.len() != 9 {
+        return Err(format!("K has {} values, not 9", k.len()));
+    }
+    let (fx, fy, cx, cy) = (k[0], k[4], k[2], k[5]);
+    if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0) {
+        return Err(format!(
+            "K has fx={fx}, fy={fy}: the camera is not calibrated (focal lengths must be positive)"
+        ));
+    }
+    if !(cx.is_finite() && cy.is_finite()) {
+        return Err("K has a non-finite principal point".into());
+    }
+    Ok(CameraModel {
+        stamp_ns,
+        frame_id,
+        width,
+        height,
+        fx,
+        fy,
+        cx,
+        cy,
+        distortion_model,
+        distortion,
+    })
+}
+
+fn ros_transform(c: &mut Cdr<'_>) -> Result<([f64; 3], [f64; 4]), String> {
+    let t: [f64; 3] = c.f64_array("translation")?;
+    let r: [f64; 4] = c.f64_array("rotation")?;
+    Ok((t, r))
+}
+
+/// Decodes a transform or pose message into `parent_from_child` transforms.
+pub fn decode_transforms(kind: MessageKind, data: &Bytes) -> Result<Vec<TransformMsg>, String> {
+    let out = match kind {
+        MessageKind::RosTfMessage => {
+            let mut c = Cdr::new(data)?;
+            let n = c.u32("transforms")? as usize;
+            c.check_count(n, 8 + 4 + 4 + 56, "transforms")?;
+            let mut out = Vec::with_capacity(n);
+            for _ in 0..n {
+                let (stamp_ns, parent) = ros_header(&mut c)?;
+                let child = c.string("child_frame_id")?;
+                let (translation, rotation_xyzw) = ros_transform(&mut c)?;
+                out.push(TransformMsg {
+                    stamp_ns,
+                    parent,
+                    child,
+                    translation,
+                    rotation_xyzw,
+                });
+            }
+            out
+        }
+        MessageKind::RosPoseStamped => {
+            let mut c = Cdr::new(data)?;
+            let (stamp_ns, parent) = ros_header(&mut c)?;
+            let (translation, rotation_xyzw) = ros_transform(&mut c)?;
+            vec![TransformMsg {
+                stamp_ns,
+                parent,
+                child: String::new(),
+                translation,
+                rotation_xyzw,
+            }]
+        }
+        MessageKind::FoxgloveFrameTransform { json: false } => {
+            vec![fg_transform(
+                foxglove::schemas::FrameTransform::decode(data.clone()).map_err(pb_err)?,
+            )]
+        }
+        MessageKind::FoxgloveFrameTransforms { json: false } => {
+            foxglove::schemas::FrameTransforms::decode(data.clone())
+                .map_err(pb_err)?
+                .transforms
+                .into_iter()
+                .map(fg_transform)
+                .collect()
+        }
+        MessageKind::FoxglovePoseInFrame { json: false } => {
+            let m = foxglove::schemas::PoseInFrame::decode(data.clone()).map_err(pb_err)?;
+            let pose = m.pose.unwrap_or_default();
+            let p = pose.position.unwrap_or_default();
+            let q = pose.orientation.unwrap_or_default();
+            vec![TransformMsg {
+                stamp_ns: m.timestamp.map(ts_ns).unwrap_or(0),
+                parent: m.frame_id,
+                child: String::new(),
+                translation: [p.x, p.y, p.z],
+                rotation_xyzw: [q.x, q.y, q.z, q.w],
+            }]
+        }
+        MessageKind::FoxgloveFrameTransform { json: true } => vec![json_transform(&json_value(data)?)?],
+        MessageKind::FoxgloveFrameTransforms { json: true } => {
+            let v = json_value(data)?;
+            let list = v
+                .get("transforms")
+                .and_then(Value::as_array)
+                .ok_or("field `transforms` is missing or not an array")?;
+            list.iter().map(json_transform).collect::<Result<_, _>>()?
+        }
+        MessageKind::FoxglovePoseInFrame { json: true } => {
+            let v = json_value(data)?;
+            let pose = v.get("pose").ok_or("field `pose` is missing")?;
+            vec![TransformMsg {
+                stamp_ns: json_stamp(&v),
+                parent: json_str(&v, "frame_id").unwrap_or_default(),
+                child: String::new(),
+                translation: json_vec3(pose, "position")?,
+                rotation_xyzw: json_quat(pose, "orientation")?,
+            }]
+        }
+        _ => return Err(format!("{kind:?} is not a transform message")),
+    };
+    for t in &out {
+        let [x, y, z, w] = t.rotation_xyzw;
+        let n = (x * x + y * y + z * z + w * w).sqrt();
+        if !n.is_finite() || (n - 1.0).abs() > 1e-2 || t.translation.iter().any(|v| !v.is_finite()) {
+            return Err(format!(
+                "transform {}→{} has a non-unit rotation (norm {n:.4}) or a non-finite translation",
+                t.parent, t.child
+            ));
+        }
+    }
+    Ok(out)
+}
+
+fn fg_transform(m: foxglove::schemas::FrameTransform) -> TransformMsg {
+    let t = m.translation.unwrap_or_default();
+    let q = m.rotation.unwrap_or_default();
+    TransformMsg {
+        stamp_ns: m.timestamp.map(ts_ns).unwrap_or(0),
+        parent: m.parent_frame_id,
+        child: m.child_frame_id,
+        translation: [t.x, t.y, t.z],
+        rotation_xyzw: [q.x, q.y, q.z, q.w],
+    }
+}
+
+/// Joint names and positions of a `sensor_msgs/msg/JointState`.
+pub fn decode_joint_state(data: &[u8]) -> Result<(u64, Vec<(String, f64)>), String> {
+    let mut c = Cdr::new(data)?;
+    let (stamp_ns, _) = ros_header(&mut c)?;
+    let names = c.string_seq("name")?;
+    let positions = c.f64_seq("position")?;
+    Ok((stamp_ns, names.into_iter().zip(positions).collect()))
+}
+
+// JSON encoding of Foxglove messages: the protobuf field names; `bytes` as base64.
+
+fn json_value(data: &[u8]) -> Result<Value, String> {
+    serde_json::from_slice(data).map_err(|e| format!("invalid JSON: {e}"))
+}
+
+fn json_str(v: &Value, field: &str) -> Result<String, String> {
+    v.get(field)
+        .and_then(Value::as_str)
+        .map(str::to_owned)
+        .ok_or_else(|| format!("field `{field}` is missing or not a string"))
+}
+
+fn json_u32(v: &Value, field: &str) -> Result<u32, String> {
+    v.get(field)
+        .and_then(Value::as_u64)
+        .and_then(|n| u32::try_from(n).ok())
+        .ok_or_else(|| format!("field `{field}` is missing or not a 32-bit unsigned integer"))
+}
+
+fn json_f64(v: &Value, field: &str) -> Result<f64, String> {
+    v.get(field)
+        .and_then(Value::as_f64)
+        .ok_or_else(|| format!("field `{field}` is missing or not a number"))
+}
+
+fn json_f64s(v: &Value, field: &str) -> Result<Vec<f64>, String> {
+    let arr = v
+        .get(field)
+        .and_then(Value::as_array)
+        .ok_or_else(|| format!("field `{field}` is missing or not an array"))?;
+    arr.iter()
+        .map(|x| x.as_f64().ok_or_else(|| format!("field `{field}` holds a non-number")))
+        .collect()
+}
+
+fn json_b64(v: &Value, field: &str) -> Result<Vec<u8>, String> {
+    let s = v
+        .get(field)
+        .and_then(Value::as_str)
+        .ok_or_else(|| format!("field `{field}` is missing or not a base64 string"))?;
+    base64::engine::general_purpose::STANDARD
+        .decode(s)
+        .map_err(|e| format!("field `{field}` is not valid base64: {e}"))
+}
+
+fn json_stamp(v: &Value) -> u64 {
+    let Some(t) = v.get("timestamp") else {
+        return 0;
+    };
+    let sec = t.get("sec").and_then(Value::as_i64).unwrap_or(0);
+    let nsec = t.get("nsec").and_then(Value::as_u64).unwrap_or(0);
+    stamp(sec, nsec)
+}
+
+fn json_vec3(v: &Value, field: &str) -> Result<[f64; 3], String> {
+    let o = v
+        .get(field)
+        .ok_or_else(|| format!("field `{field}` is missing"))?;
+    Ok([json_f64(o, "x")?, json_f64(o, "y")?, json_f64(o, "z")?])
+}
+
+fn json_quat(v: &Value, field: &str) -> Result<[f64; 4], String> {
+    let o = v
+        .get(field)
+        .ok_or_else(|| format!("field `{field}` is missing"))?;
+    Ok([
+        json_f64(o, "x")?,
+        json_f64(o, "y")?,
+        json_f64(o, "z")?,
+        json_f64(o, "w")?,
+    ])
+}
+
+fn json_transform(v: &Value) -> Result<TransformMsg, String> {
+    Ok(TransformMsg {
+        stamp_ns: json_stamp(v),
+        parent: json_str(v, "parent_frame_id")?,
+        child: json_str(v, "child_frame_id")?,
+        translation: json_vec3(v, "translation")?,
+        rotation_xyzw: json_quat(v, "rotation")?,
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn raw_rgb_too_short_names_sizes() {
+        let err = raw_image(640, 480, "rgb8", 1920, false, &[0; 30]).unwrap_err();
+        assert!(err.contains("921600") && err.contains("30"), "{err}");
+    }
+
+    #[test]
+    fn bgr_is_swapped_and_step_padding_skipped() {
+        let data = [1, 2, 3, 9, 4, 5, 6, 9];
+        let ImageData::Color(img) = raw_image(1, 2, "bgr8", 4, false, &data).unwrap() else {
+            panic!("expected color")
+        };
+        assert_eq!(img.get_pixel(0, 0).0, [3, 2, 1]);
+        assert_eq!(img.get_pixel(0, 1).0, [6, 5, 4]);
+    }
+
+    #[test]
+    fn depth_16_is_millimetres_and_32f_nan_is_no_depth() {
+        let ImageData::Depth(d) = raw_image(2, 1, "16UC1", 4, false, &[0xE8, 0x03, 0, 0]).unwrap()
+        else {
+            panic!()
+        };
+        assert_eq!(d.data, vec![1.0, 0.0]);
+        let mut raw = Vec::new();
+        raw.extend_from_slice(&0.5f32.to_le_bytes());
+        raw.extend_from_slice(&f32::NAN.to_le_bytes());
+        let ImageData::Depth(d) = raw_image(2, 1, "32FC1", 8, false, &raw).unwrap() else {
+            panic!()
+        };
+        assert_eq!(d.data, vec![0.5, 0.0]);
+    }
+
+    #[test]
+    fn big_endian_16_bit_depth() {
+        let ImageData::Depth(d) = raw_image(1, 1, "mono16", 2, true, &[0x03, 0xE8]).unwrap() else {
+            panic!()
+        };
+        assert_eq!(d.data, vec![1.0]);
+    }
+
+    #[test]
+    fn stub_jpeg_is_a_clear_error() {
+        let err = compressed_image("jpeg", &[255, 216, 255, 224, 0, 16, 74, 70, 73, 70]).unwrap_err();
+        assert!(err.contains("cannot decode the 10 bytes"), "{err}");
+    }
+
+    #[test]
+    fn absurd_sizes_are_rejected() {
+        assert!(raw_image(100_000, 2, "rgb8", 300_000, false, &[]).is_err());
+        assert!(raw_image(0, 2, "rgb8", 0, false, &[]).is_err());
+    }
+}

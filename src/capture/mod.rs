@@ -1,0 +1,598 @@
+//! Captures: an MCAP file seen as a sequence of RGB-D frames with intrinsics and poses.
+//!
+//! [`Capture::open`] catalogs the file ([`McapSource`]), assigns topic roles, pairs each color
+//! message with the nearest depth message in log time (within a tolerance) and reads the
+//! `physquant.capture` metadata. [`Capture::load_frame`] then decodes one pair: color as RGB,
+//! depth in metres at its own resolution, both cameras' intrinsics, the depth→color extrinsic
+//! and the camera pose when the capture has them.
+
+pub mod cdr;
+pub mod decode;
+pub mod meta;
+pub mod roles;
+
+use std::collections::BTreeMap;
+use std::path::Path;
+use std::sync::Mutex;
+
+use image::RgbImage;
+use nalgebra::Isometry3;
+
+use crate::geometry::{transform_isometry, Intrinsics};
+use crate::mcapio::read::{McapSource, MsgLoc, ReadError};
+use crate::warnings::Warning;
+use decode::{CameraModel, DepthMap, ImageData, MessageKind, TransformMsg};
+pub use meta::{CaptureMeta, CAPTURE_METADATA};
+pub use roles::{Roles, TopicInfo, TopicOverrides};
+
+/// How to open a capture.
+#[derive(Debug, Clone)]
+pub struct CaptureOptions {
+    pub topics: TopicOverrides,
+    /// Largest color–depth log-time difference for a pair.
+    pub pair_tolerance_ns: u64,
+}
+
+impl Default for CaptureOptions {
+    fn default() -> Self {
+        Self {
+            topics: TopicOverrides::default(),
+            pair_tolerance_ns: 100_000_000,
+        }
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum CaptureError {
+    #[error(transparent)]
+    Read(#[from] ReadError),
+    #[error("{0}")]
+    Roles(String),
+}
+
+/// A color message and its depth partner.
+#[derive(Debug, Clone, Copy)]
+pub struct FramePair {
+    pub color: MsgLoc,
+    pub depth: Option<MsgLoc>,
+}
+
+/// One decoded RGB-D observation.
+#[derive(Debug, Clone)]
+pub struct RgbdFrame {
+    /// Index among the capture's color frames.
+    pub index: usize,
+    pub log_time_ns: u64,
+    pub color: RgbImage,
+    pub color_k: Intrinsics,
+    /// Depth in metres at the depth sensor's resolution; 0 = no depth.
+    pub depth: DepthMap,
+    pub depth_k: Intrinsics,
+    /// Extrinsic from the depth camera to the color camera, when the capture has one; without
+    /// it both share their optical centre.
+    pub color_from_depth: Option<Isometry3<f64>>,
+    /// Pose of the color camera (OpenCV axes) in the world, when the capture has poses.
+    pub world_from_camera: Option<Isometry3<f64>>,
+    pub color_frame_id: String,
+}
+
+impl RgbdFrame {
+    /// Depth re-sampled onto the color pixel grid.
+    pub fn depth_in_color(&self) -> DepthMap {
+        crate::geometry::register_depth(
+            &self.depth,
+            &self.depth_k,
+            &self.color_k,
+            self.color_from_depth.as_ref(),
+        )
+    }
+}
+
+#[derive(Debug, Clone, Copy)]
+struct RoleChannel {
+    id: u16,
+    kind: MessageKind,
+}
+
+/// An opened capture.
+pub struct Capture {
+    pub source: McapSource,
+    pub topics: Vec<TopicInfo>,
+    pub roles: Roles,
+    pub meta: CaptureMeta,
+    pub pairs: Vec<FramePair>,
+    /// Problems found while opening (damaged file, unpaired frames, bad metadata).
+    pub warnings: Vec<Warning>,
+    color: RoleChannel,
+    depth: RoleChannel,
+    color_info: Option<RoleChannel>,
+    depth_info: Option<RoleChannel>,
+    poses: Vec<RoleChannel>,
+    camera_cache: Mutex<BTreeMap<(u16, u64), Result<CameraModel, String>>>,
+}
+
+impl std::fmt::Debug for Capture {
+    fn fmt(&self, f: &mut std::fmt::Formatter<'_>) -> std::fmt::Result {
+        f.debug_struct("Capture")
+            .field("path", &self.source.path())
+            .field("roles", &self.roles)
+            .field("pairs", &self.pairs.len())
+            .finish_non_exhaustive()
+    }
+}
+
+/// Reads the capture metadata record, if any.
+pub fn read_meta(src: &McapSource, warnings: &mut Vec<Warning>) -> CaptureMeta {
+    src.metadata_named(CAPTURE_METADATA)
+        .map(|m| CaptureMeta::from_map(&m.metadata, warnings))
+        .unwrap_or_default()
+}
+
+fn describe_available(topics: &[TopicInfo]) -> String {
+    if topics.is_empty() {
+        return "the file has no channels".into();
+    }
+    let list: Vec<String> = topics
+        .iter()
+        .take(12)
+        .map(|t| {
+            let extra = t
+                .image
+                .as_ref()
+                .map(|i| format!(" {}", i.encoding))
+                .unwrap_or_default();
+            format!("{} ({}{extra})", t.topic, if t.schema.is_empty() { "no schema" } else { &t.schema })
+        })
+        .collect();
+    let more = if topics.len() > 12 {
+        format!(" and {} more", topics.len() - 12)
+    } else {
+        String::new()
+    };
+    format!("the file has {} topics: {}{more}", topics.len(), list.join(", "))
+}
+
+impl Capture {
+    pub fn open(path: impl AsRef<Path>, opts: &CaptureOptions) -> Result<Self, CaptureError> {
+        let source = McapSource::open(path)?;
+        Self::from_source(source, opts)
+    }
+
+    pub fn from_source(source: McapSource, opts: &CaptureOptions) -> Result<Self, CaptureError> {
+        let mut warnings: Vec<Warning> = source.warnings().to_vec();
+        let topics = roles::describe_topics(&source);
+        let roles = roles::assign_roles(&topics, &opts.topics);
+        let file = source.path().display().to_string();
+        let find = |topic: &Option<String>, what: &str, flag: &str| -> Result<Option<RoleChannel>, CaptureError> {
+            let Some(topic) = topic else { return Ok(None) };
+            let t = topics.iter().find(|t| &t.topic == topic).ok_or_else(|| {
+                CaptureError::Roles(format!(
+                    "{flag} {topic}: no such topic; {}: {file}",
+                    describe_available(&topics)
+                ))
+            })?;
+            Ok(Some(RoleChannel {
+                id: t.channel_id,
+                kind: t.kind,
+            }))
+            .and_then(|r| {
+                let ok = match what {
+                    "image" => t.kind.is_raw_image() || t.kind.is_compressed_image(),
+                    _ => t.kind.is_camera_model(),
+                };
+                if ok {
+                    Ok(r)
+                } else {
+                    Err(CaptureError::Roles(format!(
+                        "{flag} {topic}: the topic carries {} ({}), not an {what} message type \
+                         physquant reads: {file}",
+                        if t.schema.is_empty() { "no schema" } else { &t.schema },
+                        t.message_encoding
+                    )))
+                }
+            })
+        };
+        let color = find(&roles.color, "image", "--color-topic")?;
+        let depth = find(&roles.depth, "image", "--depth-topic")?;
+        let (color, depth) = match (color, depth) {
+            (Some(c), Some(d)) => (c, d),
+            (c, d) => {
+                let missing = match (c.is_some(), d.is_some()) {
+                    (false, false) => "no color or depth image topic",
+                    (true, false) => "a color topic but no depth image topic",
+                    _ => "a depth topic but no color image topic",
+                };
+                return Err(CaptureError::Roles(format!(
+                    "not an RGB-D capture: found {missing} (color: sensor_msgs/msg/Image, \
+                     sensor_msgs/msg/CompressedImage, foxglove.RawImage or \
+                     foxglove.CompressedImage; depth: 16UC1, mono16 or 32FC1 images); {}; \
+                     choose topics with --color-topic/--depth-topic: {file}",
+                    describe_available(&topics)
+                )));
+            }
+        };
+        if color.id == depth.id {
+            return Err(CaptureError::Roles(format!(
+                "the color and depth roles name the same topic: {file}"
+            )));
+        }
+        let color_info = find(&roles.color_info, "camera model", "--info-topic")?;
+        let depth_info = find(&roles.depth_info, "camera model", "--depth-info-topic")?;
+        if color_info.is_none() {
+            return Err(CaptureError::Roles(format!(
+                "no camera intrinsics: the capture has no sensor_msgs/msg/CameraInfo or \
+                 foxglove.CameraCalibration topic, and metric scale needs fx, fy, cx, cy; {}: {file}",
+                describe_available(&topics)
+            )));
+        }
+        let poses = roles
+            .poses
+            .iter()
+            .filter_map(|p| topics.iter().find(|t| &t.topic == p))
+            .map(|t| RoleChannel {
+                id: t.channel_id,
+                kind: t.kind,
+            })
+            .collect();
+        let meta = read_meta(&source, &mut warnings);
+
+        // Pair every color frame with the nearest depth frame in log time.
+        let depth_msgs = source.channel_messages(depth.id);
+        let mut pairs = Vec::new();
+        let mut unpaired = 0usize;
+        for c in source.channel_messages(color.id) {
+            let i = depth_msgs.partition_point(|d| d.log_time < c.log_time);
+            let best = [i.checked_sub(1), Some(i)]
+                .into_iter()
+                .flatten()
+                .filter_map(|j| depth_msgs.get(j))
+                .min_by_key(|d| d.log_time.abs_diff(c.log_time))
+                .filter(|d| d.log_time.abs_diff(c.log_time) <= opts.pair_tolerance_ns)
+                .copied();
+            if best.is_none() {
+                unpaired += 1;
+            }
+            pairs.push(FramePair {
+                color: *c,
+                depth: best,
+            });
+        }
+        if pairs.is_empty() {
+            return Err(CaptureError::Roles(format!(
+                "the color topic {} has no messages: {file}",
+                roles.color.as_deref().unwrap_or("")
+            )));
+        }
+        if unpaired == pairs.len() {
+            return Err(CaptureError::Roles(format!(
+                "no color frame has a depth frame within {:.0} ms of it (color {}, depth {}): \
+                 {file}",
+                opts.pair_tolerance_ns as f64 / 1e6,
+                roles.color.as_deref().unwrap_or(""),
+                roles.depth.as_deref().unwrap_or("")
+            )));
+        }
+        if unpaired > 0 {
+            warnings.push(Warning::new(
+                "read",
+                "unpaired_frames",
+                format!(
+                    "{unpaired} of {} color frames have no depth frame within {:.0} ms and \
+                     cannot be used",
+                    pairs.len(),
+                    opts.pair_tolerance_ns as f64 / 1e6
+                ),
+            ));
+        }
+        Ok(Self {
+            source,
+            topics,
+            roles,
+            meta,
+            pairs,
+            warnings,
+            color,
+            depth,
+            color_info,
+            depth_info,
+            poses,
+            camera_cache: Mutex::new(BTreeMap::new()),
+        })
+    }
+
+    /// Number of color frames.
+    pub fn frame_count(&self) -> usize {
+        self.pairs.len()
+    }
+
+    pub fn has_poses(&self) -> bool {
+        !self.poses.is_empty()
+    }
+
+    pub fn color_kind(&self) -> MessageKind {
+        self.color.kind
+    }
+
+    /// Raw bytes of a frame's color message (the sampler scores sharpness on them).
+    pub fn color_bytes(&self, index: usize) -> Result<bytes::Bytes, String> {
+        let pair = self.pairs.get(index).ok_or("frame index out of range")?;
+        self.source
+            .read(&pair.color)
+            .map(|m| m.data)
+            .map_err(|e| e.to_string())
+    }
+
+    /// The camera model nearest in time on a camera-model channel.
+    fn camera_at(&self, ch: RoleChannel, t: u64) -> Result<CameraModel, String> {
+        let msgs = self.source.channel_messages(ch.id);
+        let i = msgs.partition_point(|m| m.log_time <= t);
+        // The latest model at or before t, else the first one after it.
+        let loc = i
+            .checked_sub(1)
+            .and_then(|j| msgs.get(j))
+            .or_else(|| msgs.get(i))
+            .ok_or("the camera model topic has no messages")?;
+        let key = (ch.id, loc.log_time);
+        if let Some(c) = self
+            .camera_cache
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .get(&key)
+        {
+            return c.clone();
+        }
+        let res = self
+            .source
+            .read(loc)
+            .map_err(|e| e.to_string())
+            .and_then(|m| decode::decode_camera(ch.kind, &m.data));
+        self.camera_cache
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .insert(key, res.clone());
+        res
+    }
+
+    /// Transform messages near time `t` on every pose channel.
+    fn transforms_near(&self, t: u64, window_ns: u64) -> Vec<TransformMsg> {
+        let mut out = Vec::new();
+        for ch in &self.poses {
+            let msgs = self.source.channel_messages(ch.id);
+            let static_tf = self
+                .source
+                .channel(ch.id)
+                .is_some_and(|c| c.topic.contains("tf_static"));
+            let lo = msgs.partition_point(|m| m.log_time + window_ns < t);
+            let hi = msgs.partition_point(|m| m.log_time <= t.saturating_add(window_ns));
+            let slice: &[MsgLoc] = if static_tf {
+                &msgs[..msgs.len().min(64)]
+            } else if lo < hi {
+                &msgs[lo..hi.min(lo + 64)]
+            } else {
+                // Nothing in the window: the nearest message on either side.
+                let j = msgs.partition_point(|m| m.log_time < t);
+                let near = [j.checked_sub(1), Some(j)]
+                    .into_iter()
+                    .flatten()
+                    .filter(|&k| k < msgs.len())
+                    .min_by_key(|&k| msgs[k].log_time.abs_diff(t));
+                match near {
+                    Some(k) => &msgs[k..k + 1],
+                    None => &[],
+                }
+            };
+            for loc in slice {
+                let Ok(m) = self.source.read(loc) else {
+                    continue;
+                };
+                if let Ok(ts) = decode::decode_transforms(ch.kind, &m.data) {
+                    for mut tr in ts {
+                        if tr.stamp_ns == 0 {
+                            tr.stamp_ns = loc.log_time;
+                        }
+                        out.push(tr);
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// Decodes one frame pair.
+    pub fn load_frame(&self, index: usize) -> Result<RgbdFrame, String> {
+        let pair = self
+            .pairs
+            .get(index)
+            .ok_or_else(|| format!("frame {index} does not exist"))?;
+        let depth_loc = pair
+            .depth
+            .ok_or_else(|| format!("frame {index} has no depth frame within the pairing tolerance"))?;
+        let topic = |id: u16| {
+            self.source
+                .channel(id)
+                .map(|c| c.topic.clone())
+                .unwrap_or_default()
+        };
+        let where_ = |loc: &MsgLoc| format!("{} at log time {}", topic(loc.channel_id), loc.log_time);
+        let cmsg = self
+            .source
+            .read(&pair.color)
+            .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
+        let color = decode::decode_image(self.color.kind, &cmsg.data)
+            .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
+        let ImageData::Color(color_img) = color.image else {
+            return Err(format!("{}: the color topic carries depth", where_(&pair.color)));
+        };
+        let dmsg = self
+            .source
+            .read(&depth_loc)
+            .map_err(|e| format!("{}: {e}", where_(&depth_loc)))?;
+        let depth = decode::decode_image(self.depth.kind, &dmsg.data)
+            .map_err(|e| format!("{}: {e}", where_(&depth_loc)))?;
+        let ImageData::Depth(depth_map) = depth.image else {
+            return Err(format!(
+                "{}: the depth topic carries a color image, not depth",
+                where_(&depth_loc)
+            ));
+        };
+        let t = pair.color.log_time;
+        let (cw, ch) = color_img.dimensions();
+        let color_cam = self
+            .camera_at(self.color_info.ok_or("no color camera model")?, t)
+            .map_err(|e| format!("camera model for {}: {e}", topic(self.color.id)))?;
+        let color_k = intrinsics_for(&color_cam, cw, ch);
+        let depth_k = match self.depth_info {
+            Some(di) if Some(di.id) != self.color_info.map(|c| c.id) => {
+                let cam = self
+                    .camera_at(di, depth_loc.log_time)
+                    .map_err(|e| format!("camera model for {}: {e}", topic(self.depth.id)))?;
+                intrinsics_for(&cam, depth_map.width, depth_map.height)
+            }
+            // One camera model for both: depth is registered to color (possibly at a lower
+            // resolution, as Record3D's LiDAR depth is).
+            _ => color_k.scaled_to(depth_map.width, depth_map.height),
+        };
+        let mut color_from_depth = None;
+        let mut world_from_camera = None;
+        if !self.poses.is_empty() {
+            let tfs = self.transforms_near(t, 100_000_000);
+            let tree = TfTree::new(&tfs, t);
+            let cf = color.frame_id.as_str();
+            let df = depth.frame_id.as_str();
+            if !cf.is_empty() && !df.is_empty() && cf != df {
+                color_from_depth = tree.relative(cf, df);
+            }
+            world_from_camera = tree.root_from(cf).or_else(|| tree.pose_without_child(t));
+        }
+        Ok(RgbdFrame {
+            index,
+            log_time_ns: t,
+            color: color_img,
+            color_k,
+            depth: depth_map,
+            depth_k,
+            color_from_depth,
+            world_from_camera,
+            color_frame_id: color.frame_id,
+        })
+    }
+
+    /// Decodes several frames on all cores; results in the order asked.
+    pub fn load_frames(&self, indices: &[usize]) -> Vec<Result<RgbdFrame, String>> {
+        let threads = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1)
+            .min(indices.len().max(1));
+        let next = std::sync::atomic::AtomicUsize::new(0);
+        let results: Mutex<Vec<Option<Result<RgbdFrame, String>>>> =
+            Mutex::new((0..indices.len()).map(|_| None).collect());
+        std::thread::scope(|s| {
+            for _ in 0..threads {
+                s.spawn(|| loop {
+                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+                    let Some(&i) = indices.get(k) else { break };
+                    let r = self.load_frame(i);
+                    results.lock().unwrap_or_else(|e| e.into_inner())[k] = Some(r);
+                });
+            }
+        });
+        results
+            .into_inner()
+            .unwrap_or_else(|e| e.into_inner())
+            .into_iter()
+            .map(|r| r.unwrap_or_else(|| Err("frame was not decoded".into())))
+            .collect()
+    }
+}
+
+/// Intrinsics at the image's size (a camera model for another resolution is rescaled).
+fn intrinsics_for(cam: &CameraModel, width: u32, height: u32) -> Intrinsics {
+    let k = Intrinsics {
+        width: if cam.width == 0 { width } else { cam.width },
+        height: if cam.height == 0 { height } else { cam.height },
+        fx: cam.fx,
+        fy: cam.fy,
+        cx: cam.cx,
+        cy: cam.cy,
+    };
+    if k.width == width && k.height == height {
+        k
+    } else {
+        k.scaled_to(width, height)
+    }
+}
+
+/// Transforms around one instant, as a tree of `parent_from_child` links (the sample nearest
+/// in time for each child).
+struct TfTree {
+    links: BTreeMap<String, (String, Isometry3<f64>)>,
+    /// Poses that name no child (PoseStamped, PoseInFrame), nearest first.
+    poses: Vec<(u64, Isometry3<f64>)>,
+}
+
+impl TfTree {
+    fn new(tfs: &[TransformMsg], t: u64) -> Self {
+        let mut best: BTreeMap<String, (u64, String, Isometry3<f64>)> = BTreeMap::new();
+        let mut poses = Vec::new();
+        for tr in tfs {
+            let dt = tr.stamp_ns.abs_diff(t);
+            if tr.child.is_empty() {
+                poses.push((dt, transform_isometry(tr)));
+                continue;
+            }
+            if tr.child == tr.parent {
+                continue;
+            }
+            let better = best.get(&tr.child).is_none_or(|(d, _, _)| dt < *d);
+            if better {
+                best.insert(tr.child.clone(), (dt, tr.parent.clone(), transform_isometry(tr)));
+            }
+        }
+        poses.sort_by_key(|(dt, _)| *dt);
+        Self {
+            links: best.into_iter().map(|(c, (_, p, iso))| (c, (p, iso))).collect(),
+            poses,
+        }
+    }
+
+    /// `root_from_frame` and the root's name, walking up at most 32 links.
+    fn chain(&self, frame: &str) -> Option<(String, Isometry3<f64>)> {
+        let mut iso = Isometry3::identity();
+        let mut cur = frame.to_owned();
+        let mut steps = 0;
+        while let Some((parent, link)) = self.links.get(&cur) {
+            iso = link * iso;
+            cur = parent.clone();
+            steps += 1;
+            if steps > 32 {
+                return None;
+            }
+        }
+        (steps > 0).then_some((cur, iso))
+    }
+
+    fn root_from(&self, frame: &str) -> Option<Isometry3<f64>> {
+        if frame.is_empty() {
+            // Unnamed camera frame: usable only if the tree has exactly one leaf.
+            let parents: std::collections::BTreeSet<&String> =
+                self.links.values().map(|(p, _)| p).collect();
+            let leaves: Vec<&String> = self.links.keys().filter(|c| !parents.contains(c)).collect();
+            return match leaves.as_slice() {
+                [only] => self.chain(only).map(|(_, iso)| iso),
+                _ => None,
+            };
+        }
+        self.chain(frame).map(|(_, iso)| iso)
+    }
+
+    /// `a_from_b` when both frames hang from the same root.
+    fn relative(&self, a: &str, b: &str) -> Option<Isometry3<f64>> {
+        let (ra, ia) = self.chain(a)?;
+        let (rb, ib) = self.chain(b)?;
+        (ra == rb).then(|| ia.inverse() * ib)
+    }
+
+    fn pose_without_child(&self, _t: u64) -> Option<Isometry3<f64>> {
+        self.poses.first().map(|(_, iso)| *iso)
+    }
+}

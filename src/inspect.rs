@@ -1,0 +1,246 @@
+//! `physquant inspect`: what a file holds and how physquant would read it.
+
+use std::collections::BTreeMap;
+use std::fmt::Write as _;
+use std::path::Path;
+
+use serde::Serialize;
+
+use crate::capture::roles::{self, Roles, TopicInfo, TopicOverrides};
+use crate::capture::{self, CaptureMeta};
+use crate::mcapio::read::{McapSource, ReadError, ScanStats};
+use crate::warnings::Warning;
+
+#[derive(Debug, Serialize)]
+pub struct InspectReport {
+    pub file: String,
+    pub bytes: u64,
+    pub profile: String,
+    pub library: String,
+    pub layout: ScanStats,
+    pub messages: usize,
+    pub start_ns: Option<u64>,
+    pub end_ns: Option<u64>,
+    pub duration_s: Option<f64>,
+    pub topics: Vec<TopicInfo>,
+    pub roles: Roles,
+    /// The `physquant.capture` record, parsed.
+    pub capture: Option<CaptureMeta>,
+    /// Every metadata record, as stored.
+    pub metadata: Vec<MetadataEntry>,
+    pub attachments: Vec<AttachmentEntry>,
+    pub warnings: Vec<Warning>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct MetadataEntry {
+    pub name: String,
+    pub values: BTreeMap<String, String>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct AttachmentEntry {
+    pub name: String,
+    pub media_type: String,
+    pub bytes: u64,
+    pub log_time_ns: u64,
+}
+
+pub fn inspect(path: &Path, overrides: &TopicOverrides) -> Result<InspectReport, ReadError> {
+    let src = McapSource::open(path)?;
+    Ok(report(&src, overrides))
+}
+
+pub fn report(src: &McapSource, overrides: &TopicOverrides) -> InspectReport {
+    let topics = roles::describe_topics(src);
+    let roles = roles::assign_roles(&topics, overrides);
+    let mut warnings = src.warnings().to_vec();
+    let capture = src
+        .metadata_named(capture::CAPTURE_METADATA)
+        .map(|m| CaptureMeta::from_map(&m.metadata, &mut warnings));
+    let span = src.time_span();
+    InspectReport {
+        file: src.path().display().to_string(),
+        bytes: src.file_len(),
+        profile: src.profile.clone(),
+        library: src.library.clone(),
+        layout: src.stats().clone(),
+        messages: src.messages().len(),
+        start_ns: span.map(|s| s.0),
+        end_ns: span.map(|s| s.1),
+        duration_s: span.map(|(a, b)| (b - a) as f64 / 1e9),
+        topics,
+        roles,
+        capture,
+        metadata: src
+            .metadata()
+            .iter()
+            .map(|m| MetadataEntry {
+                name: m.name.clone(),
+                values: m.metadata.clone(),
+            })
+            .collect(),
+        attachments: src
+            .attachments()
+            .iter()
+            .map(|a| AttachmentEntry {
+                name: a.name.clone(),
+                media_type: a.media_type.clone(),
+                bytes: a.data_len,
+                log_time_ns: a.log_time,
+            })
+            .collect(),
+        warnings,
+    }
+}
+
+fn human_bytes(n: u64) -> String {
+    const UNITS: [&str; 4] = ["B", "KiB", "MiB", "GiB"];
+    let mut v = n as f64;
+    let mut u = 0;
+    while v >= 1024.0 && u + 1 < UNITS.len() {
+        v /= 1024.0;
+        u += 1;
+    }
+    if u == 0 {
+        format!("{n} B")
+    } else {
+        format!("{v:.1} {}", UNITS[u])
+    }
+}
+
+/// The report as text for a terminal.
+pub fn render(r: &InspectReport) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "file:      {}", r.file);
+    let _ = writeln!(
+        s,
+        "size:      {} ({} bytes); library {:?}, profile {:?}",
+        human_bytes(r.bytes),
+        r.bytes,
+        r.library,
+        r.profile
+    );
+    let _ = writeln!(
+        s,
+        "layout:    {}{} chunks read through their indexes, {} decompressed to index them",
+        if r.layout.has_summary {
+            "summary; "
+        } else {
+            "no summary; "
+        },
+        r.layout.chunks_indexed,
+        r.layout.chunks_decompressed
+    );
+    match (r.start_ns, r.end_ns, r.duration_s) {
+        (Some(a), Some(b), Some(d)) => {
+            let _ = writeln!(
+                s,
+                "messages:  {} from {:.3} s to {:.3} s ({d:.3} s)",
+                r.messages,
+                a as f64 / 1e9,
+                b as f64 / 1e9
+            );
+        }
+        _ => {
+            let _ = writeln!(s, "messages:  none");
+        }
+    }
+    let _ = writeln!(s, "topics:");
+    let role_of = |t: &TopicInfo| -> Vec<&str> {
+        let mut v = Vec::new();
+        let is = |o: &Option<String>| o.as_deref() == Some(t.topic.as_str());
+        if is(&r.roles.color) {
+            v.push("color");
+        }
+        if is(&r.roles.depth) {
+            v.push("depth");
+        }
+        if is(&r.roles.color_info) {
+            v.push("color intrinsics");
+        }
+        if is(&r.roles.depth_info) {
+            v.push("depth intrinsics");
+        }
+        if r.roles.poses.contains(&t.topic) {
+            v.push("poses");
+        }
+        if r.roles.robot_state.contains(&t.topic) {
+            v.push("robot state");
+        }
+        v
+    };
+    let width = r.topics.iter().map(|t| t.topic.len()).max().unwrap_or(0);
+    for t in &r.topics {
+        let schema = if t.schema.is_empty() {
+            "(no schema)".to_owned()
+        } else {
+            t.schema.clone()
+        };
+        let mut extra = String::new();
+        if let Some(i) = &t.image {
+            let size = if i.width > 0 {
+                format!(" {}x{}", i.width, i.height)
+            } else {
+                String::new()
+            };
+            let _ = write!(extra, "  {}{size}", i.encoding);
+            if !i.frame_id.is_empty() {
+                let _ = write!(extra, " frame {}", i.frame_id);
+            }
+        }
+        if let Some(c) = &t.camera {
+            let _ = write!(
+                extra,
+                "  {}x{} fx {:.1} fy {:.1} cx {:.1} cy {:.1}",
+                c.width, c.height, c.fx, c.fy, c.cx, c.cy
+            );
+        }
+        if let Some(e) = &t.peek_error {
+            let _ = write!(extra, "  (first message unreadable: {e})");
+        }
+        let roles = role_of(t);
+        let roles = if roles.is_empty() {
+            String::new()
+        } else {
+            format!("  [{}]", roles.join(", "))
+        };
+        let _ = writeln!(
+            s,
+            "  {:width$}  {} ({})  {} msgs{extra}{roles}",
+            t.topic, schema, t.message_encoding, t.messages
+        );
+    }
+    let role = |o: &Option<String>| o.clone().unwrap_or_else(|| "none".into());
+    let _ = writeln!(
+        s,
+        "roles:     color {}, depth {}, color intrinsics {}, depth intrinsics {}",
+        role(&r.roles.color),
+        role(&r.roles.depth),
+        role(&r.roles.color_info),
+        role(&r.roles.depth_info)
+    );
+    if !r.roles.poses.is_empty() {
+        let _ = writeln!(s, "           poses {}", r.roles.poses.join(", "));
+    }
+    if !r.roles.robot_state.is_empty() {
+        let _ = writeln!(s, "           robot state {}", r.roles.robot_state.join(", "));
+    }
+    for m in &r.metadata {
+        let values: Vec<String> = m.values.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        let _ = writeln!(s, "metadata:  {}: {}", m.name, values.join(" "));
+    }
+    for a in &r.attachments {
+        let _ = writeln!(
+            s,
+            "attachment: {} ({}, {})",
+            a.name,
+            a.media_type,
+            human_bytes(a.bytes)
+        );
+    }
+    for w in &r.warnings {
+        let _ = writeln!(s, "warning:   {w}");
+    }
+    s
+}
