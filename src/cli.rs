@@ -32,6 +32,49 @@ pub struct Cli {
 pub enum Command {
     /// Topics, schemas, counts, time span, detected roles and capture metadata of an MCAP file.
     Inspect(InspectArgs),
+    /// Deterministic rendered captures with ground truth: one object, or a benchmark suite.
+    Synth(SynthArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct SynthArgs {
+    /// Output MCAP file.
+    #[arg(required_unless_present = "suite", conflicts_with = "suite")]
+    pub out: Option<PathBuf>,
+    /// Write the benchmark suite (15 objects and manifest.jsonl) into DIR.
+    #[arg(long, value_name = "DIR")]
+    pub suite: Option<PathBuf>,
+    /// box, cylinder, sphere, mug, bottle or glass.
+    #[arg(long, default_value = "box")]
+    pub shape: String,
+    /// W,D,H for a box; D,H for cylinder, mug, bottle and glass; D for a sphere (metres).
+    #[arg(long, value_name = "SIZES")]
+    pub size_m: Option<String>,
+    /// Material, which sets density, wall thickness and look: pine, oak, beech, foam,
+    /// celluloid, pp, pet, hdpe, abs, ceramic, glass, steel, aluminium, rubber, fruit,
+    /// canned_food, packaged_food, cardboard.
+    #[arg(long)]
+    pub material: Option<String>,
+    /// Label written as the capture's `object`.
+    #[arg(long)]
+    pub object: Option<String>,
+    /// Number of frames (30 per second of orbit).
+    #[arg(long)]
+    pub frames: Option<usize>,
+    /// Color resolution.
+    #[arg(long, value_name = "WxH", default_value = "640x480")]
+    pub color: String,
+    /// Depth resolution.
+    #[arg(long, value_name = "WxH", default_value = "256x192")]
+    pub depth: String,
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// Orbit distance from the object (default 0.3–0.5 m from its size).
+    #[arg(long)]
+    pub distance_m: Option<f64>,
+    /// Print the ground truth as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args, Clone, Default)]
@@ -68,6 +111,10 @@ pub struct InspectArgs {
     /// Print one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
+    /// Also decode every image, camera model, transform and joint-state message and report
+    /// each one that fails.
+    #[arg(long)]
+    pub check: bool,
     #[command(flatten)]
     pub topics: TopicArgs,
 }
@@ -124,6 +171,7 @@ pub fn init_tracing(verbose: u8, quiet: bool) {
         .with_writer(std::io::stderr)
         .without_time()
         .with_target(false)
+        .with_ansi(std::io::IsTerminal::is_terminal(&std::io::stderr()))
         .init();
 }
 
@@ -151,7 +199,7 @@ fn report_warnings(warnings: &[Warning]) {
 pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
     match cli.command {
         Command::Inspect(args) => {
-            let report = crate::inspect::inspect(&args.file, &args.topics.overrides())
+            let report = crate::inspect::inspect(&args.file, &args.topics.overrides(), args.check)
                 .context("inspect failed")?;
             report_warnings(&report.warnings);
             if args.json {
@@ -161,5 +209,97 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
             }
             Ok(Outcome::from_warnings(&report.warnings))
         }
+        Command::Synth(args) => run_synth(args),
     }
+}
+
+/// Parses "WxH".
+pub fn parse_size(s: &str, flag: &str) -> anyhow::Result<(u32, u32)> {
+    let (w, h) = s
+        .split_once(['x', 'X'])
+        .ok_or_else(|| usage(format!("{flag} {s:?}: expected WIDTHxHEIGHT, e.g. 640x480")))?;
+    let parse = |v: &str| {
+        v.trim()
+            .parse::<u32>()
+            .map_err(|_| usage(format!("{flag} {s:?}: expected WIDTHxHEIGHT, e.g. 640x480")))
+    };
+    Ok((parse(w)?, parse(h)?))
+}
+
+/// Parses comma-separated numbers.
+pub fn parse_floats(s: &str, flag: &str) -> anyhow::Result<Vec<f64>> {
+    s.split(',')
+        .map(|v| {
+            v.trim()
+                .parse::<f64>()
+                .map_err(|_| usage(format!("{flag} {s:?}: {v:?} is not a number")))
+        })
+        .collect()
+}
+
+fn run_synth(args: SynthArgs) -> anyhow::Result<Outcome> {
+    use crate::synth::{self, ShapeKind, SynthSpec};
+    let shape = ShapeKind::parse(&args.shape).ok_or_else(|| {
+        usage(format!(
+            "--shape {:?}: expected one of box, cylinder, sphere, mug, bottle, glass",
+            args.shape
+        ))
+    })?;
+    let mut spec = SynthSpec::new(shape);
+    if let Some(m) = &args.material {
+        if synth::materials::material(m).is_none() {
+            return Err(usage(format!(
+                "--material {m:?}: expected one of {}",
+                synth::materials::names().join(", ")
+            )));
+        }
+        spec.material = m.clone();
+    }
+    if let Some(s) = &args.size_m {
+        spec.size_m = parse_floats(s, "--size-m")?;
+        if spec.size_m.len() != shape.size_arity() {
+            return Err(usage(format!(
+                "--size-m {s:?}: a {} takes {} numbers",
+                shape.name(),
+                shape.size_arity()
+            )));
+        }
+    }
+    spec.object = args.object.clone();
+    spec.color = parse_size(&args.color, "--color")?;
+    spec.depth = parse_size(&args.depth, "--depth")?;
+    spec.seed = args.seed;
+    spec.distance_m = args.distance_m;
+    let mut progress = crate::progress::Progress::new("rendering");
+    if let Some(dir) = &args.suite {
+        let frames = args.frames.unwrap_or(45);
+        let manifest = synth::write_suite(dir, frames, &spec, &mut |name, k, n| {
+            progress.set_label(format!("{name:>16}"));
+            progress.update(k, n);
+        })?;
+        print(&format!("{}\n", manifest.display()))?;
+        return Ok(Outcome::Clean);
+    }
+    let out = args
+        .out
+        .ok_or_else(|| usage("synth needs OUT.mcap (or --suite DIR)"))?;
+    if let Some(f) = args.frames {
+        spec.frames = f;
+    }
+    let truth = synth::write_capture(&spec, &out, &mut |k, n| progress.update(k, n))?;
+    if args.json {
+        print_json(&truth)?;
+    } else {
+        print(&format!(
+            "{}: {} frames of {:?} ({} {}), mass {:.4} kg, material volume {:.3e} m³\n",
+            out.display(),
+            spec.frames,
+            truth.object,
+            truth.material,
+            truth.shape,
+            truth.mass_kg,
+            truth.volume_m3
+        ))?;
+    }
+    Ok(Outcome::Clean)
 }

@@ -29,7 +29,16 @@ pub struct InspectReport {
     /// Every metadata record, as stored.
     pub metadata: Vec<MetadataEntry>,
     pub attachments: Vec<AttachmentEntry>,
+    /// With `--check`: every message of a type physquant reads, decoded.
+    pub check: Option<Vec<TopicCheck>>,
     pub warnings: Vec<Warning>,
+}
+
+#[derive(Debug, Serialize)]
+pub struct TopicCheck {
+    pub topic: String,
+    pub decoded: usize,
+    pub failed: usize,
 }
 
 #[derive(Debug, Serialize)]
@@ -46,9 +55,65 @@ pub struct AttachmentEntry {
     pub log_time_ns: u64,
 }
 
-pub fn inspect(path: &Path, overrides: &TopicOverrides) -> Result<InspectReport, ReadError> {
+pub fn inspect(
+    path: &Path,
+    overrides: &TopicOverrides,
+    check: bool,
+) -> Result<InspectReport, ReadError> {
     let src = McapSource::open(path)?;
-    Ok(report(&src, overrides))
+    let mut r = report(&src, overrides);
+    if check {
+        let (checks, warnings) = check_messages(&src, &r.topics);
+        r.check = Some(checks);
+        r.warnings.extend(warnings);
+    }
+    Ok(r)
+}
+
+/// Decodes every message whose type physquant reads; each failure is a warning naming the
+/// topic, sequence and log time.
+pub fn check_messages(src: &McapSource, topics: &[TopicInfo]) -> (Vec<TopicCheck>, Vec<Warning>) {
+    use crate::capture::decode::{self, MessageKind};
+    let mut checks = Vec::new();
+    let mut warnings = Vec::new();
+    for t in topics {
+        let kind = t.kind;
+        if matches!(kind, MessageKind::Other | MessageKind::OtherJson) {
+            continue;
+        }
+        let mut c = TopicCheck {
+            topic: t.topic.clone(),
+            decoded: 0,
+            failed: 0,
+        };
+        for loc in src.channel_messages(t.channel_id) {
+            let res = src.read(loc).map_err(|e| e.to_string()).and_then(|m| {
+                let r = if kind.is_raw_image() || kind.is_compressed_image() {
+                    decode::decode_image(kind, &m.data).map(drop)
+                } else if kind.is_camera_model() {
+                    decode::decode_camera(kind, &m.data).map(drop)
+                } else if kind.is_transform() {
+                    decode::decode_transforms(kind, &m.data).map(drop)
+                } else {
+                    decode::decode_joint_state(&m.data).map(drop)
+                };
+                r.map_err(|e| format!("message {} at log time {}: {e}", m.sequence, m.log_time))
+            });
+            match res {
+                Ok(()) => c.decoded += 1,
+                Err(e) => {
+                    c.failed += 1;
+                    warnings.push(Warning::new(
+                        "decode",
+                        "bad_message",
+                        format!("{} ({}): {e}", t.topic, t.schema),
+                    ));
+                }
+            }
+        }
+        checks.push(c);
+    }
+    (checks, warnings)
 }
 
 pub fn report(src: &McapSource, overrides: &TopicOverrides) -> InspectReport {
@@ -90,8 +155,19 @@ pub fn report(src: &McapSource, overrides: &TopicOverrides) -> InspectReport {
                 log_time_ns: a.log_time,
             })
             .collect(),
+        check: None,
         warnings,
     }
+}
+
+/// A metadata value on one line: long or multi-line values are cut.
+fn one_line(v: &str) -> String {
+    let first = v.lines().next().unwrap_or("");
+    if first.len() == v.len() && v.len() <= 80 {
+        return v.to_owned();
+    }
+    let cut: String = first.chars().take(60).collect();
+    format!("{cut}… ({} bytes)", v.len())
 }
 
 fn human_bytes(n: u64) -> String {
@@ -226,8 +302,21 @@ pub fn render(r: &InspectReport) -> String {
     if !r.roles.robot_state.is_empty() {
         let _ = writeln!(s, "           robot state {}", r.roles.robot_state.join(", "));
     }
+    if let Some(checks) = &r.check {
+        for c in checks {
+            let _ = writeln!(
+                s,
+                "check:     {}: {} decoded, {} failed",
+                c.topic, c.decoded, c.failed
+            );
+        }
+    }
     for m in &r.metadata {
-        let values: Vec<String> = m.values.iter().map(|(k, v)| format!("{k}={v}")).collect();
+        let values: Vec<String> = m
+            .values
+            .iter()
+            .map(|(k, v)| format!("{k}={}", one_line(v)))
+            .collect();
         let _ = writeln!(s, "metadata:  {}: {}", m.name, values.join(" "));
     }
     for a in &r.attachments {

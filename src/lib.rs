@@ -10,4 +10,6 @@ pub mod cli;
 pub mod geometry;
 pub mod inspect;
 pub mod mcapio;
+pub mod progress;
+pub mod synth;
 pub mod warnings;

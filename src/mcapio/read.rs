@@ -777,6 +777,18 @@ impl McapSource {
         if let Some(p) = pending.take() {
             self.finish_chunk(p, &mut win);
         }
+        if ended && !summary.complete && !self.warnings.iter().any(|w| w.code != "damaged_summary") {
+            // All data is there, but the summary or footer after it was cut off.
+            if !self.warnings.iter().any(|w| w.code == "truncated_file" || w.code == "unclosed_record") {
+                self.warn(
+                    "truncated_file",
+                    format!(
+                        "the file ends at byte {} after its data but without a complete footer:                          it was cut off in its summary; every message was recovered",
+                        self.len
+                    ),
+                );
+            }
+        }
         if !ended && !summary.complete && pos >= self.len {
             let recovered = self.messages.len() + loose.len();
             self.warn(
