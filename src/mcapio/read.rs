@@ -628,7 +628,11 @@ impl McapSource {
             let head = match win.get(&self.backing, self.len, pos, 9) {
                 Ok(h) => h,
                 Err(_) => {
-                    self.cut_warning(pos, "a record header", &loose, &pending);
+                    if let Some(mut p) = pending.take() {
+                        p.index_damaged = true;
+                        self.finish_chunk(p, &mut win);
+                    }
+                    self.cut_warning(pos, "a record header", &loose);
                     break;
                 }
             };
@@ -642,6 +646,11 @@ impl McapSource {
                 }
             }
             if rlen > available {
+                if let Some(mut p) = pending.take() {
+                    // The chunk's index records were cut: they no longer list all its messages.
+                    p.index_damaged = true;
+                    self.finish_chunk(p, &mut win);
+                }
                 if let Some(next) = summary.chunk_offsets.range(pos + 1..).next().copied() {
                     self.warn(
                         "damaged_record",
@@ -777,17 +786,20 @@ impl McapSource {
         if let Some(p) = pending.take() {
             self.finish_chunk(p, &mut win);
         }
-        if ended && !summary.complete && !self.warnings.iter().any(|w| w.code != "damaged_summary") {
+        let cut_reported = self
+            .warnings
+            .iter()
+            .any(|w| w.code == "truncated_file" || w.code == "unclosed_record");
+        if ended && !summary.complete && !cut_reported {
             // All data is there, but the summary or footer after it was cut off.
-            if !self.warnings.iter().any(|w| w.code == "truncated_file" || w.code == "unclosed_record") {
-                self.warn(
-                    "truncated_file",
-                    format!(
-                        "the file ends at byte {} after its data but without a complete footer:                          it was cut off in its summary; every message was recovered",
-                        self.len
-                    ),
-                );
-            }
+            self.warn(
+                "truncated_file",
+                format!(
+                    "the file ends at byte {} after its data but without a complete footer: it \
+                     was cut off in its summary; every message was recovered",
+                    self.len
+                ),
+            );
         }
         if !ended && !summary.complete && pos >= self.len {
             let recovered = self.messages.len() + loose.len();
@@ -821,9 +833,7 @@ impl McapSource {
         pos: u64,
         what: &str,
         loose: &[(u64, u64, super::records::MessageHeader)],
-        pending: &Option<PendingChunk>,
     ) {
-        let _ = pending;
         let recovered = self.messages.len() + loose.len();
         self.warn(
             "truncated_file",
