@@ -72,6 +72,12 @@ pub struct SynthArgs {
     /// Orbit distance from the object (default 0.3–0.5 m from its size).
     #[arg(long)]
     pub distance_m: Option<f64>,
+    /// Frame rate: 30 like a phone video, 1 for a keyframe capture.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    /// JPEG quality of the color frames.
+    #[arg(long, default_value_t = 90)]
+    pub jpeg_quality: u8,
     /// Print the ground truth as JSON.
     #[arg(long)]
     pub json: bool,
@@ -164,8 +170,9 @@ pub fn init_tracing(verbose: u8, quiet: bool) {
         (false, 1) => "info",
         _ => "debug",
     };
-    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
-        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(format!("physquant={default},warn")));
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env().unwrap_or_else(|_| {
+        tracing_subscriber::EnvFilter::new(format!("physquant={default},warn"))
+    });
     tracing_subscriber::fmt()
         .with_env_filter(filter)
         .with_writer(std::io::stderr)
@@ -270,6 +277,8 @@ fn run_synth(args: SynthArgs) -> anyhow::Result<Outcome> {
     spec.depth = parse_size(&args.depth, "--depth")?;
     spec.seed = args.seed;
     spec.distance_m = args.distance_m;
+    spec.fps = args.fps;
+    spec.jpeg_quality = args.jpeg_quality;
     let mut progress = crate::progress::Progress::new("rendering");
     if let Some(dir) = &args.suite {
         let frames = args.frames.unwrap_or(45);

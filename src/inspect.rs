@@ -300,7 +300,11 @@ pub fn render(r: &InspectReport) -> String {
         let _ = writeln!(s, "           poses {}", r.roles.poses.join(", "));
     }
     if !r.roles.robot_state.is_empty() {
-        let _ = writeln!(s, "           robot state {}", r.roles.robot_state.join(", "));
+        let _ = writeln!(
+            s,
+            "           robot state {}",
+            r.roles.robot_state.join(", ")
+        );
     }
     if let Some(checks) = &r.check {
         for c in checks {

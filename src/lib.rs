@@ -10,6 +10,7 @@ pub mod cli;
 pub mod geometry;
 pub mod inspect;
 pub mod mcapio;
+pub mod pipeline;
 pub mod progress;
 pub mod synth;
 pub mod warnings;

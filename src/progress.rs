@@ -31,15 +31,27 @@ impl Progress {
         }
         let now = Instant::now();
         let finished = done >= total;
-        if !finished && self.last.is_some_and(|t| now - t < Duration::from_millis(100)) {
+        if !finished
+            && self
+                .last
+                .is_some_and(|t| now - t < Duration::from_millis(100))
+        {
             return;
         }
         self.last = Some(now);
-        let frac = if total == 0 { 1.0 } else { done as f64 / total as f64 };
+        let frac = if total == 0 {
+            1.0
+        } else {
+            done as f64 / total as f64
+        };
         let width = 30;
         let filled = (frac * width as f64).round() as usize;
         let elapsed = self.started.elapsed().as_secs_f64();
-        let rate = if elapsed > 0.0 { done as f64 / elapsed } else { 0.0 };
+        let rate = if elapsed > 0.0 {
+            done as f64 / elapsed
+        } else {
+            0.0
+        };
         let mut err = std::io::stderr().lock();
         let _ = write!(
             err,

@@ -55,13 +55,19 @@ const FIXTURES: &[&str] = &[
     "ros2/rosbag2/cdr_test/cdr_test_0.mcap",
 ];
 
+/// Log time and payload of every message that reads.
+type Read = Vec<(u64, Vec<u8>)>;
+
 /// Everything a reader of a capture does with a file: catalog, read, decode.
-fn read_everything(name: &str, bytes: Vec<u8>) -> Result<(McapSource, Vec<(u64, Vec<u8>)>), ReadError> {
+fn read_everything(name: &str, bytes: Vec<u8>) -> Result<(McapSource, Read), ReadError> {
     let src = McapSource::from_bytes(name, bytes)?;
     let mut out = Vec::new();
     for loc in src.messages() {
         if let Ok(m) = src.read(loc) {
-            let schema = src.schema(m.channel.schema_id).map(|s| s.name.clone()).unwrap_or_default();
+            let schema = src
+                .schema(m.channel.schema_id)
+                .map(|s| s.name.clone())
+                .unwrap_or_default();
             let kind = MessageKind::classify(&schema, &m.channel.message_encoding);
             if kind.is_raw_image() || kind.is_compressed_image() {
                 let _ = decode::decode_image(kind, &m.data);
@@ -80,7 +86,15 @@ fn read_everything(name: &str, bytes: Vec<u8>) -> Result<(McapSource, Vec<(u64, 
 fn positions(len: usize, n: usize, seed: u64) -> Vec<usize> {
     let mut rng = physquant::geometry::Rng::new(seed);
     let mut v: Vec<usize> = (0..n).map(|_| rng.below(len)).collect();
-    v.extend([8, 9, 16, 17, len.saturating_sub(1), len.saturating_sub(8), len.saturating_sub(30)]);
+    v.extend([
+        8,
+        9,
+        16,
+        17,
+        len.saturating_sub(1),
+        len.saturating_sub(8),
+        len.saturating_sub(30),
+    ]);
     v.retain(|p| *p < len);
     v.sort_unstable();
     v.dedup();
@@ -93,7 +107,10 @@ fn a_file_cut_anywhere_keeps_every_message_before_the_cut() {
         let full = fixture(rel);
         let src = McapSource::from_bytes(*rel, full.clone()).unwrap();
         let all: Vec<_> = src.messages().to_vec();
-        let datas: Vec<Vec<u8>> = all.iter().map(|l| src.read(l).unwrap().data.to_vec()).collect();
+        let datas: Vec<Vec<u8>> = all
+            .iter()
+            .map(|l| src.read(l).unwrap().data.to_vec())
+            .collect();
         for cut in positions(full.len(), 60, 11) {
             let name = format!("{rel} cut at {cut}");
             let bytes = full[..cut].to_vec();
@@ -106,17 +123,30 @@ fn a_file_cut_anywhere_keeps_every_message_before_the_cut() {
                     // Only a cut inside the magic, or before any message in a file whose
                     // first chunk was never closed, may fail outright.
                     let msg = e.to_string();
-                    assert!(cut < 8 || msg.contains("never closed") || msg.contains("not an MCAP"), "{name}: {msg}");
-                    assert!(msg.contains(rel), "{name}: error does not name the file: {msg}");
+                    assert!(
+                        cut < 8 || msg.contains("never closed") || msg.contains("not an MCAP"),
+                        "{name}: {msg}"
+                    );
+                    assert!(
+                        msg.contains(rel),
+                        "{name}: error does not name the file: {msg}"
+                    );
                 }
                 Ok((cut_src, got)) => {
                     assert!(
-                        cut_src.warnings().iter().any(|w| w.code == "truncated_file"),
+                        cut_src
+                            .warnings()
+                            .iter()
+                            .any(|w| w.code == "truncated_file"),
                         "{name}: no truncation warning: {:?}",
                         cut_src.warnings()
                     );
                     let must = all.iter().filter(|l| l.record_end as usize <= cut).count();
-                    assert!(got.len() >= must, "{name}: {} messages recovered, {must} lie before the cut", got.len());
+                    assert!(
+                        got.len() >= must,
+                        "{name}: {} messages recovered, {must} lie before the cut",
+                        got.len()
+                    );
                     assert!(got.len() <= all.len());
                     for (i, (t, d)) in got.iter().enumerate() {
                         assert_eq!(*t, all[i].log_time, "{name}: message {i} differs");
@@ -199,7 +229,10 @@ fn chunk_not_closed_is_a_clear_error() {
     let peak = peak_during(|| result = Some(McapSource::open(&path)));
     assert!(peak < 1 << 20, "peak allocation {peak}");
     let msg = result.unwrap().unwrap_err().to_string();
-    assert!(msg.contains("never closed") && msg.contains("chunk_not_closed.mcap"), "{msg}");
+    assert!(
+        msg.contains("never closed") && msg.contains("chunk_not_closed.mcap"),
+        "{msg}"
+    );
 }
 
 #[test]
@@ -207,8 +240,13 @@ fn random_bytes_are_a_clear_error() {
     let mut rng = physquant::geometry::Rng::new(5);
     for n in [0usize, 3, 8, 100, 100_000] {
         let bytes: Vec<u8> = (0..n).map(|_| rng.next_u64() as u8).collect();
-        let msg = McapSource::from_bytes("noise.bin", bytes).unwrap_err().to_string();
-        assert!(msg.contains("not an MCAP file") && msg.contains("noise.bin"), "{msg}");
+        let msg = McapSource::from_bytes("noise.bin", bytes)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            msg.contains("not an MCAP file") && msg.contains("noise.bin"),
+            "{msg}"
+        );
     }
     // Valid magic, then noise: no panic, a clear outcome.
     for seed in 0..50 {
@@ -260,5 +298,9 @@ fn a_cut_inside_message_indexes_keeps_every_message_of_the_chunk() {
     assert_eq!(cut_src.messages().len(), 4, "{:?}", cut_src.warnings());
     let w = &cut_src.warnings()[0];
     assert_eq!(w.code, "truncated_file");
-    assert!(w.message.contains("4 messages before the cut"), "{}", w.message);
+    assert!(
+        w.message.contains("4 messages before the cut"),
+        "{}",
+        w.message
+    );
 }

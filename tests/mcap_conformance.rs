@@ -20,7 +20,10 @@ fn field<'a>(rec: &'a Value, name: &str) -> &'a Value {
 }
 
 fn num(v: &Value) -> u64 {
-    v.as_str().expect("integers are strings").parse().expect("integer")
+    v.as_str()
+        .expect("integers are strings")
+        .parse()
+        .expect("integer")
 }
 
 fn bytes(v: &Value) -> Vec<u8> {

@@ -11,8 +11,14 @@ use physquant::mcapio::McapSource;
 fn realsense_d435_decodes_color_and_metric_depth_with_both_intrinsics() {
     let path = common::fixtures().join("ros2/realsense_d435/rs_d435_ros2.mcap");
     let cap = Capture::open(&path, &CaptureOptions::default()).expect("opens as a capture");
-    assert_eq!(cap.roles.color.as_deref(), Some("/device_0/sensor_1/Color_0/image/data"));
-    assert_eq!(cap.roles.depth.as_deref(), Some("/device_0/sensor_0/Depth_0/image/data"));
+    assert_eq!(
+        cap.roles.color.as_deref(),
+        Some("/device_0/sensor_1/Color_0/image/data")
+    );
+    assert_eq!(
+        cap.roles.depth.as_deref(),
+        Some("/device_0/sensor_0/Depth_0/image/data")
+    );
     assert_eq!(cap.frame_count(), 1);
     let f = cap.load_frame(0).expect("frame 0 decodes");
     assert_eq!(f.color.dimensions(), (640, 480));
@@ -49,7 +55,10 @@ fn rosbags_rs_camera_info_decodes_and_bad_images_fail_one_by_one() {
     for loc in info {
         let m = src.read(loc).unwrap();
         let cam = decode::decode_camera(MessageKind::RosCameraInfo, &m.data).unwrap();
-        assert_eq!((cam.fx, cam.fy, cam.cx, cam.cy), (525.0, 525.0, 320.0, 240.0));
+        assert_eq!(
+            (cam.fx, cam.fy, cam.cx, cam.cy),
+            (525.0, 525.0, 320.0, 240.0)
+        );
         assert_eq!((cam.width, cam.height), (640, 480));
         assert_eq!(cam.distortion_model, "plumb_bob");
         assert_eq!(cam.distortion, vec![0.1, -0.2, 0.001, 0.002, 0.0]);
@@ -74,11 +83,18 @@ fn rosbags_rs_camera_info_decodes_and_bad_images_fail_one_by_one() {
     assert!(!t.is_empty());
     // inspect --check reports exactly the four bad messages.
     let report = inspect::inspect(&path, &Default::default(), true).unwrap();
-    let bad: Vec<_> = report.warnings.iter().filter(|w| w.code == "bad_message").collect();
+    let bad: Vec<_> = report
+        .warnings
+        .iter()
+        .filter(|w| w.code == "bad_message")
+        .collect();
     assert_eq!(bad.len(), 4, "{bad:?}");
     assert!(bad.iter().all(|w| w.message.contains("/test/sensor_msgs/")));
     let checks = report.check.unwrap();
-    let cam = checks.iter().find(|c| c.topic == "/test/sensor_msgs/camera_info").unwrap();
+    let cam = checks
+        .iter()
+        .find(|c| c.topic == "/test/sensor_msgs/camera_info")
+        .unwrap();
     assert_eq!((cam.decoded, cam.failed), (2, 0));
 }
 
@@ -86,11 +102,21 @@ fn rosbags_rs_camera_info_decodes_and_bad_images_fail_one_by_one() {
 fn rosbag2_bags_are_listed_and_are_not_captures() {
     let dir = common::fixtures().join("ros2/rosbag2");
     let cases = [
-        ("cdr_test/cdr_test_0.mcap", vec!["/array_topic", "/test_topic"]),
-        ("talker/talker.mcap", vec!["/parameter_events", "/rosout", "/topic"]),
+        (
+            "cdr_test/cdr_test_0.mcap",
+            vec!["/array_topic", "/test_topic"],
+        ),
+        (
+            "talker/talker.mcap",
+            vec!["/parameter_events", "/rosout", "/topic"],
+        ),
         (
             "bag_with_topics_and_service_events/bag_with_topics_and_service_events.mcap",
-            vec!["/events/write_split", "/test_service1/_service_event", "/test_topic1"],
+            vec![
+                "/events/write_split",
+                "/test_service1/_service_event",
+                "/test_topic1",
+            ],
         ),
     ];
     for (file, expected) in cases {
@@ -106,7 +132,10 @@ fn rosbag2_bags_are_listed_and_are_not_captures() {
         assert!(matches!(err, CaptureError::Roles(_)));
         let msg = err.to_string();
         assert!(msg.contains("no color or depth image topic"), "{msg}");
-        assert!(msg.contains(file.rsplit('/').next().unwrap()), "names the file: {msg}");
+        assert!(
+            msg.contains(file.rsplit('/').next().unwrap()),
+            "names the file: {msg}"
+        );
     }
 }
 

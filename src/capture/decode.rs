@@ -27,12 +27,24 @@ pub enum MessageKind {
     RosTfMessage,
     RosPoseStamped,
     RosJointState,
-    FoxgloveRawImage { json: bool },
-    FoxgloveCompressedImage { json: bool },
-    FoxgloveCameraCalibration { json: bool },
-    FoxgloveFrameTransform { json: bool },
-    FoxgloveFrameTransforms { json: bool },
-    FoxglovePoseInFrame { json: bool },
+    FoxgloveRawImage {
+        json: bool,
+    },
+    FoxgloveCompressedImage {
+        json: bool,
+    },
+    FoxgloveCameraCalibration {
+        json: bool,
+    },
+    FoxgloveFrameTransform {
+        json: bool,
+    },
+    FoxgloveFrameTransforms {
+        json: bool,
+    },
+    FoxglovePoseInFrame {
+        json: bool,
+    },
     /// A JSON channel of some other type (robot state, annotations, ...).
     OtherJson,
     Other,
@@ -216,7 +228,9 @@ fn stamp(sec: i64, nsec: u64) -> u64 {
     if sec < 0 {
         return 0;
     }
-    (sec as u64).saturating_mul(1_000_000_000).saturating_add(nsec)
+    (sec as u64)
+        .saturating_mul(1_000_000_000)
+        .saturating_add(nsec)
 }
 
 fn ros_header(c: &mut Cdr<'_>) -> Result<(u64, String), String> {
@@ -425,9 +439,15 @@ pub fn raw_image(
             for r in rows {
                 match enc.as_str() {
                     "rgb8" => out.extend_from_slice(r),
-                    "bgr8" => r.chunks_exact(3).for_each(|p| out.extend([p[2], p[1], p[0]])),
-                    "rgba8" => r.chunks_exact(4).for_each(|p| out.extend([p[0], p[1], p[2]])),
-                    "bgra8" => r.chunks_exact(4).for_each(|p| out.extend([p[2], p[1], p[0]])),
+                    "bgr8" => r
+                        .chunks_exact(3)
+                        .for_each(|p| out.extend([p[2], p[1], p[0]])),
+                    "rgba8" => r
+                        .chunks_exact(4)
+                        .for_each(|p| out.extend([p[0], p[1], p[2]])),
+                    "bgra8" => r
+                        .chunks_exact(4)
+                        .for_each(|p| out.extend([p[2], p[1], p[0]])),
                     _ => r.iter().for_each(|&g| out.extend([g, g, g])),
                 }
             }
@@ -509,16 +529,23 @@ pub fn compressed_image(format: &str, data: &[u8]) -> Result<ImageData, String> 
     };
     let mut reader = image::ImageReader::with_format(std::io::Cursor::new(data), fmt);
     reader.limits(limits());
-    let img = reader
-        .decode()
-        .map_err(|e| format!("cannot decode the {} bytes of {format:?} data: {e}", data.len()))?;
+    let img = reader.decode().map_err(|e| {
+        format!(
+            "cannot decode the {} bytes of {format:?} data: {e}",
+            data.len()
+        )
+    })?;
     Ok(match img {
         image::DynamicImage::ImageLuma16(d) => {
             let (width, height) = d.dimensions();
             ImageData::Depth(DepthMap {
                 width,
                 height,
-                data: d.into_raw().into_iter().map(|mm| mm as f32 * 0.001).collect(),
+                data: d
+                    .into_raw()
+                    .into_iter()
+                    .map(|mm| mm as f32 * 0.001)
+                    .collect(),
             })
         }
         image::DynamicImage::ImageRgb8(c) => ImageData::Color(c),
@@ -559,7 +586,9 @@ pub fn decode_camera(kind: MessageKind, data: &Bytes) -> Result<CameraModel, Str
                 json_u32(&v, "width")?,
                 json_u32(&v, "height")?,
                 json_str(&v, "distortion_model").unwrap_or_default(),
-                json_f64s(&v, "D").or_else(|_| json_f64s(&v, "d")).unwrap_or_default(),
+                json_f64s(&v, "D")
+                    .or_else(|_| json_f64s(&v, "d"))
+                    .unwrap_or_default(),
                 json_f64s(&v, "K").or_else(|_| json_f64s(&v, "k"))?,
             )
         }
@@ -657,7 +686,9 @@ pub fn decode_transforms(kind: MessageKind, data: &Bytes) -> Result<Vec<Transfor
                 rotation_xyzw: [q.x, q.y, q.z, q.w],
             }]
         }
-        MessageKind::FoxgloveFrameTransform { json: true } => vec![json_transform(&json_value(data)?)?],
+        MessageKind::FoxgloveFrameTransform { json: true } => {
+            vec![json_transform(&json_value(data)?)?]
+        }
         MessageKind::FoxgloveFrameTransforms { json: true } => {
             let v = json_value(data)?;
             let list = v
@@ -682,7 +713,8 @@ pub fn decode_transforms(kind: MessageKind, data: &Bytes) -> Result<Vec<Transfor
     for t in &out {
         let [x, y, z, w] = t.rotation_xyzw;
         let n = (x * x + y * y + z * z + w * w).sqrt();
-        if !n.is_finite() || (n - 1.0).abs() > 1e-2 || t.translation.iter().any(|v| !v.is_finite()) {
+        if !n.is_finite() || (n - 1.0).abs() > 1e-2 || t.translation.iter().any(|v| !v.is_finite())
+        {
             return Err(format!(
                 "transform {}→{} has a non-unit rotation (norm {n:.4}) or a non-finite translation",
                 t.parent, t.child
@@ -745,7 +777,10 @@ fn json_f64s(v: &Value, field: &str) -> Result<Vec<f64>, String> {
         .and_then(Value::as_array)
         .ok_or_else(|| format!("field `{field}` is missing or not an array"))?;
     arr.iter()
-        .map(|x| x.as_f64().ok_or_else(|| format!("field `{field}` holds a non-number")))
+        .map(|x| {
+            x.as_f64()
+                .ok_or_else(|| format!("field `{field}` holds a non-number"))
+        })
         .collect()
 }
 
@@ -843,7 +878,8 @@ mod tests {
 
     #[test]
     fn stub_jpeg_is_a_clear_error() {
-        let err = compressed_image("jpeg", &[255, 216, 255, 224, 0, 16, 74, 70, 73, 70]).unwrap_err();
+        let err =
+            compressed_image("jpeg", &[255, 216, 255, 224, 0, 16, 74, 70, 73, 70]).unwrap_err();
         assert!(err.contains("cannot decode the 10 bytes"), "{err}");
     }
 

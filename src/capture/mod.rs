@@ -141,7 +141,15 @@ fn describe_available(topics: &[TopicInfo]) -> String {
                 .as_ref()
                 .map(|i| format!(" {}", i.encoding))
                 .unwrap_or_default();
-            format!("{} ({}{extra})", t.topic, if t.schema.is_empty() { "no schema" } else { &t.schema })
+            format!(
+                "{} ({}{extra})",
+                t.topic,
+                if t.schema.is_empty() {
+                    "no schema"
+                } else {
+                    &t.schema
+                }
+            )
         })
         .collect();
     let more = if topics.len() > 12 {
@@ -149,7 +157,11 @@ fn describe_available(topics: &[TopicInfo]) -> String {
     } else {
         String::new()
     };
-    format!("the file has {} topics: {}{more}", topics.len(), list.join(", "))
+    format!(
+        "the file has {} topics: {}{more}",
+        topics.len(),
+        list.join(", ")
+    )
 }
 
 impl Capture {
@@ -163,35 +175,39 @@ impl Capture {
         let topics = roles::describe_topics(&source);
         let roles = roles::assign_roles(&topics, &opts.topics);
         let file = source.path().display().to_string();
-        let find = |topic: &Option<String>, what: &str, flag: &str| -> Result<Option<RoleChannel>, CaptureError> {
-            let Some(topic) = topic else { return Ok(None) };
-            let t = topics.iter().find(|t| &t.topic == topic).ok_or_else(|| {
-                CaptureError::Roles(format!(
-                    "{flag} {topic}: no such topic; {}: {file}",
-                    describe_available(&topics)
-                ))
-            })?;
-            Ok(Some(RoleChannel {
-                id: t.channel_id,
-                kind: t.kind,
-            }))
-            .and_then(|r| {
-                let ok = match what {
-                    "image" => t.kind.is_raw_image() || t.kind.is_compressed_image(),
-                    _ => t.kind.is_camera_model(),
-                };
-                if ok {
-                    Ok(r)
-                } else {
-                    Err(CaptureError::Roles(format!(
+        let find =
+            |topic: &Option<String>,
+             what: &str,
+             flag: &str|
+             -> Result<Option<RoleChannel>, CaptureError> {
+                let Some(topic) = topic else { return Ok(None) };
+                let t = topics.iter().find(|t| &t.topic == topic).ok_or_else(|| {
+                    CaptureError::Roles(format!(
+                        "{flag} {topic}: no such topic; {}: {file}",
+                        describe_available(&topics)
+                    ))
+                })?;
+                Ok(Some(RoleChannel {
+                    id: t.channel_id,
+                    kind: t.kind,
+                }))
+                .and_then(|r| {
+                    let ok = match what {
+                        "image" => t.kind.is_raw_image() || t.kind.is_compressed_image(),
+                        _ => t.kind.is_camera_model(),
+                    };
+                    if ok {
+                        Ok(r)
+                    } else {
+                        Err(CaptureError::Roles(format!(
                         "{flag} {topic}: the topic carries {} ({}), not an {what} message type \
                          physquant reads: {file}",
                         if t.schema.is_empty() { "no schema" } else { &t.schema },
                         t.message_encoding
                     )))
-                }
-            })
-        };
+                    }
+                })
+            };
         let color = find(&roles.color, "image", "--color-topic")?;
         let depth = find(&roles.depth, "image", "--depth-topic")?;
         let (color, depth) = match (color, depth) {
@@ -404,16 +420,17 @@ impl Capture {
             .pairs
             .get(index)
             .ok_or_else(|| format!("frame {index} does not exist"))?;
-        let depth_loc = pair
-            .depth
-            .ok_or_else(|| format!("frame {index} has no depth frame within the pairing tolerance"))?;
+        let depth_loc = pair.depth.ok_or_else(|| {
+            format!("frame {index} has no depth frame within the pairing tolerance")
+        })?;
         let topic = |id: u16| {
             self.source
                 .channel(id)
                 .map(|c| c.topic.clone())
                 .unwrap_or_default()
         };
-        let where_ = |loc: &MsgLoc| format!("{} at log time {}", topic(loc.channel_id), loc.log_time);
+        let where_ =
+            |loc: &MsgLoc| format!("{} at log time {}", topic(loc.channel_id), loc.log_time);
         let cmsg = self
             .source
             .read(&pair.color)
@@ -421,7 +438,10 @@ impl Capture {
         let color = decode::decode_image(self.color.kind, &cmsg.data)
             .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
         let ImageData::Color(color_img) = color.image else {
-            return Err(format!("{}: the color topic carries depth", where_(&pair.color)));
+            return Err(format!(
+                "{}: the color topic carries depth",
+                where_(&pair.color)
+            ));
         };
         let dmsg = self
             .source
@@ -475,6 +495,23 @@ impl Capture {
             world_from_camera,
             color_frame_id: color.frame_id,
         })
+    }
+
+    /// Decodes frames in order on all cores, handing each to `f` and dropping it: memory holds
+    /// a few frames whatever the number asked.
+    pub fn for_each_frame(
+        &self,
+        indices: &[usize],
+        mut f: impl FnMut(usize, Result<RgbdFrame, String>),
+    ) {
+        let threads = std::thread::available_parallelism()
+            .map(|n| n.get())
+            .unwrap_or(1);
+        for batch in indices.chunks(threads * 2) {
+            for (i, r) in batch.iter().zip(self.load_frames(batch)) {
+                f(*i, r);
+            }
+        }
     }
 
     /// Decodes several frames on all cores; results in the order asked.
@@ -545,12 +582,18 @@ impl TfTree {
             }
             let better = best.get(&tr.child).is_none_or(|(d, _, _)| dt < *d);
             if better {
-                best.insert(tr.child.clone(), (dt, tr.parent.clone(), transform_isometry(tr)));
+                best.insert(
+                    tr.child.clone(),
+                    (dt, tr.parent.clone(), transform_isometry(tr)),
+                );
             }
         }
         poses.sort_by_key(|(dt, _)| *dt);
         Self {
-            links: best.into_iter().map(|(c, (_, p, iso))| (c, (p, iso))).collect(),
+            links: best
+                .into_iter()
+                .map(|(c, (_, p, iso))| (c, (p, iso)))
+                .collect(),
             poses,
         }
     }

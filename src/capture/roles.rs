@@ -93,7 +93,10 @@ pub fn describe_topics(src: &McapSource) -> Vec<TopicInfo> {
             peek_error: None,
         };
         let peek_image = kind.is_raw_image() || kind.is_compressed_image();
-        if let Some(first) = msgs.first().filter(|_| peek_image || kind.is_camera_model()) {
+        if let Some(first) = msgs
+            .first()
+            .filter(|_| peek_image || kind.is_camera_model())
+        {
             match src.read(first) {
                 Err(e) => info.peek_error = Some(e.to_string()),
                 Ok(msg) if peek_image => match decode::image_header(kind, &msg.data) {
@@ -206,14 +209,18 @@ pub fn assign_roles(topics: &[TopicInfo], overrides: &TopicOverrides) -> Roles {
     let info_for = |image_topic: &Option<String>| -> Option<String> {
         let image_topic = image_topic.as_ref()?;
         let image = topics.iter().find(|t| &t.topic == image_topic)?;
-        let frame = image.image.as_ref().map(|i| i.frame_id.as_str()).unwrap_or("");
+        let frame = image
+            .image
+            .as_ref()
+            .map(|i| i.frame_id.as_str())
+            .unwrap_or("");
         infos
             .iter()
             .map(|i| {
-                let same_frame = !frame.is_empty()
-                    && i.camera.as_ref().is_some_and(|c| c.frame_id == frame);
-                let score = if same_frame { 1000 } else { 0 }
-                    + shared_prefix(&i.topic, image_topic) as i64;
+                let same_frame =
+                    !frame.is_empty() && i.camera.as_ref().is_some_and(|c| c.frame_id == frame);
+                let score =
+                    if same_frame { 1000 } else { 0 } + shared_prefix(&i.topic, image_topic) as i64;
                 (score, *i)
             })
             .max_by(|a, b| a.0.cmp(&b.0).then(b.1.topic.cmp(&a.1.topic)))

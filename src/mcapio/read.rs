@@ -107,7 +107,10 @@ impl Backing {
 }
 
 fn eof() -> std::io::Error {
-    std::io::Error::new(std::io::ErrorKind::UnexpectedEof, "read past the end of the file")
+    std::io::Error::new(
+        std::io::ErrorKind::UnexpectedEof,
+        "read past the end of the file",
+    )
 }
 
 #[cfg(unix)]
@@ -261,7 +264,10 @@ impl McapSource {
     }
 
     /// Catalogs an MCAP file held in memory; `name` is used in messages.
-    pub fn from_bytes(name: impl Into<PathBuf>, bytes: impl Into<Bytes>) -> Result<Self, ReadError> {
+    pub fn from_bytes(
+        name: impl Into<PathBuf>,
+        bytes: impl Into<Bytes>,
+    ) -> Result<Self, ReadError> {
         let bytes = bytes.into();
         let len = bytes.len() as u64;
         Self::build(name.into(), Backing::Memory(bytes), len)
@@ -351,7 +357,13 @@ impl McapSource {
                         self.chunks[chunk as usize].record_offset
                     )));
                 };
-                (rec, format!("chunk at byte {}", self.chunks[chunk as usize].record_offset))
+                (
+                    rec,
+                    format!(
+                        "chunk at byte {}",
+                        self.chunks[chunk as usize].record_offset
+                    ),
+                )
             }
             Place::File { offset } => {
                 let mut head = [0u8; 9];
@@ -712,7 +724,10 @@ impl McapSource {
                     if let Err(e) = self.small_record(opcode, &body) {
                         self.warn(
                             "damaged_record",
-                            format!("the {} record at byte {pos} is damaged: {e}", op::name(opcode)),
+                            format!(
+                                "the {} record at byte {pos} is damaged: {e}",
+                                op::name(opcode)
+                            ),
                         );
                     }
                 }
@@ -980,11 +995,12 @@ impl McapSource {
             && !p.index_damaged
             && !p.indexes.is_empty()
             && p.indexes.iter().all(|(ch, entries)| {
-                self.channels.get(ch).is_some_and(|c| {
-                    c.schema_id == 0 || self.schemas.contains_key(&c.schema_id)
-                }) && entries
-                    .iter()
-                    .all(|(_, off)| off.saturating_add(9) <= loc.header.uncompressed_size)
+                self.channels
+                    .get(ch)
+                    .is_some_and(|c| c.schema_id == 0 || self.schemas.contains_key(&c.schema_id))
+                    && entries
+                        .iter()
+                        .all(|(_, off)| off.saturating_add(9) <= loc.header.uncompressed_size)
             });
         if usable {
             let mut found: Vec<(u64, u16, u64)> = p
@@ -1194,7 +1210,8 @@ pub(crate) fn decompress_chunk(
         }
         "lz4" => {
             let mut out = Vec::new();
-            let res = lz4::Decoder::new(&raw[..]).and_then(|d| d.take(limit + 1).read_to_end(&mut out));
+            let res =
+                lz4::Decoder::new(&raw[..]).and_then(|d| d.take(limit + 1).read_to_end(&mut out));
             match res {
                 Ok(_) => Bytes::from(out),
                 Err(_) if !complete => Bytes::from(out),

@@ -355,7 +355,9 @@ mod tests {
         let mut body = vec![3, 0];
         body.extend_from_slice(&5u32.to_le_bytes());
         body.extend_from_slice(&[0; 5]);
-        assert!(parse_message_index(&body).unwrap_err().contains("multiple of 16"));
+        assert!(parse_message_index(&body)
+            .unwrap_err()
+            .contains("multiple of 16"));
     }
 
     #[test]

@@ -92,6 +92,28 @@ impl McapOut {
         Ok(id)
     }
 
+    /// A channel with a schema given as stored (for copying channels between files).
+    pub fn raw_channel(
+        &mut self,
+        topic: &str,
+        schema: Option<(&str, &str, &[u8])>,
+        message_encoding: &str,
+        metadata: &BTreeMap<String, String>,
+    ) -> anyhow::Result<u16> {
+        if let Some(id) = self.channels.get(topic) {
+            return Ok(*id);
+        }
+        let schema_id = match schema {
+            Some((name, encoding, data)) => self.schema_id(name, encoding, data)?,
+            None => 0,
+        };
+        let id = self
+            .writer()?
+            .add_channel(schema_id, topic, message_encoding, metadata)?;
+        self.channels.insert(topic.to_owned(), id);
+        Ok(id)
+    }
+
     /// A JSON channel with a named JSON schema (`jsonschema` encoding).
     pub fn json_channel(
         &mut self,
@@ -111,7 +133,12 @@ impl McapOut {
     }
 
     /// Writes a Foxglove message.
-    pub fn write<T: Encode>(&mut self, channel: u16, log_time_ns: u64, msg: &T) -> anyhow::Result<()>
+    pub fn write<T: Encode>(
+        &mut self,
+        channel: u16,
+        log_time_ns: u64,
+        msg: &T,
+    ) -> anyhow::Result<()>
     where
         T::Error: std::error::Error + Send + Sync + 'static,
     {
@@ -167,9 +194,9 @@ impl McapOut {
             .finish()
             .with_context(|| format!("cannot finish {}", self.partial.display()))?;
         let inner = writer.into_inner();
-        let file = inner
-            .into_inner()
-            .map_err(|e| anyhow::anyhow!("cannot flush {}: {}", self.partial.display(), e.error()))?;
+        let file = inner.into_inner().map_err(|e| {
+            anyhow::anyhow!("cannot flush {}: {}", self.partial.display(), e.error())
+        })?;
         file.sync_all().ok();
         std::fs::rename(&self.partial, &self.path).with_context(|| {
             format!(

@@ -20,8 +20,8 @@ use image::codecs::jpeg::JpegEncoder;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use crate::capture::meta::{CaptureMeta, CAPTURE_METADATA};
 use crate::capture::decode::DepthMap;
+use crate::capture::meta::{CaptureMeta, CAPTURE_METADATA};
 use crate::geometry::{isometry_parts, Intrinsics, Rng};
 use crate::mcapio::McapOut;
 use materials::Material;
@@ -41,6 +41,7 @@ pub mod topics {
 
 /// First frame's log time: 2024-01-01T00:00:00Z, so files are identical run to run.
 pub const START_NS: u64 = 1_704_067_200_000_000_000;
+/// Frame period at the default 30 fps.
 pub const FRAME_PERIOD_NS: u64 = 33_333_333;
 
 #[derive(Debug, Clone)]
@@ -60,6 +61,8 @@ pub struct SynthSpec {
     /// Horizontal field of view of the color camera.
     pub hfov_deg: f64,
     pub jpeg_quality: u8,
+    /// Frame rate of the capture (30 like a phone video; 1 for a keyframe capture).
+    pub fps: f64,
 }
 
 impl SynthSpec {
@@ -77,6 +80,7 @@ impl SynthSpec {
             distance_m: None,
             hfov_deg: 62.0,
             jpeg_quality: 90,
+            fps: 30.0,
         }
     }
 
@@ -114,7 +118,8 @@ pub fn build_object(spec: &SynthSpec) -> anyhow::Result<(Object, &'static Materi
             materials::names().join(", ")
         )
     })?;
-    let mut object = Object::new(spec.shape, &spec.size_m, mat.wall_m).map_err(anyhow::Error::msg)?;
+    let mut object =
+        Object::new(spec.shape, &spec.size_m, mat.wall_m).map_err(anyhow::Error::msg)?;
     if mat.shell {
         object.make_shell(mat.wall_m);
     }
@@ -208,7 +213,9 @@ pub fn calibration(k: &Intrinsics, ns: u64) -> CameraCalibration {
         d: vec![0.0; 5],
         k: vec![k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
         r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        p: vec![k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0],
+        p: vec![
+            k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
+        ],
     }
 }
 
@@ -270,6 +277,15 @@ fn validate(spec: &SynthSpec) -> anyhow::Result<()> {
     if spec.frames == 0 || spec.frames > 100_000 {
         bail!("--frames must be between 1 and 100000, got {}", spec.frames);
     }
+    if !(spec.fps > 0.01 && spec.fps <= 1000.0) {
+        bail!("--fps must be between 0.01 and 1000, got {}", spec.fps);
+    }
+    if !(1..=100).contains(&spec.jpeg_quality) {
+        bail!(
+            "--jpeg-quality must be between 1 and 100, got {}",
+            spec.jpeg_quality
+        );
+    }
     if let Some(d) = spec.distance_m {
         if !(0.1..=3.0).contains(&d) {
             bail!("--distance-m must be between 0.1 and 3 m, got {d}");
@@ -300,9 +316,9 @@ pub fn write_capture(
         category: spec.category.clone(),
         device: Some("physquant synth".into()),
         notes: Some(format!(
-            "synthetic orbit, seed {}, {} frames; depth through transparent objects reads the \
-             table behind them",
-            spec.seed, spec.frames
+            "synthetic orbit, seed {}, {} frames at {} fps; depth through transparent objects \
+             reads the table behind them",
+            spec.seed, spec.frames, spec.fps
         )),
         shape: Some(truth.shape.clone()),
         size_m: Some(spec.size_m.clone()),
@@ -310,7 +326,10 @@ pub fn write_capture(
         material: Some(truth.material.clone()),
         extra: BTreeMap::from([
             ("seed".to_owned(), spec.seed.to_string()),
-            ("outer_volume_m3".to_owned(), round_sig(truth.outer_volume_m3, 6).to_string()),
+            (
+                "outer_volume_m3".to_owned(),
+                round_sig(truth.outer_volume_m3, 6).to_string(),
+            ),
         ]),
     };
     w.metadata(CAPTURE_METADATA, meta.to_map())?;
@@ -319,8 +338,9 @@ pub fn write_capture(
     let cinfo_ch = w.channel::<CameraCalibration>(topics::COLOR_INFO)?;
     let dinfo_ch = w.channel::<CameraCalibration>(topics::DEPTH_INFO)?;
     let pose_ch = w.channel::<FrameTransform>(topics::POSE)?;
+    let period_ns = (1e9 / spec.fps).round() as u64;
     for (i, pose) in poses.iter().enumerate() {
-        let ns = START_NS + i as u64 * FRAME_PERIOD_NS;
+        let ns = START_NS + i as u64 * period_ns;
         let shake = if is_shaky(spec.seed, i) {
             (spec.color.0 as usize / 110).max(2)
         } else {
@@ -371,21 +391,126 @@ pub struct SuiteItem {
 /// The benchmark suite: 15 household objects from about 3 g to 2 kg, median near 80 g (as in
 /// the paper's VisPhysQuant set), two of them transparent.
 pub const SUITE: &[SuiteItem] = &[
-    SuiteItem { name: "ping_pong_ball", object: "ping pong ball", category: "toy", shape: ShapeKind::Sphere, size_m: &[0.04], material: "celluloid" },
-    SuiteItem { name: "foam_cube", object: "foam cube", category: "packaging", shape: ShapeKind::Box, size_m: &[0.06, 0.06, 0.06], material: "foam" },
-    SuiteItem { name: "plastic_cup", object: "plastic cup", category: "kitchenware", shape: ShapeKind::Glass, size_m: &[0.075, 0.095], material: "pp" },
-    SuiteItem { name: "shampoo_bottle", object: "plastic bottle", category: "bathroom", shape: ShapeKind::Bottle, size_m: &[0.06, 0.19], material: "hdpe" },
-    SuiteItem { name: "pine_block", object: "wooden block", category: "toy", shape: ShapeKind::Box, size_m: &[0.07, 0.045, 0.03], material: "pine" },
-    SuiteItem { name: "rubber_ball", object: "rubber ball", category: "toy", shape: ShapeKind::Sphere, size_m: &[0.045], material: "rubber" },
-    SuiteItem { name: "espresso_cup", object: "espresso cup", category: "kitchenware", shape: ShapeKind::Mug, size_m: &[0.06, 0.058], material: "ceramic" },
-    SuiteItem { name: "wooden_cylinder", object: "wooden cylinder", category: "toy", shape: ShapeKind::Cylinder, size_m: &[0.05, 0.06], material: "oak" },
-    SuiteItem { name: "apple", object: "apple", category: "food", shape: ShapeKind::Sphere, size_m: &[0.075], material: "fruit" },
-    SuiteItem { name: "drinking_glass", object: "drinking glass", category: "kitchenware", shape: ShapeKind::Glass, size_m: &[0.07, 0.1], material: "glass" },
-    SuiteItem { name: "cracker_box", object: "box of crackers", category: "food", shape: ShapeKind::Box, size_m: &[0.16, 0.06, 0.21], material: "packaged_food" },
-    SuiteItem { name: "coffee_mug", object: "mug", category: "kitchenware", shape: ShapeKind::Mug, size_m: &[0.082, 0.095], material: "ceramic" },
-    SuiteItem { name: "soup_can", object: "can of soup", category: "food", shape: ShapeKind::Cylinder, size_m: &[0.075, 0.11], material: "canned_food" },
-    SuiteItem { name: "steel_ball", object: "steel ball", category: "tool", shape: ShapeKind::Sphere, size_m: &[0.06], material: "steel" },
-    SuiteItem { name: "steel_weight", object: "steel weight", category: "tool", shape: ShapeKind::Cylinder, size_m: &[0.07, 0.065], material: "steel" },
+    SuiteItem {
+        name: "ping_pong_ball",
+        object: "ping pong ball",
+        category: "toy",
+        shape: ShapeKind::Sphere,
+        size_m: &[0.04],
+        material: "celluloid",
+    },
+    SuiteItem {
+        name: "foam_cube",
+        object: "foam cube",
+        category: "packaging",
+        shape: ShapeKind::Box,
+        size_m: &[0.06, 0.06, 0.06],
+        material: "foam",
+    },
+    SuiteItem {
+        name: "plastic_cup",
+        object: "plastic cup",
+        category: "kitchenware",
+        shape: ShapeKind::Glass,
+        size_m: &[0.075, 0.095],
+        material: "pp",
+    },
+    SuiteItem {
+        name: "shampoo_bottle",
+        object: "plastic bottle",
+        category: "bathroom",
+        shape: ShapeKind::Bottle,
+        size_m: &[0.06, 0.19],
+        material: "hdpe",
+    },
+    SuiteItem {
+        name: "pine_block",
+        object: "wooden block",
+        category: "toy",
+        shape: ShapeKind::Box,
+        size_m: &[0.07, 0.045, 0.03],
+        material: "pine",
+    },
+    SuiteItem {
+        name: "rubber_ball",
+        object: "rubber ball",
+        category: "toy",
+        shape: ShapeKind::Sphere,
+        size_m: &[0.045],
+        material: "rubber",
+    },
+    SuiteItem {
+        name: "espresso_cup",
+        object: "espresso cup",
+        category: "kitchenware",
+        shape: ShapeKind::Mug,
+        size_m: &[0.06, 0.058],
+        material: "ceramic",
+    },
+    SuiteItem {
+        name: "wooden_cylinder",
+        object: "wooden cylinder",
+        category: "toy",
+        shape: ShapeKind::Cylinder,
+        size_m: &[0.05, 0.06],
+        material: "oak",
+    },
+    SuiteItem {
+        name: "apple",
+        object: "apple",
+        category: "food",
+        shape: ShapeKind::Sphere,
+        size_m: &[0.055],
+        material: "fruit",
+    },
+    SuiteItem {
+        name: "drinking_glass",
+        object: "drinking glass",
+        category: "kitchenware",
+        shape: ShapeKind::Glass,
+        size_m: &[0.07, 0.1],
+        material: "glass",
+    },
+    SuiteItem {
+        name: "cracker_box",
+        object: "box of crackers",
+        category: "food",
+        shape: ShapeKind::Box,
+        size_m: &[0.16, 0.06, 0.21],
+        material: "packaged_food",
+    },
+    SuiteItem {
+        name: "coffee_mug",
+        object: "mug",
+        category: "kitchenware",
+        shape: ShapeKind::Mug,
+        size_m: &[0.082, 0.095],
+        material: "ceramic",
+    },
+    SuiteItem {
+        name: "soup_can",
+        object: "can of soup",
+        category: "food",
+        shape: ShapeKind::Cylinder,
+        size_m: &[0.075, 0.11],
+        material: "canned_food",
+    },
+    SuiteItem {
+        name: "steel_ball",
+        object: "steel ball",
+        category: "tool",
+        shape: ShapeKind::Sphere,
+        size_m: &[0.06],
+        material: "steel",
+    },
+    SuiteItem {
+        name: "steel_weight",
+        object: "steel weight",
+        category: "tool",
+        shape: ShapeKind::Cylinder,
+        size_m: &[0.07, 0.065],
+        material: "steel",
+    },
 ];
 
 impl SuiteItem {
@@ -430,7 +555,9 @@ pub fn write_suite(
         spec.color = base.color;
         spec.depth = base.depth;
         let file = format!("{}.mcap", item.name);
-        let truth = write_capture(&spec, &dir.join(&file), &mut |k, n| progress(item.name, k, n))?;
+        let truth = write_capture(&spec, &dir.join(&file), &mut |k, n| {
+            progress(item.name, k, n)
+        })?;
         let entry = ManifestEntry {
             capture: file,
             object: truth.object,
@@ -464,8 +591,14 @@ mod tests {
         masses.sort_by(f64::total_cmp);
         let median = masses[masses.len() / 2];
         assert!(SUITE.len() >= 12);
-        assert!(masses[0] <= 0.006 && *masses.last().unwrap() >= 1.8, "{masses:?}");
-        assert!((0.06..=0.1).contains(&median), "median {median} of {masses:?}");
+        assert!(
+            masses[0] <= 0.006 && *masses.last().unwrap() >= 1.8,
+            "{masses:?}"
+        );
+        assert!(
+            (0.06..=0.1).contains(&median),
+            "median {median} of {masses:?}"
+        );
         let transparent = SUITE
             .iter()
             .filter(|i| truth(&i.spec(1, 1)).unwrap().transparent)

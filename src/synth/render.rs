@@ -88,7 +88,9 @@ impl Scene {
     /// What a ray sees first; `see_object` false ignores the object (LiDAR through glass).
     fn trace(&self, o: &Vector3<f64>, d: &Vector3<f64>, see_object: bool) -> (f64, Surface) {
         let table = Self::table_t(o, d);
-        let floor = (d.z < -1e-9).then(|| (FLOOR_Z - o.z) / d.z).filter(|t| *t > 0.0);
+        let floor = (d.z < -1e-9)
+            .then(|| (FLOOR_Z - o.z) / d.z)
+            .filter(|t| *t > 0.0);
         let background = match (table, floor) {
             (Some(t), _) => (t, Surface::Table),
             (None, Some(t)) => (t, Surface::Floor),
@@ -115,7 +117,11 @@ impl Scene {
         let grain = (p.x * 38.0 + 6.0 * (p.y * 17.0 + plank).sin() + plank * 3.1).sin();
         let streak = (p.x * 210.0 + 20.0 * p.y).sin() * 0.03;
         let g = 0.86 + 0.1 * grain + streak;
-        let seam = if (p.y / 0.11).fract().abs() < 0.012 { 0.7 } else { 1.0 };
+        let seam = if (p.y / 0.11).fract().abs() < 0.012 {
+            0.7
+        } else {
+            1.0
+        };
         Vector3::new(0.62, 0.44, 0.28) * (g * shade * seam)
     }
 
@@ -165,7 +171,13 @@ impl Scene {
         }
     }
 
-    fn shade(&self, n: &Vector3<f64>, d: &Vector3<f64>, base: Vector3<f64>, look: Look) -> Vector3<f64> {
+    fn shade(
+        &self,
+        n: &Vector3<f64>,
+        d: &Vector3<f64>,
+        base: Vector3<f64>,
+        look: Look,
+    ) -> Vector3<f64> {
         let l = self.light;
         let diffuse = n.dot(&l).max(0.0);
         let half = (l - d).normalize();
@@ -179,7 +191,13 @@ impl Scene {
         base * (ambient + (1.0 - ambient) * diffuse) + Vector3::repeat(spec)
     }
 
-    fn background_color(&self, o: &Vector3<f64>, d: &Vector3<f64>, t: f64, s: &Surface) -> Vector3<f64> {
+    fn background_color(
+        &self,
+        o: &Vector3<f64>,
+        d: &Vector3<f64>,
+        t: f64,
+        s: &Surface,
+    ) -> Vector3<f64> {
         match s {
             Surface::Table => {
                 let p = o + d * t;
@@ -253,7 +271,9 @@ fn ray(cam: &Isometry3<f64>, k: &Intrinsics, u: f64, v: f64) -> (Vector3<f64>, V
 
 /// Runs `f(row, out_row)` over rows on all cores.
 fn par_rows<T: Send>(rows: &mut [T], row_len: usize, f: impl Fn(usize, &mut [T]) + Sync) {
-    let threads = std::thread::available_parallelism().map(|n| n.get()).unwrap_or(1);
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
     let height = rows.len() / row_len.max(1);
     let per = height.div_ceil(threads).max(1);
     std::thread::scope(|s| {

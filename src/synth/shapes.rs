@@ -151,7 +151,10 @@ impl Object {
                 size_m.len()
             ));
         }
-        if size_m.iter().any(|s| !(s.is_finite() && *s >= 0.005 && *s <= 1.0)) {
+        if size_m
+            .iter()
+            .any(|s| !(s.is_finite() && *s >= 0.005 && *s <= 1.0))
+        {
             return Err(format!(
                 "--size-m values must be between 0.005 and 1 m, got {size_m:?}"
             ));
@@ -215,7 +218,8 @@ impl Object {
                 };
                 let t = wall_m.clamp(0.0003, 0.4 * r_bot);
                 // Glasses have a heavy base; a mug's bottom is a little thicker than its wall.
-                let b = (if kind == ShapeKind::Glass { 2.5 } else { 1.4 } * t).clamp(0.002, 0.3 * h);
+                let b =
+                    (if kind == ShapeKind::Glass { 2.5 } else { 1.4 } * t).clamp(0.002, 0.3 * h);
                 o.frustums.push(Frustum {
                     z0: 0.0,
                     z1: h,
@@ -283,12 +287,7 @@ impl Object {
                 let rc = 1.18 * rn;
                 let t = wall_m.clamp(0.0002, 0.3 * rn);
                 // Outer profile: body, shoulder, neck; then a solid cap.
-                let profile = [
-                    (0.0, r),
-                    (0.62 * h, r),
-                    (0.80 * h, rn),
-                    (0.93 * h, rn),
-                ];
+                let profile = [(0.0, r), (0.62 * h, r), (0.80 * h, rn), (0.93 * h, rn)];
                 let mut outer = 0.0;
                 let mut inner = 0.0;
                 for w in profile.windows(2) {
@@ -346,7 +345,9 @@ impl Object {
                 (s[0] - 2.0 * t).max(0.0) * (s[1] - 2.0 * t).max(0.0) * (s[2] - 2.0 * t).max(0.0)
             }
             ShapeKind::Sphere => 4.0 / 3.0 * PI * (s[0] / 2.0 - t).max(0.0).powi(3),
-            ShapeKind::Cylinder => PI * (s[0] / 2.0 - t).max(0.0).powi(2) * (s[1] - 2.0 * t).max(0.0),
+            ShapeKind::Cylinder => {
+                PI * (s[0] / 2.0 - t).max(0.0).powi(2) * (s[1] - 2.0 * t).max(0.0)
+            }
             // Mugs, glasses and bottles are hollow already.
             _ => return,
         };
@@ -428,7 +429,13 @@ fn ray_box(o: &Vector3<f64>, d: &Vector3<f64>, half: &Vector3<f64>) -> Option<Hi
     })
 }
 
-fn ray_sphere(o: &Vector3<f64>, d: &Vector3<f64>, c: &Vector3<f64>, r: f64, t_min: f64) -> Option<Hit> {
+fn ray_sphere(
+    o: &Vector3<f64>,
+    d: &Vector3<f64>,
+    c: &Vector3<f64>,
+    r: f64,
+    t_min: f64,
+) -> Option<Hit> {
     let oc = o - c;
     let b = oc.dot(d);
     let cc = oc.dot(&oc) - r * r;
@@ -607,7 +614,9 @@ mod tests {
         // Looking along -y at the handle's outermost point.
         let x = 0.041 + 0.32 * 0.095;
         let o = Vector3::new(x, 1.0, 0.52 * 0.095);
-        let h = m.intersect(&o, &Vector3::new(0.0, -1.0, 0.0), 0.0, 10.0).unwrap();
+        let h = m
+            .intersect(&o, &Vector3::new(0.0, -1.0, 0.0), 0.0, 10.0)
+            .unwrap();
         assert_eq!(h.part, Part::Handle);
     }
 

@@ -1,0 +1,201 @@
+//! Capture reading benchmark: `cargo bench --bench capture`.
+//!
+//! Makes (once, cached under the target directory) a 450-frame synthetic capture with
+//! 1920x1440 JPEG color and 256x192 depth, and a 4x longer one (the same orbit circled four
+//! times). Each measurement runs in a fresh child process so that its peak resident memory
+//! (VmHWM) is its own:
+//! - full decode of every frame (frames per second),
+//! - sampling the paper's 15 frames (every 30th) from each capture: open, catalog, read, decode.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+use std::time::Instant;
+
+use physquant::capture::{Capture, CaptureOptions};
+use physquant::mcapio::{McapOut, McapSource};
+use physquant::pipeline::sample;
+use physquant::synth::{self, ShapeKind, SynthSpec};
+
+fn data_dir() -> PathBuf {
+    Path::new(env!("CARGO_TARGET_TMPDIR")).join("physquant-bench")
+}
+
+fn peak_rss_mb() -> f64 {
+    let status = std::fs::read_to_string("/proc/self/status").unwrap_or_default();
+    status
+        .lines()
+        .find_map(|l| l.strip_prefix("VmHWM:"))
+        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+        .map(|kb| kb / 1024.0)
+        .unwrap_or(f64::NAN)
+}
+
+/// The 450-frame capture (rendered once).
+fn base_capture() -> PathBuf {
+    let path = data_dir().join("orbit_450_1920x1440.mcap");
+    if !path.exists() {
+        eprintln!("rendering {} (once; about 3 minutes)...", path.display());
+        let spec = SynthSpec {
+            frames: 450,
+            color: (1920, 1440),
+            depth: (256, 192),
+            ..SynthSpec::new(ShapeKind::Mug)
+        };
+        let mut progress = physquant::progress::Progress::new("rendering");
+        synth::write_capture(&spec, &path, &mut |k, n| progress.update(k, n)).expect("synth");
+    }
+    path
+}
+
+/// The same capture circled `times` times: every message repeated with shifted log times.
+fn repeated_capture(base: &Path, times: u64) -> PathBuf {
+    let path = data_dir().join(format!("orbit_{}_1920x1440.mcap", 450 * times));
+    if path.exists() {
+        return path;
+    }
+    eprintln!("writing {}...", path.display());
+    let src = McapSource::open(base).expect("base capture");
+    let span = {
+        let (a, b) = src.time_span().expect("messages");
+        b - a + synth::FRAME_PERIOD_NS
+    };
+    let mut out = McapOut::create(&path).expect("create");
+    for m in src.metadata() {
+        out.metadata(&m.name, m.metadata.clone()).unwrap();
+    }
+    let mut ids = std::collections::BTreeMap::new();
+    for ch in src.channels() {
+        let schema = src.schema(ch.schema_id);
+        let id = out
+            .raw_channel(
+                &ch.topic,
+                schema.map(|s| (s.name.as_str(), s.encoding.as_str(), s.data.as_slice())),
+                &ch.message_encoding,
+                &ch.metadata,
+            )
+            .unwrap();
+        ids.insert(ch.id, id);
+    }
+    for k in 0..times {
+        for loc in src.messages() {
+            let m = src.read(loc).unwrap();
+            out.write_raw(ids[&m.channel.id], m.log_time + k * span, &m.data)
+                .unwrap();
+        }
+    }
+    out.finish().unwrap();
+    path
+}
+
+fn child(scenario: &str, file: &Path) {
+    let t = Instant::now();
+    let cap = Capture::open(file, &CaptureOptions::default()).expect("capture");
+    let opened = t.elapsed().as_secs_f64();
+    let (frames, ok) = match scenario {
+        "sample15" => {
+            let times: Vec<u64> = cap.pairs.iter().map(|p| p.color.log_time).collect();
+            let idx = sample::targets(cap.frame_count(), sample::stride_for(&times), None);
+            let frames = cap.load_frames(&idx);
+            let ok = frames.iter().filter(|f| f.is_ok()).count();
+            (idx.len(), ok)
+        }
+        "decode_all" => {
+            let idx: Vec<usize> = (0..cap.frame_count()).collect();
+            let mut ok = 0;
+            cap.for_each_frame(&idx, |_, f| ok += usize::from(f.is_ok()));
+            (idx.len(), ok)
+        }
+        other => panic!("unknown scenario {other}"),
+    };
+    let secs = t.elapsed().as_secs_f64();
+    assert_eq!(frames, ok, "every frame decodes");
+    println!(
+        "{{\"seconds\": {secs:.4}, \"open_seconds\": {opened:.4}, \"frames\": {frames}, \"peak_rss_mb\": {:.1}}}",
+        peak_rss_mb()
+    );
+}
+
+struct Measured {
+    seconds: f64,
+    open_seconds: f64,
+    frames: f64,
+    peak_rss_mb: f64,
+}
+
+fn measure(scenario: &str, file: &Path) -> Measured {
+    let out = Command::new(std::env::current_exe().unwrap())
+        .args(["--child", scenario])
+        .arg(file)
+        .output()
+        .expect("run child");
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).expect("child JSON");
+    Measured {
+        seconds: v["seconds"].as_f64().unwrap(),
+        open_seconds: v["open_seconds"].as_f64().unwrap(),
+        frames: v["frames"].as_f64().unwrap(),
+        peak_rss_mb: v["peak_rss_mb"].as_f64().unwrap(),
+    }
+}
+
+fn median_of(scenario: &str, file: &Path, runs: usize) -> Measured {
+    let mut all: Vec<Measured> = (0..runs).map(|_| measure(scenario, file)).collect();
+    all.sort_by(|a, b| a.seconds.total_cmp(&b.seconds));
+    all.swap_remove(runs / 2)
+}
+
+fn main() {
+    let args: Vec<String> = std::env::args()
+        .skip(1)
+        .filter(|a| a != "--bench")
+        .collect();
+    if args.first().map(String::as_str) == Some("--child") {
+        child(&args[1], Path::new(&args[2]));
+        return;
+    }
+    std::fs::create_dir_all(data_dir()).unwrap();
+    let base = base_capture();
+    let long = repeated_capture(&base, 4);
+    let size = |p: &Path| {
+        std::fs::metadata(p)
+            .map(|m| m.len() as f64 / 1e6)
+            .unwrap_or(0.0)
+    };
+    println!("capture benchmark (each figure: median of runs in fresh processes)");
+    println!("  {} ({:.0} MB)", base.display(), size(&base));
+    println!("  {} ({:.0} MB)", long.display(), size(&long));
+
+    let full = median_of("decode_all", &base, 1);
+    println!(
+        "full decode, 450 frames:        {:7.2} s  {:6.1} frames/s  peak RSS {:6.1} MB",
+        full.seconds,
+        full.frames / full.seconds,
+        full.peak_rss_mb
+    );
+    let full_long = median_of("decode_all", &long, 1);
+    println!(
+        "full decode, 1800 frames:       {:7.2} s  {:6.1} frames/s  peak RSS {:6.1} MB",
+        full_long.seconds,
+        full_long.frames / full_long.seconds,
+        full_long.peak_rss_mb
+    );
+    let s450 = median_of("sample15", &base, 5);
+    println!(
+        "sample 15 frames of 450:        {:7.3} s  (open {:.3} s)  peak RSS {:6.1} MB",
+        s450.seconds, s450.open_seconds, s450.peak_rss_mb
+    );
+    let s1800 = median_of("sample15", &long, 5);
+    println!(
+        "sample 15 frames of 1800:       {:7.3} s  (open {:.3} s)  peak RSS {:6.1} MB",
+        s1800.seconds, s1800.open_seconds, s1800.peak_rss_mb
+    );
+    println!(
+        "4x longer capture, same frames: {:7.2}x the time",
+        s1800.seconds / s450.seconds
+    );
+    println!("goals: sampling < 0.5 s; 4x longer < 1.3x; peak RSS < 300 MB");
+}

@@ -1,0 +1,160 @@
+//! Stage 1 of the replay: which frames to use.
+//!
+//! The paper samples every 30th frame of a 30 fps video (15 frames from 15 s), that is one
+//! frame per second of capture: the default stride is the capture's frame rate (30 at 30 fps),
+//! so a keyframe capture at 1 fps uses every frame. `--frames N` spreads N frames evenly
+//! instead. Frames without a depth partner are skipped, and among a
+//! target's close neighbours the sharpest is preferred (a cheap proxy: the compressed size of
+//! a JPEG/PNG frame, or the gradient energy of a raw one; motion blur lowers both).
+
+use serde::{Deserialize, Serialize};
+
+/// The paper's stride and cap.
+pub const PAPER_STRIDE: usize = 30;
+pub const PAPER_MAX_FRAMES: usize = 15;
+
+/// How many frames to look at either side of a target when preferring a sharp one.
+pub const NEIGHBOURS: usize = 2;
+
+/// The default stride: one frame per second, from the median spacing of the color log times
+/// (30 when the rate cannot be measured).
+pub fn stride_for(log_times_ns: &[u64]) -> usize {
+    let mut dts: Vec<u64> = log_times_ns
+        .windows(2)
+        .map(|w| w[1].saturating_sub(w[0]))
+        .filter(|d| *d > 0)
+        .collect();
+    if dts.is_empty() {
+        return PAPER_STRIDE;
+    }
+    dts.sort_unstable();
+    let median = dts[dts.len() / 2] as f64;
+    ((1e9 / median).round() as usize).clamp(1, 1000)
+}
+
+/// Target frame indices before the depth and sharpness checks: every `stride`-th frame up to
+/// 15 by default, or `frames` evenly spaced.
+pub fn targets(frame_count: usize, stride: usize, frames: Option<usize>) -> Vec<usize> {
+    if frame_count == 0 {
+        return Vec::new();
+    }
+    match frames {
+        None => (0..frame_count)
+            .step_by(stride.max(1))
+            .take(PAPER_MAX_FRAMES)
+            .collect(),
+        Some(n) => {
+            let n = n.clamp(1, frame_count);
+            if n == 1 {
+                return vec![frame_count / 2];
+            }
+            // Evenly spaced over the whole capture, first and last included.
+            let mut v: Vec<usize> = (0..n)
+                .map(|i| ((i as f64 * (frame_count - 1) as f64) / (n - 1) as f64).round() as usize)
+                .collect();
+            v.dedup();
+            v
+        }
+    }
+}
+
+/// A candidate frame near a target.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Candidate {
+    pub index: usize,
+    pub has_depth: bool,
+    /// Higher is sharper; None when it could not be measured.
+    pub sharpness: Option<f64>,
+}
+
+/// The chosen frame for one target.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Choice {
+    pub target: usize,
+    pub chosen: usize,
+    /// Sharpness of the chosen frame relative to the target's own (1 when the target is kept).
+    pub gain: f64,
+}
+
+/// Picks, for each target, the sharpest candidate with depth; targets with no usable candidate
+/// are dropped. Candidates are given per target, the target itself included.
+pub fn choose(targets: &[usize], candidates: &[Vec<Candidate>]) -> Vec<Choice> {
+    let mut out: Vec<Choice> = Vec::new();
+    for (&target, cands) in targets.iter().zip(candidates) {
+        let own = cands
+            .iter()
+            .find(|c| c.index == target)
+            .and_then(|c| c.sharpness);
+        let best = cands
+            .iter()
+            .filter(|c| c.has_depth)
+            .filter(|c| !out.iter().any(|o| o.chosen == c.index))
+            .max_by(|a, b| {
+                let (sa, sb) = (a.sharpness.unwrap_or(0.0), b.sharpness.unwrap_or(0.0));
+                // Prefer sharper; among equals, the one closest to the target.
+                sa.total_cmp(&sb)
+                    .then(b.index.abs_diff(target).cmp(&a.index.abs_diff(target)))
+            });
+        if let Some(b) = best {
+            let gain = match (own, b.sharpness) {
+                (Some(o), Some(s)) if o > 0.0 => s / o,
+                _ => 1.0,
+            };
+            out.push(Choice {
+                target,
+                chosen: b.index,
+                gain,
+            });
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn paper_default_is_every_30th_up_to_15() {
+        let t30: Vec<u64> = (0..450).map(|i| i * 33_333_333).collect();
+        assert_eq!(stride_for(&t30), 30);
+        assert_eq!(
+            targets(450, 30, None),
+            (0..15).map(|i| i * 30).collect::<Vec<_>>()
+        );
+        assert_eq!(targets(100, 30, None), vec![0, 30, 60, 90]);
+    }
+
+    #[test]
+    fn a_keyframe_capture_uses_one_frame_per_second() {
+        let t1: Vec<u64> = (0..20).map(|i| i * 1_000_000_000).collect();
+        assert_eq!(stride_for(&t1), 1);
+        assert_eq!(targets(20, 1, None).len(), 15);
+        assert_eq!(stride_for(&[5, 5]), 30);
+    }
+
+    #[test]
+    fn evenly_spaced_includes_both_ends() {
+        assert_eq!(targets(100, 30, Some(5)), vec![0, 25, 50, 74, 99]);
+        assert_eq!(targets(3, 30, Some(10)), vec![0, 1, 2]);
+    }
+
+    #[test]
+    fn sharp_neighbours_win_and_frames_without_depth_are_skipped() {
+        let c = |index, has_depth, s| Candidate {
+            index,
+            has_depth,
+            sharpness: Some(s),
+        };
+        let picks = choose(
+            &[10, 40],
+            &[
+                vec![c(8, true, 5.0), c(10, true, 2.0), c(11, true, 4.0)],
+                vec![c(40, false, 9.0), c(41, true, 1.0)],
+            ],
+        );
+        assert_eq!(picks[0].chosen, 8);
+        assert!((picks[0].gain - 2.5).abs() < 1e-9);
+        assert_eq!(picks[1].chosen, 41);
+    }
+}

@@ -1,0 +1,110 @@
+//! The binary as a user runs it: exit codes, stdout for results, stderr for diagnostics.
+
+mod common;
+
+use std::process::{Command, Output, Stdio};
+
+fn run(args: &[&str]) -> Output {
+    Command::new(common::bin()).args(args).output().unwrap()
+}
+
+fn text(b: &[u8]) -> String {
+    String::from_utf8_lossy(b).into_owned()
+}
+
+fn recording(name: &str) -> String {
+    format!("{}/recordings/{name}", env!("CARGO_MANIFEST_DIR"))
+}
+
+#[test]
+fn inspect_a_recording() {
+    let out = run(&["inspect", &recording("mug.mcap")]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let s = text(&out.stdout);
+    assert!(
+        s.contains("color /camera/color/image, depth /camera/depth/image"),
+        "{s}"
+    );
+    assert!(s.contains("mass_kg=0.3596"), "{s}");
+    let out = run(&["inspect", "--json", &recording("mug.mcap")]);
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    assert_eq!(v["roles"]["depth_info"], "/camera/depth/camera_info");
+    assert_eq!(v["capture"]["object"], "mug");
+    assert_eq!(v["messages"], 24 * 5);
+}
+
+#[test]
+fn a_cut_file_warns_and_exits_3() {
+    let tmp = common::TempDir::new("cli-cut");
+    let bytes = std::fs::read(recording("box.mcap")).unwrap();
+    let cut = tmp.join("cut.mcap");
+    std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
+    let out = run(&["inspect", cut.to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(3));
+    assert!(
+        text(&out.stderr).contains("truncated_file"),
+        "{}",
+        text(&out.stderr)
+    );
+    assert!(text(&out.stdout).contains("/camera/color/image"));
+}
+
+#[test]
+fn broken_files_are_errors_naming_the_file() {
+    let out = run(&[
+        "inspect",
+        &format!(
+            "{}/mcap_edge/chunk_not_closed.mcap",
+            common::fixtures().display()
+        ),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    let err = text(&out.stderr);
+    assert!(
+        err.starts_with("error: ") && err.contains("chunk_not_closed.mcap"),
+        "{err}"
+    );
+    assert!(out.stdout.is_empty());
+    let out = run(&[
+        "inspect",
+        &format!("{}/README.md", env!("CARGO_MANIFEST_DIR")),
+    ]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out.stderr).contains("not an MCAP file"));
+    let out = run(&["inspect", "does/not/exist.mcap"]);
+    assert_eq!(out.status.code(), Some(1));
+    assert!(text(&out.stderr).contains("does/not/exist.mcap"));
+}
+
+#[test]
+fn bad_arguments_exit_2() {
+    for args in [
+        vec!["synth", "x.mcap", "--shape", "cube"],
+        vec!["synth", "x.mcap", "--shape", "box", "--size-m", "0.1,0.2"],
+        vec!["synth", "x.mcap", "--color", "640by480"],
+        vec!["inspect"],
+        vec!["no-such-command"],
+    ] {
+        let out = run(&args);
+        assert_eq!(
+            out.status.code(),
+            Some(2),
+            "{args:?}: {}",
+            text(&out.stderr)
+        );
+        assert!(!text(&out.stderr).is_empty());
+    }
+}
+
+#[test]
+fn a_closed_stdout_is_not_an_error() {
+    let mut child = Command::new(common::bin())
+        .args(["inspect", "--json", &recording("mug.mcap")])
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .unwrap();
+    drop(child.stdout.take());
+    let out = child.wait_with_output().unwrap();
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+}
