@@ -34,6 +34,70 @@ pub enum Command {
     Inspect(InspectArgs),
     /// Deterministic rendered captures with ground truth: one object, or a benchmark suite.
     Synth(SynthArgs),
+    /// Replay a capture through the pipeline: viewer recording, run file, summary.
+    Replay(ReplayArgs),
+    /// Write the viewer layouts (.rbl) into a folder.
+    Layout(LayoutArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ReplayArgs {
+    /// The capture (or a run file of an earlier replay).
+    pub file: PathBuf,
+    /// Object label for the density prior and the prompts (default: the capture's metadata).
+    #[arg(long)]
+    pub object: Option<String>,
+    /// Target box in color pixels.
+    #[arg(long, value_name = "X0,Y0,X1,Y1")]
+    pub roi: Option<String>,
+    /// Target point in color pixels.
+    #[arg(long, value_name = "U,V")]
+    pub point: Option<String>,
+    /// Use N evenly spaced frames (default: one per second of capture, at most 15).
+    #[arg(long, value_name = "N")]
+    pub frames: Option<usize>,
+    /// Prompt tools: auto, none, or a comma list of object_detection, scale_estimation,
+    /// cross_section.
+    #[arg(long, default_value = "auto")]
+    pub tools: String,
+    /// Where the mass comes from. `geometry` needs no network.
+    #[arg(long, value_enum, default_value_t = Backend::Geometry)]
+    pub backend: Backend,
+    /// Write the viewer recording here (default: <capture stem>.rrd in the working directory).
+    #[arg(long, value_name = "RUN.rrd", conflicts_with_all = ["spawn", "connect"])]
+    pub save: Option<PathBuf>,
+    /// Spawn a Rerun viewer (`rerun` on PATH) and stream to it.
+    #[arg(long, conflicts_with = "connect")]
+    pub spawn: bool,
+    /// Stream to a running Rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
+    #[arg(long, value_name = "URL")]
+    pub connect: Option<String>,
+    /// Write every stage's output to this run MCAP.
+    #[arg(long, value_name = "RUN.mcap")]
+    pub results: Option<PathBuf>,
+    /// Print the summary as one JSON object on stdout.
+    #[arg(long)]
+    pub json: bool,
+    /// Longest side of the prompt images, in pixels.
+    #[arg(long, default_value_t = 1024)]
+    pub prompt_max_side: u32,
+    /// Largest color–depth time difference for a frame pair, in milliseconds.
+    #[arg(long, default_value_t = 100.0)]
+    pub pair_tolerance_ms: f64,
+    #[command(flatten)]
+    pub topics: TopicArgs,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum Backend {
+    /// The embedded estimator: fused volume × density prior.
+    Geometry,
+}
+
+#[derive(Debug, Args)]
+pub struct LayoutArgs {
+    /// Folder to write the .rbl files into.
+    pub out_dir: PathBuf,
 }
 
 #[derive(Debug, Args)]
@@ -217,7 +281,20 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
             Ok(Outcome::from_warnings(&report.warnings))
         }
         Command::Synth(args) => run_synth(args),
+        Command::Replay(args) => crate::replay::run(args),
+        Command::Layout(args) => {
+            for path in crate::viewer::write_layouts(&args.out_dir)? {
+                print(&format!("{}\n", path.display()))?;
+            }
+            Ok(Outcome::Clean)
+        }
     }
+}
+
+/// Parses "a,b,c,d" into exactly `N` numbers.
+pub fn parse_fixed<const N: usize>(s: &str, flag: &str, what: &str) -> anyhow::Result<[f64; N]> {
+    let v = parse_floats(s, flag)?;
+    <[f64; N]>::try_from(v.as_slice()).map_err(|_| usage(format!("{flag} {s:?}: expected {what}")))
 }
 
 /// Parses "WxH".

@@ -7,10 +7,14 @@
 
 pub mod capture;
 pub mod cli;
+pub mod draw;
 pub mod geometry;
 pub mod inspect;
 pub mod mcapio;
 pub mod pipeline;
 pub mod progress;
+pub mod replay;
+pub mod results;
 pub mod synth;
+pub mod viewer;
 pub mod warnings;

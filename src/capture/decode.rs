@@ -385,6 +385,30 @@ fn ts_ns(t: foxglove::schemas::Timestamp) -> u64 {
     stamp(t.sec().into(), t.nsec().into())
 }
 
+/// The JPEG or PNG bytes inside a compressed-image message, without decoding them.
+pub fn compressed_payload(kind: MessageKind, data: &Bytes) -> Option<Vec<u8>> {
+    let bytes = match kind {
+        MessageKind::RosCompressedImage => {
+            let mut c = Cdr::new(data).ok()?;
+            ros_header(&mut c).ok()?;
+            c.string("format").ok()?;
+            c.bytes("data").ok()?.to_vec()
+        }
+        MessageKind::FoxgloveCompressedImage { json: false } => {
+            foxglove::schemas::CompressedImage::decode(data.clone())
+                .ok()?
+                .data
+                .to_vec()
+        }
+        MessageKind::FoxgloveCompressedImage { json: true } => {
+            json_b64(&json_value(data).ok()?, "data").ok()?
+        }
+        _ => return None,
+    };
+    let known = bytes.starts_with(&[0xFF, 0xD8, 0xFF]) || bytes.starts_with(b"\x89PNG\r\n\x1a\n");
+    known.then_some(bytes)
+}
+
 /// Decodes raw pixels. `step` is the row stride in bytes.
 pub fn raw_image(
     width: u32,

@@ -60,8 +60,11 @@ pub struct FramePair {
 /// One decoded RGB-D observation.
 #[derive(Debug, Clone)]
 pub struct RgbdFrame {
-    /// Index among the capture's color frames.
+    /// The frame's number: its index among the capture's color frames, or, for a run file,
+    /// among the frames of the capture it was made from.
     pub index: usize,
+    /// Index into [`Capture::pairs`].
+    pub pair: usize,
     pub log_time_ns: u64,
     pub color: RgbImage,
     pub color_k: Intrinsics,
@@ -101,6 +104,10 @@ pub struct Capture {
     pub roles: Roles,
     pub meta: CaptureMeta,
     pub pairs: Vec<FramePair>,
+    /// The number of each pair's frame (identity, or a run file's original frame numbers).
+    pub frame_numbers: Vec<usize>,
+    /// The file is a physquant run file (it carries a `physquant.run` record).
+    pub is_run_file: bool,
     /// Problems found while opening (damaged file, unpaired frames, bad metadata).
     pub warnings: Vec<Warning>,
     color: RoleChannel,
@@ -300,12 +307,25 @@ impl Capture {
                 ),
             ));
         }
+        let run = source.metadata_named(crate::results::RUN_METADATA);
+        let is_run_file = run.is_some();
+        let frame_numbers = run
+            .and_then(|m| m.metadata.get("frames"))
+            .and_then(|f| {
+                f.split(',')
+                    .map(|n| n.trim().parse::<usize>().ok())
+                    .collect::<Option<Vec<usize>>>()
+            })
+            .filter(|v| v.len() == pairs.len())
+            .unwrap_or_else(|| (0..pairs.len()).collect());
         Ok(Self {
             source,
             topics,
             roles,
             meta,
             pairs,
+            frame_numbers,
+            is_run_file,
             warnings,
             color,
             depth,
@@ -369,8 +389,35 @@ impl Capture {
         res
     }
 
-    /// Transform messages near time `t` on every pose channel.
-    fn transforms_near(&self, t: u64, window_ns: u64) -> Vec<TransformMsg> {
+    /// The messages a frame is made of: color, depth, the camera models in force and the
+    /// pose messages around it (what a run file copies so that it replays alone).
+    pub fn frame_messages(&self, index: usize) -> Vec<MsgLoc> {
+        let Some(pair) = self.pairs.get(index) else {
+            return Vec::new();
+        };
+        let t = pair.color.log_time;
+        let mut out = vec![pair.color];
+        out.extend(pair.depth);
+        for ch in [self.color_info, self.depth_info].into_iter().flatten() {
+            let msgs = self.source.channel_messages(ch.id);
+            let i = msgs.partition_point(|m| m.log_time <= t);
+            if let Some(m) = i
+                .checked_sub(1)
+                .and_then(|j| msgs.get(j))
+                .or_else(|| msgs.get(i))
+            {
+                out.push(*m);
+            }
+        }
+        out.extend(
+            self.pose_messages_near(t, 100_000_000)
+                .into_iter()
+                .map(|(_, m)| m),
+        );
+        out
+    }
+
+    fn pose_messages_near(&self, t: u64, window_ns: u64) -> Vec<(RoleChannel, MsgLoc)> {
         let mut out = Vec::new();
         for ch in &self.poses {
             let msgs = self.source.channel_messages(ch.id);
@@ -397,17 +444,24 @@ impl Capture {
                     None => &[],
                 }
             };
-            for loc in slice {
-                let Ok(m) = self.source.read(loc) else {
-                    continue;
-                };
-                if let Ok(ts) = decode::decode_transforms(ch.kind, &m.data) {
-                    for mut tr in ts {
-                        if tr.stamp_ns == 0 {
-                            tr.stamp_ns = loc.log_time;
-                        }
-                        out.push(tr);
+            out.extend(slice.iter().map(|m| (*ch, *m)));
+        }
+        out
+    }
+
+    /// Transform messages near time `t` on every pose channel.
+    fn transforms_near(&self, t: u64, window_ns: u64) -> Vec<TransformMsg> {
+        let mut out = Vec::new();
+        for (ch, loc) in self.pose_messages_near(t, window_ns) {
+            let Ok(m) = self.source.read(&loc) else {
+                continue;
+            };
+            if let Ok(ts) = decode::decode_transforms(ch.kind, &m.data) {
+                for mut tr in ts {
+                    if tr.stamp_ns == 0 {
+                        tr.stamp_ns = loc.log_time;
                     }
+                    out.push(tr);
                 }
             }
         }
@@ -485,7 +539,8 @@ impl Capture {
             world_from_camera = tree.root_from(cf).or_else(|| tree.pose_without_child(t));
         }
         Ok(RgbdFrame {
-            index,
+            index: self.frame_numbers.get(index).copied().unwrap_or(index),
+            pair: index,
             log_time_ns: t,
             color: color_img,
             color_k,

@@ -182,9 +182,11 @@ fn shared_prefix(a: &str, b: &str) -> usize {
 /// error, reported by the caller from [`check_override`].
 pub fn assign_roles(topics: &[TopicInfo], overrides: &TopicOverrides) -> Roles {
     let images = |depth: bool| {
-        topics
-            .iter()
-            .filter(move |t| t.image.as_ref().is_some_and(|i| i.depth == depth) && t.messages > 0)
+        topics.iter().filter(move |t| {
+            t.image.as_ref().is_some_and(|i| i.depth == depth)
+                && t.messages > 0
+                && !t.topic.starts_with("/physquant/")
+        })
     };
     let best = |it: Vec<&TopicInfo>, score: fn(&TopicInfo) -> i64| {
         it.into_iter()

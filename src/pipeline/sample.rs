@@ -16,6 +16,10 @@ pub const PAPER_MAX_FRAMES: usize = 15;
 /// How many frames to look at either side of a target when preferring a sharp one.
 pub const NEIGHBOURS: usize = 2;
 
+/// A neighbour replaces its target only when it is at least this much sharper: small
+/// differences are the view changing, not blur.
+pub const SHARPER_BY: f64 = 1.15;
+
 /// The default stride: one frame per second, from the median spacing of the color log times
 /// (30 when the rate cannot be measured).
 pub fn stride_for(log_times_ns: &[u64]) -> usize {
@@ -76,27 +80,34 @@ pub struct Choice {
     pub gain: f64,
 }
 
-/// Picks, for each target, the sharpest candidate with depth; targets with no usable candidate
-/// are dropped. Candidates are given per target, the target itself included.
+/// Picks, for each target, the target itself unless a neighbour (not another target) is
+/// clearly sharper or the target has no depth; targets with no usable candidate are dropped.
+/// Candidates are given per target, the target itself included. Results are in frame order.
 pub fn choose(targets: &[usize], candidates: &[Vec<Candidate>]) -> Vec<Choice> {
     let mut out: Vec<Choice> = Vec::new();
     for (&target, cands) in targets.iter().zip(candidates) {
-        let own = cands
-            .iter()
-            .find(|c| c.index == target)
-            .and_then(|c| c.sharpness);
-        let best = cands
-            .iter()
-            .filter(|c| c.has_depth)
-            .filter(|c| !out.iter().any(|o| o.chosen == c.index))
-            .max_by(|a, b| {
-                let (sa, sb) = (a.sharpness.unwrap_or(0.0), b.sharpness.unwrap_or(0.0));
-                // Prefer sharper; among equals, the one closest to the target.
-                sa.total_cmp(&sb)
-                    .then(b.index.abs_diff(target).cmp(&a.index.abs_diff(target)))
-            });
-        if let Some(b) = best {
-            let gain = match (own, b.sharpness) {
+        let own = cands.iter().find(|c| c.index == target);
+        let own_s = own.and_then(|c| c.sharpness);
+        let usable = |c: &&Candidate| {
+            c.has_depth
+                && (c.index == target || !targets.contains(&c.index))
+                && !out.iter().any(|o| o.chosen == c.index)
+        };
+        let sharpest = cands.iter().filter(usable).max_by(|a, b| {
+            let (sa, sb) = (a.sharpness.unwrap_or(0.0), b.sharpness.unwrap_or(0.0));
+            // Among equals, the one closest to the target.
+            sa.total_cmp(&sb)
+                .then(b.index.abs_diff(target).cmp(&a.index.abs_diff(target)))
+        });
+        let keep_own = own.filter(usable).filter(|o| {
+            match (sharpest.and_then(|b| b.sharpness), o.sharpness) {
+                (Some(best), Some(mine)) => best < SHARPER_BY * mine,
+                _ => true,
+            }
+        });
+        let pick = keep_own.or(sharpest);
+        if let Some(b) = pick {
+            let gain = match (own_s, b.sharpness) {
                 (Some(o), Some(s)) if o > 0.0 => s / o,
                 _ => 1.0,
             };
@@ -107,6 +118,7 @@ pub fn choose(targets: &[usize], candidates: &[Vec<Candidate>]) -> Vec<Choice> {
             });
         }
     }
+    out.sort_by_key(|c| c.chosen);
     out
 }
 
@@ -147,14 +159,26 @@ mod tests {
             sharpness: Some(s),
         };
         let picks = choose(
-            &[10, 40],
+            &[10, 40, 70],
             &[
                 vec![c(8, true, 5.0), c(10, true, 2.0), c(11, true, 4.0)],
                 vec![c(40, false, 9.0), c(41, true, 1.0)],
+                // A little sharper is not enough to leave the target.
+                vec![c(69, true, 1.1), c(70, true, 1.0)],
             ],
         );
         assert_eq!(picks[0].chosen, 8);
         assert!((picks[0].gain - 2.5).abs() < 1e-9);
         assert_eq!(picks[1].chosen, 41);
+        assert_eq!(picks[2].chosen, 70);
+        // Another target is never taken as a neighbour.
+        let p = choose(
+            &[0, 2],
+            &[
+                vec![c(0, true, 1.0), c(2, true, 9.0)],
+                vec![c(2, true, 9.0)],
+            ],
+        );
+        assert_eq!(p.iter().map(|c| c.chosen).collect::<Vec<_>>(), vec![0, 2]);
     }
 }

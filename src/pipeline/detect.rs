@@ -1,0 +1,560 @@
+//! Stage 2: object detection with the embedded depth detector.
+//!
+//! Fit the dominant support plane (RANSAC on the depth points), keep what stands on it,
+//! split that into connected components on the depth grid (neighbours must be continuous in
+//! depth), and choose the target: the component under `--roi`, the one under `--point`, or
+//! else the one nearest the image centre. Everything is in the color camera's frame; masks
+//! live on the depth grid and are mapped into color pixels when a stage needs them.
+
+use nalgebra::{Isometry3, Point3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use crate::capture::decode::DepthMap;
+use crate::geometry::{fit_plane_ransac, median, Intrinsics, Plane};
+
+/// What the user said about the target.
+#[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
+pub struct TargetHint {
+    /// Color pixels x0, y0, x1, y1.
+    pub roi: Option<[f64; 4]>,
+    /// Color pixel u, v.
+    pub point: Option<[f64; 2]>,
+}
+
+/// The depth-side view of one frame that detection needs.
+#[derive(Clone, Copy)]
+pub struct DepthView<'a> {
+    pub depth: &'a DepthMap,
+    pub depth_k: &'a Intrinsics,
+    pub color_k: &'a Intrinsics,
+    /// Depth camera to color camera; identity when they share an optical centre.
+    pub color_from_depth: &'a Isometry3<f64>,
+}
+
+impl DepthView<'_> {
+    /// The 3D point (color camera frame) and color pixel of depth pixel (u, v), if it has depth.
+    #[inline]
+    pub fn point(&self, u: u32, v: u32) -> Option<(Vector3<f64>, (f64, f64))> {
+        let z = self.depth.get(u, v);
+        if z <= 0.0 {
+            return None;
+        }
+        let p = self.color_from_depth
+            * Point3::from(self.depth_k.back_project(u as f64, v as f64, z as f64));
+        let px = self.color_k.project(&p.coords)?;
+        Some((p.coords, px))
+    }
+}
+
+/// A mask on some pixel grid, row-major.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Mask {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<bool>,
+}
+
+impl Mask {
+    pub fn new(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            data: vec![false; width as usize * height as usize],
+        }
+    }
+
+    #[inline]
+    pub fn get(&self, x: u32, y: u32) -> bool {
+        self.data[y as usize * self.width as usize + x as usize]
+    }
+
+    pub fn count(&self) -> usize {
+        self.data.iter().filter(|b| **b).count()
+    }
+
+    /// Bounding box [x0, y0, x1, y1] in pixel edges (x1, y1 exclusive), if any pixel is set.
+    pub fn bbox(&self) -> Option<[u32; 4]> {
+        let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+        for y in 0..self.height {
+            for x in 0..self.width {
+                if self.get(x, y) {
+                    x0 = x0.min(x);
+                    y0 = y0.min(y);
+                    x1 = x1.max(x + 1);
+                    y1 = y1.max(y + 1);
+                }
+            }
+        }
+        (x0 != u32::MAX).then_some([x0, y0, x1, y1])
+    }
+
+    /// Erosion by a square of radius `r` (Chebyshev distance), separable.
+    pub fn erode(&self, r: u32) -> Mask {
+        if r == 0 {
+            return self.clone();
+        }
+        let (w, h) = (self.width as usize, self.height as usize);
+        let r = r as usize;
+        // Horizontal pass: a pixel survives if all within r along x are set.
+        let mut tmp = vec![false; w * h];
+        for y in 0..h {
+            let row = &self.data[y * w..(y + 1) * w];
+            let mut run = 0usize; // length of the run of set pixels ending at x
+            let mut runs = vec![0usize; w];
+            for x in 0..w {
+                run = if row[x] { run + 1 } else { 0 };
+                runs[x] = run;
+            }
+            for x in 0..w {
+                let hi = x + r;
+                tmp[y * w + x] = hi < w && runs[hi] > 2 * r;
+            }
+        }
+        let mut out = vec![false; w * h];
+        for x in 0..w {
+            let mut run = 0usize;
+            let mut runs = vec![0usize; h];
+            for y in 0..h {
+                run = if tmp[y * w + x] { run + 1 } else { 0 };
+                runs[y] = run;
+            }
+            for y in 0..h {
+                let hi = y + r;
+                out[y * w + x] = hi < h && runs[hi] > 2 * r;
+            }
+        }
+        Mask {
+            width: self.width,
+            height: self.height,
+            data: out,
+        }
+    }
+
+    pub fn touches_border(&self) -> bool {
+        let (w, h) = (self.width, self.height);
+        (0..w).any(|x| self.get(x, 0) || self.get(x, h - 1))
+            || (0..h).any(|y| self.get(0, y) || self.get(w - 1, y))
+    }
+}
+
+/// One connected thing standing on the support plane.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Component {
+    pub id: u32,
+    pub pixels: usize,
+    /// Color-pixel bounding box of its points.
+    pub bbox_px: [f64; 4],
+    /// Mean 3D point (color camera frame).
+    pub centroid: [f64; 3],
+    /// 95th percentile height above the plane.
+    pub height_m: f64,
+    pub touches_border: bool,
+}
+
+/// The result of segmenting one frame.
+#[derive(Debug, Clone)]
+pub struct Segmentation {
+    pub plane: Plane,
+    pub plane_threshold_m: f64,
+    pub plane_inliers: usize,
+    pub components: Vec<Component>,
+    /// Component id + 1 per depth pixel (0: none).
+    pub labels: Vec<u32>,
+    pub depth_width: u32,
+    pub depth_height: u32,
+}
+
+/// Smallest height above the plane that counts as "standing on it".
+pub fn min_height(threshold_m: f64) -> f64 {
+    (2.0 * threshold_m).max(0.008)
+}
+
+/// Fits the support plane and finds the components standing on it.
+pub fn segment(view: &DepthView<'_>, hint: &TargetHint, seed: u64) -> Option<Segmentation> {
+    let (w, h) = (view.depth.width, view.depth.height);
+    // Points for the plane fit: a subsampled grid; around the ROI when there is one.
+    let step = ((w as usize * h as usize / 12_000) as f64)
+        .sqrt()
+        .ceil()
+        .max(1.0) as u32;
+    let ring = hint.roi.map(|r| {
+        let (cw, ch) = ((r[2] - r[0]).abs(), (r[3] - r[1]).abs());
+        [r[0] - cw, r[1] - ch, r[2] + cw, r[3] + ch]
+    });
+    let in_rect =
+        |px: (f64, f64), r: &[f64; 4]| px.0 >= r[0] && px.0 < r[2] && px.1 >= r[1] && px.1 < r[3];
+    let mut pts = Vec::new();
+    let mut ring_pts = Vec::new();
+    let mut zs = Vec::new();
+    for v in (0..h).step_by(step as usize) {
+        for u in (0..w).step_by(step as usize) {
+            if let Some((p, px)) = view.point(u, v) {
+                zs.push(p.z);
+                if let (Some(ring), Some(roi)) = (&ring, &hint.roi) {
+                    if in_rect(px, ring) && !in_rect(px, roi) {
+                        ring_pts.push(p);
+                    }
+                }
+                pts.push(p);
+            }
+        }
+    }
+    if pts.len() < 50 {
+        return None;
+    }
+    let z_med = median(&mut zs)?;
+    let threshold = (0.012 * z_med).clamp(0.004, 0.03);
+    let fit_on = if ring_pts.len() >= 200 {
+        &ring_pts
+    } else {
+        &pts
+    };
+    let (plane, _) = fit_plane_ransac(fit_on, 256, threshold, seed)?;
+    let h_min = min_height(threshold);
+    let h_max = 0.6;
+
+    // Candidate pixels and their points.
+    let n = w as usize * h as usize;
+    let mut cand = vec![false; n];
+    let mut point = vec![Vector3::zeros(); n];
+    let mut inliers = 0;
+    for v in 0..h {
+        for u in 0..w {
+            if let Some((p, _)) = view.point(u, v) {
+                let i = v as usize * w as usize + u as usize;
+                let d = plane.distance(&p);
+                if d.abs() < threshold {
+                    inliers += 1;
+                }
+                if d > h_min && d < h_max {
+                    cand[i] = true;
+                    point[i] = p;
+                }
+            }
+        }
+    }
+    // Connected components (8-neighbours continuous in depth).
+    let mut labels = vec![0u32; n];
+    let mut components = Vec::new();
+    let min_pixels = (n / 4000).max(12);
+    let mut stack = Vec::new();
+    for start in 0..n {
+        if !cand[start] || labels[start] != 0 {
+            continue;
+        }
+        let id = components.len() as u32;
+        labels[start] = id + 1;
+        stack.push(start);
+        let mut members = Vec::new();
+        while let Some(i) = stack.pop() {
+            members.push(i);
+            let (x, y) = ((i % w as usize) as i64, (i / w as usize) as i64);
+            let zi = point[i].z;
+            // Neighbours within two pixels: a one-pixel line of dropped depth (a crease, a
+            // face seen edge-on) does not split an object. The depth step allowed grows with
+            // distance, so steep faces stay whole while objects well in front of another
+            // stay apart.
+            for dy in -2i64..=2 {
+                for dx in -2i64..=2 {
+                    if dx == 0 && dy == 0 {
+                        continue;
+                    }
+                    let (nx, ny) = (x + dx, y + dy);
+                    if nx < 0 || ny < 0 || nx >= w as i64 || ny >= h as i64 {
+                        continue;
+                    }
+                    let j = ny as usize * w as usize + nx as usize;
+                    if !cand[j] || labels[j] != 0 {
+                        continue;
+                    }
+                    let far = dx.abs() == 2 || dy.abs() == 2;
+                    if far {
+                        // Only across a hole: the pixel between them has no depth.
+                        let (mx, my) = (x + dx / 2, y + dy / 2);
+                        let m = my as usize * w as usize + mx as usize;
+                        if view.depth.data[m] > 0.0 {
+                            continue;
+                        }
+                    }
+                    let step = (dx.abs().max(dy.abs())) as f64;
+                    if (point[j].z - zi).abs() < step * (0.06 * zi).max(0.025) {
+                        labels[j] = id + 1;
+                        stack.push(j);
+                    }
+                }
+            }
+        }
+        let mut heights: Vec<f64> = members.iter().map(|&i| plane.distance(&point[i])).collect();
+        let low = {
+            heights.sort_by(f64::total_cmp);
+            heights[heights.len() / 20]
+        };
+        let height = heights[(heights.len() * 19) / 20];
+        // Must stand on the plane: its lowest points are near it.
+        let stands = low < (0.3 * height).max(0.03);
+        if members.len() < min_pixels || !stands {
+            for &i in &members {
+                labels[i] = u32::MAX; // visited, not a component
+            }
+            continue;
+        }
+        let mut bbox = [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ];
+        let mut centroid = Vector3::zeros();
+        let mut border = false;
+        for &i in &members {
+            let p = point[i];
+            centroid += p;
+            if let Some((u, v)) = view.color_k.project(&p) {
+                bbox[0] = bbox[0].min(u);
+                bbox[1] = bbox[1].min(v);
+                bbox[2] = bbox[2].max(u);
+                bbox[3] = bbox[3].max(v);
+            }
+            let (x, y) = (i % w as usize, i / w as usize);
+            border |= x <= 1 || y <= 1 || x + 2 >= w as usize || y + 2 >= h as usize;
+        }
+        centroid /= members.len() as f64;
+        components.push(Component {
+            id,
+            pixels: members.len(),
+            bbox_px: bbox,
+            centroid: [centroid.x, centroid.y, centroid.z],
+            height_m: height,
+            touches_border: border,
+        });
+    }
+    for l in &mut labels {
+        if *l == u32::MAX {
+            *l = 0;
+        }
+    }
+    Some(Segmentation {
+        plane,
+        plane_threshold_m: threshold,
+        plane_inliers: inliers,
+        components,
+        labels,
+        depth_width: w,
+        depth_height: h,
+    })
+}
+
+/// Picks the target component: under the ROI, under the point, or nearest the image centre.
+/// `near` (a color pixel) overrides the centre when the target's position is already known
+/// from other frames.
+pub fn choose(
+    seg: &Segmentation,
+    hint: &TargetHint,
+    color_k: &Intrinsics,
+    near: Option<(f64, f64)>,
+) -> Option<usize> {
+    let comps = &seg.components;
+    if comps.is_empty() {
+        return None;
+    }
+    let overlap = |c: &Component, r: &[f64; 4]| {
+        let ix = (c.bbox_px[2].min(r[2]) - c.bbox_px[0].max(r[0])).max(0.0);
+        let iy = (c.bbox_px[3].min(r[3]) - c.bbox_px[1].max(r[1])).max(0.0);
+        ix * iy
+    };
+    if let Some(r) = &hint.roi {
+        return comps
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| overlap(c, r) > 0.0)
+            .max_by(|a, b| overlap(a.1, r).total_cmp(&overlap(b.1, r)))
+            .map(|(i, _)| i);
+    }
+    let centre = |c: &Component| {
+        (
+            (c.bbox_px[0] + c.bbox_px[2]) / 2.0,
+            (c.bbox_px[1] + c.bbox_px[3]) / 2.0,
+        )
+    };
+    let target = near
+        .or(hint.point.map(|p| (p[0], p[1])))
+        .unwrap_or((color_k.cx, color_k.cy));
+    if let Some(p) = hint.point.filter(|_| near.is_none()) {
+        // The component whose box holds the point, the smallest if several do.
+        let holding = comps
+            .iter()
+            .enumerate()
+            .filter(|(_, c)| {
+                p[0] >= c.bbox_px[0]
+                    && p[0] <= c.bbox_px[2]
+                    && p[1] >= c.bbox_px[1]
+                    && p[1] <= c.bbox_px[3]
+            })
+            .min_by_key(|(_, c)| c.pixels)
+            .map(|(i, _)| i);
+        if holding.is_some() {
+            return holding;
+        }
+    }
+    comps
+        .iter()
+        .enumerate()
+        .min_by(|a, b| {
+            let da = dist2(centre(a.1), target);
+            let db = dist2(centre(b.1), target);
+            da.total_cmp(&db)
+        })
+        .map(|(i, _)| i)
+}
+
+fn dist2(a: (f64, f64), b: (f64, f64)) -> f64 {
+    (a.0 - b.0).powi(2) + (a.1 - b.1).powi(2)
+}
+
+/// The chosen component's mask on the depth grid.
+pub fn component_mask(seg: &Segmentation, index: usize) -> Mask {
+    let id = index as u32 + 1;
+    Mask {
+        width: seg.depth_width,
+        height: seg.depth_height,
+        data: seg.labels.iter().map(|l| *l == id).collect(),
+    }
+}
+
+/// Maps a depth-grid mask into color pixels. Without an extrinsic each color pixel takes the
+/// depth pixel on its ray; with one, the mask's points are splatted and the gaps closed.
+pub fn mask_to_color(mask: &Mask, view: &DepthView<'_>) -> Mask {
+    let (cw, ch) = (view.color_k.width, view.color_k.height);
+    let mut out = Mask::new(cw, ch);
+    if view.color_from_depth.translation.vector.norm() < 1e-9
+        && view.color_from_depth.rotation.angle() < 1e-9
+    {
+        let col: Vec<Option<u32>> = (0..cw)
+            .map(|u| {
+                let x = (u as f64 - view.color_k.cx) / view.color_k.fx;
+                let du = (view.depth_k.fx * x + view.depth_k.cx).round();
+                (du >= 0.0 && du < mask.width as f64).then_some(du as u32)
+            })
+            .collect();
+        for v in 0..ch {
+            let y = (v as f64 - view.color_k.cy) / view.color_k.fy;
+            let dv = (view.depth_k.fy * y + view.depth_k.cy).round();
+            if dv < 0.0 || dv >= mask.height as f64 {
+                continue;
+            }
+            let row = dv as u32;
+            for (u, du) in col.iter().enumerate() {
+                if let Some(du) = du {
+                    out.data[v as usize * cw as usize + u] = mask.get(*du, row);
+                }
+            }
+        }
+        return out;
+    }
+    let r = ((view.color_k.fx / view.depth_k.fx).ceil() as i64).clamp(1, 16);
+    for v in 0..mask.height {
+        for u in 0..mask.width {
+            if !mask.get(u, v) {
+                continue;
+            }
+            if let Some((_, (x, y))) = view.point(u, v) {
+                for dy in -r..=r {
+                    for dx in -r..=r {
+                        let (px, py) = (x.round() as i64 + dx, y.round() as i64 + dy);
+                        if px >= 0 && py >= 0 && px < cw as i64 && py < ch as i64 {
+                            out.data[py as usize * cw as usize + px as usize] = true;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // The splat radius already closes small gaps; shrink back by it.
+    out.erode((r / 2) as u32)
+}
+
+/// A rectangle mask in color pixels (the ROI fallback).
+pub fn rect_mask(width: u32, height: u32, r: &[f64; 4]) -> Mask {
+    let mut m = Mask::new(width, height);
+    let (x0, y0) = (r[0].max(0.0) as u32, r[1].max(0.0) as u32);
+    let (x1, y1) = (
+        (r[2].max(0.0) as u32).min(width),
+        (r[3].max(0.0) as u32).min(height),
+    );
+    for y in y0..y1 {
+        for x in x0..x1 {
+            m.data[y as usize * width as usize + x as usize] = true;
+        }
+    }
+    m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn erosion_removes_r_pixels_per_side() {
+        let mut m = Mask::new(20, 20);
+        for y in 5..15 {
+            for x in 2..18 {
+                m.data[y * 20 + x] = true;
+            }
+        }
+        let e = m.erode(2);
+        assert_eq!(e.bbox(), Some([4, 7, 16, 13]));
+        assert_eq!(m.erode(6).count(), 0);
+    }
+
+    #[test]
+    fn a_box_on_a_table_is_one_component_nearest_the_centre() {
+        // A synthetic depth map: a table plane at z = 1 m (facing the camera) with a
+        // 10 cm cube in the middle and a smaller one at the edge.
+        let k = Intrinsics {
+            width: 160,
+            height: 120,
+            fx: 150.0,
+            fy: 150.0,
+            cx: 79.5,
+            cy: 59.5,
+        };
+        let mut depth = DepthMap::new(160, 120);
+        for v in 0..120 {
+            for u in 0..160 {
+                let inside = (60..100).contains(&u) && (40..80).contains(&v);
+                let small = (5..15).contains(&u) && (50..60).contains(&v);
+                let z = if inside {
+                    0.9
+                } else if small {
+                    0.95
+                } else {
+                    1.0
+                };
+                depth.set(u, v, z);
+            }
+        }
+        let id = Isometry3::identity();
+        let view = DepthView {
+            depth: &depth,
+            depth_k: &k,
+            color_k: &k,
+            color_from_depth: &id,
+        };
+        let seg = segment(&view, &TargetHint::default(), 3).unwrap();
+        assert_eq!(seg.components.len(), 2, "{:?}", seg.components);
+        let i = choose(&seg, &TargetHint::default(), &k, None).unwrap();
+        let c = &seg.components[i];
+        assert_eq!(c.pixels, 40 * 40);
+        assert!((c.height_m - 0.1).abs() < 0.01);
+        let roi = TargetHint {
+            roi: Some([0.0, 45.0, 20.0, 65.0]),
+            point: None,
+        };
+        let j = choose(&seg, &roi, &k, None).unwrap();
+        assert_eq!(seg.components[j].pixels, 100);
+        assert!(seg.components[j].touches_border || seg.components[j].bbox_px[0] < 10.0);
+        let mask = component_mask(&seg, i);
+        assert_eq!(mask.count(), 1600);
+        assert_eq!(mask_to_color(&mask, &view).count(), 1600);
+    }
+}

@@ -1,0 +1,341 @@
+//! Stage 6: the images a VLM is shown, exactly as sent: the detection box, the scale axes
+//! (green X and blue Y with their metric lengths) and the 2x2 cross-section sheet.
+//!
+//! Images are drawn at the prompt size (longest side `max_side`); text is sized to stay
+//! legible when the image is shown 640 pixels wide.
+
+use image::{Rgb, RgbImage};
+
+use super::detect::Mask;
+use super::fuse::{Fused, VoxelGrid};
+
+use super::scale::ScaleResult;
+use crate::draw::{self, BLUE, GREEN, WHITE, YELLOW};
+
+/// Prompt images are legible at this display width.
+pub const SHOWN_WIDTH: u32 = 640;
+/// Smallest glyph height once shown.
+pub const MIN_GLYPH_PX: u32 = 11;
+
+/// "8.1 cm", "12 cm", "0.9 cm", "1.20 m".
+pub fn length_text(m: f64) -> String {
+    let cm = m * 100.0;
+    if m >= 1.0 {
+        format!("{m:.2} m")
+    } else if cm >= 10.0 {
+        format!("{cm:.0} cm")
+    } else {
+        format!("{cm:.1} cm")
+    }
+}
+
+/// The frame resized for the prompt, and the factor from color pixels to prompt pixels.
+pub fn base_image(color: &RgbImage, max_side: u32) -> (RgbImage, f64) {
+    let img = draw::fit_within(color, max_side);
+    let s = img.width() as f64 / color.width() as f64;
+    (img, s)
+}
+
+fn scale_for(img: &RgbImage) -> u32 {
+    draw::text_scale(img.width(), SHOWN_WIDTH, MIN_GLYPH_PX)
+}
+
+/// Object detection: the box and its label.
+pub fn bbox_image(color: &RgbImage, bbox_px: [f64; 4], label: &str, max_side: u32) -> RgbImage {
+    let (mut img, s) = base_image(color, max_side);
+    let b = bbox_px.map(|v| v * s);
+    let ts = scale_for(&img);
+    let w = (ts as f64 * 1.5).max(2.0);
+    draw::rect(&mut img, b[0], b[1], b[2], b[3], w, GREEN);
+    let (_, th) = draw::text_size(label, ts);
+    let y = if b[1] > th as f64 + 6.0 * ts as f64 {
+        b[1] as i64 - th as i64 - 5 * ts as i64
+    } else {
+        b[3] as i64 + ts as i64
+    };
+    draw::label(&mut img, b[0] as i64, y, label, ts, GREEN);
+    img
+}
+
+/// Scale estimation: the mask, its extreme points and the X (green) and Y (blue) extents.
+pub fn scale_image(color: &RgbImage, mask: &Mask, scale: &ScaleResult, max_side: u32) -> RgbImage {
+    let (mut img, s) = base_image(color, max_side);
+    // A light tint of the mask, sampled onto the prompt grid.
+    let (w, h) = img.dimensions();
+    let tint: Vec<bool> = (0..h)
+        .flat_map(|y| (0..w).map(move |x| (x, y)))
+        .map(|(x, y)| {
+            let (mx, my) = ((x as f64 / s) as u32, (y as f64 / s) as u32);
+            mx < mask.width && my < mask.height && mask.get(mx, my)
+        })
+        .collect();
+    draw::tint_mask(&mut img, &tint, YELLOW, 0.18);
+    let ts = scale_for(&img);
+    let lw = (ts as f64 * 1.2).max(2.0);
+    let p = |e: &super::scale::ExtremePoint| (e.px[0] * s, e.px[1] * s);
+    let (a, b, c, d) = (
+        p(&scale.min_x),
+        p(&scale.max_x),
+        p(&scale.min_y),
+        p(&scale.max_y),
+    );
+    draw::line(&mut img, a, b, lw, GREEN);
+    draw::line(&mut img, c, d, lw, BLUE);
+    for (q, col) in [(a, GREEN), (b, GREEN), (c, BLUE), (d, BLUE)] {
+        draw::dot(&mut img, q.0, q.1, lw * 1.6, WHITE);
+        draw::dot(&mut img, q.0, q.1, lw, col);
+    }
+    let text = |v: Option<f64>, axis: &str| match v {
+        Some(m) => format!("{axis} {}", length_text(m)),
+        None => format!("{axis} ?"),
+    };
+    let tx = text(scale.extent_x_m, "X");
+    let ty = text(scale.extent_y_m, "Y");
+    // X label above the higher end of the X segment's middle, Y label right of the Y
+    // segment's lower quarter: apart from each other and off the lines.
+    let (txw, txh) = draw::text_size(&tx, ts);
+    let mid_x = ((a.0 + b.0) / 2.0, a.1.min(b.1));
+    draw::label(
+        &mut img,
+        mid_x.0 as i64 - txw as i64 / 2,
+        mid_x.1 as i64 - txh as i64 - 8 * ts as i64,
+        &tx,
+        ts,
+        GREEN,
+    );
+    let low_y = (c.0.max(d.0), c.1 + 0.75 * (d.1 - c.1));
+    draw::label(
+        &mut img,
+        low_y.0 as i64 + 6 * ts as i64,
+        low_y.1 as i64 - txh as i64 / 2,
+        &ty,
+        ts,
+        BLUE,
+    );
+    if scale.through_object {
+        draw::label(
+            &mut img,
+            4,
+            4,
+            "depth passes through: plane footprint",
+            ts,
+            Rgb([255, 120, 80]),
+        );
+    }
+    img
+}
+
+/// Slices of a voxel grid: `fixed` axis at its middle; the other two are (horizontal,
+/// vertical) in the picture, vertical pointing up for the height axis.
+fn slice(grid: &VoxelGrid, fixed: usize) -> (usize, usize, Vec<bool>) {
+    let [nx, ny, nz] = grid.dims;
+    match fixed {
+        0 => {
+            let i = nx / 2;
+            (
+                ny,
+                nz,
+                (0..nz)
+                    .rev()
+                    .flat_map(|k| (0..ny).map(move |j| (j, k)))
+                    .map(|(j, k)| grid.get(i, j, k))
+                    .collect(),
+            )
+        }
+        1 => {
+            let j = ny / 2;
+            (
+                nx,
+                nz,
+                (0..nz)
+                    .rev()
+                    .flat_map(|k| (0..nx).map(move |i| (i, k)))
+                    .map(|(i, k)| grid.get(i, j, k))
+                    .collect(),
+            )
+        }
+        _ => {
+            let k = nz / 2;
+            (
+                nx,
+                ny,
+                (0..ny)
+                    .rev()
+                    .flat_map(|j| (0..nx).map(move |i| (i, j)))
+                    .map(|(i, j)| grid.get(i, j, k))
+                    .collect(),
+            )
+        }
+    }
+}
+
+fn nice_bar(max_m: f64) -> f64 {
+    for c in [0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0] {
+        if c >= max_m * 0.2 {
+            return c;
+        }
+    }
+    1.0
+}
+
+fn panel_title(img: &mut RgbImage, x: i64, y: i64, title: &str, ts: u32) {
+    draw::label(img, x + 4, y + 4, title, ts, WHITE);
+}
+
+/// Draws a slice into a panel with a scale bar.
+fn draw_slice(
+    img: &mut RgbImage,
+    origin: (i64, i64),
+    size: u32,
+    cells: (usize, usize, Vec<bool>),
+    voxel_m: f64,
+    title: &str,
+    ts: u32,
+) {
+    let (cw, chh, occ) = cells;
+    let extent = (cw.max(chh) as f64) * voxel_m;
+    let px_per_m = 0.72 * size as f64 / extent.max(1e-6);
+    let cell = voxel_m * px_per_m;
+    let (w_px, h_px) = (cw as f64 * cell, chh as f64 * cell);
+    let (ox, oy) = (
+        origin.0 as f64 + (size as f64 - w_px) / 2.0,
+        origin.1 as f64 + (size as f64 - h_px) / 2.0 + 0.04 * size as f64,
+    );
+    for r in 0..chh {
+        for c in 0..cw {
+            if occ[r * cw + c] {
+                let (x0, y0) = (ox + c as f64 * cell, oy + r as f64 * cell);
+                draw::fill_rect(
+                    img,
+                    x0.floor() as i64,
+                    y0.floor() as i64,
+                    (x0 + cell).ceil() as i64,
+                    (y0 + cell).ceil() as i64,
+                    Rgb([120, 190, 255]),
+                    1.0,
+                );
+            }
+        }
+    }
+    let bar = nice_bar(extent);
+    let bar_px = bar * px_per_m;
+    let by = origin.1 as f64 + size as f64 - 10.0 * ts as f64;
+    let bx = origin.0 as f64 + 8.0 * ts as f64;
+    draw::line(img, (bx, by), (bx + bar_px, by), ts as f64, WHITE);
+    draw::text_at(
+        img,
+        bx as i64,
+        by as i64 + 2 * ts as i64,
+        &length_text(bar),
+        ts,
+        WHITE,
+    );
+    panel_title(img, origin.0, origin.1, title, ts);
+}
+
+/// The 2x2 sheet: the object, then front, side and top slices of the fused volume, and a
+/// footer saying what the slices are.
+pub fn cross_section_sheet(
+    color: &RgbImage,
+    bbox_px: [f64; 4],
+    fused: &Fused,
+    panel: u32,
+) -> Option<RgbImage> {
+    let grid = fused.carved.as_ref().or(fused.grid.as_ref())?;
+    let ts = draw::text_scale(panel * 2, SHOWN_WIDTH, MIN_GLYPH_PX);
+    let footer = 22 * ts;
+    let mut img = RgbImage::from_pixel(panel * 2, panel * 2 + footer, Rgb([28, 30, 36]));
+    // The object, cropped with a margin.
+    let (bw, bh) = (bbox_px[2] - bbox_px[0], bbox_px[3] - bbox_px[1]);
+    let side = bw.max(bh) * 1.4;
+    let (cx, cy) = (
+        (bbox_px[0] + bbox_px[2]) / 2.0,
+        (bbox_px[1] + bbox_px[3]) / 2.0,
+    );
+    let x0 = (cx - side / 2.0).clamp(0.0, (color.width() as f64 - 1.0).max(0.0));
+    let y0 = (cy - side / 2.0).clamp(0.0, (color.height() as f64 - 1.0).max(0.0));
+    let cw = (side.min(color.width() as f64 - x0)).max(1.0) as u32;
+    let ch = (side.min(color.height() as f64 - y0)).max(1.0) as u32;
+    let crop = image::imageops::crop_imm(color, x0 as u32, y0 as u32, cw, ch).to_image();
+    let crop = image::imageops::resize(&crop, panel, panel, image::imageops::FilterType::Triangle);
+    image::imageops::replace(&mut img, &crop, 0, 0);
+    panel_title(&mut img, 0, 0, "object", ts);
+    let v = grid.voxel_m;
+    draw_slice(
+        &mut img,
+        (panel as i64, 0),
+        panel,
+        slice(grid, 1),
+        v,
+        "front slice (L x H)",
+        ts,
+    );
+    draw_slice(
+        &mut img,
+        (0, panel as i64),
+        panel,
+        slice(grid, 0),
+        v,
+        "side slice (W x H)",
+        ts,
+    );
+    draw_slice(
+        &mut img,
+        (panel as i64, panel as i64),
+        panel,
+        slice(grid, 2),
+        v,
+        "top slice (L x W)",
+        ts,
+    );
+    draw::line(
+        &mut img,
+        (panel as f64, 0.0),
+        (panel as f64, 2.0 * panel as f64),
+        2.0,
+        WHITE,
+    );
+    draw::line(
+        &mut img,
+        (0.0, panel as f64),
+        (2.0 * panel as f64, panel as f64),
+        2.0,
+        WHITE,
+    );
+    let lines = [
+        format!(
+            "Geometric slices of the fused shape ({} views)",
+            fused.views
+        ),
+        format!(
+            "not drawn by a model; L {} W {} H {}",
+            length_text(fused.length_m),
+            length_text(fused.width_m),
+            length_text(fused.height_m)
+        ),
+    ];
+    for (i, line) in lines.iter().enumerate() {
+        draw::text_at(
+            &mut img,
+            4 * ts as i64,
+            (2 * panel + 3 * ts + i as u32 * 10 * ts) as i64,
+            line,
+            ts,
+            YELLOW,
+        );
+    }
+    Some(img)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn lengths_read_naturally() {
+        assert_eq!(length_text(0.081), "8.1 cm");
+        assert_eq!(length_text(0.125), "12 cm");
+        assert_eq!(length_text(0.009), "0.9 cm");
+        assert_eq!(length_text(1.2), "1.20 m");
+    }
+}

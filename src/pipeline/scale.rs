@@ -1,0 +1,276 @@
+//! Stage 3: metric scale, the paper's method.
+//!
+//! Erode the target mask by 5 px, take its four extreme points (min-x, max-x, min-y, max-y),
+//! read each point's depth as the median of the non-zero depths in the 5x5 patch around it,
+//! back-project with the pinhole model X = (u − cx)·Z/fx, Y = (v − cy)·Z/fy, and measure the
+//! X and Y extents between the back-projected pairs.
+//!
+//! Two corrections, both reported next to the literal values:
+//! - oblique length: an extent is the 3D distance between its two points, not its projection
+//!   on the image plane, so a pair at different depths is not shortened;
+//! - erosion: the eroded mask is 2·5 px narrower than the object, so each extent gets that
+//!   width (and the half pixel at each end between a pixel centre and its edge) back at the
+//!   pair's depth.
+//!
+//! When the depth inside the mask is missing or reads the support plane behind the object
+//! (glass, reflective surfaces), the result is flagged `through_object` and the extents fall
+//! back to the mask's footprint on the plane: every point takes the depth at which the mask's
+//! lowest pixel (where the object meets the table) meets the plane.
+
+use nalgebra::Vector3;
+use serde::{Deserialize, Serialize};
+
+use super::detect::{min_height, Mask};
+use crate::capture::decode::DepthMap;
+use crate::geometry::{median, Intrinsics, Plane};
+
+pub const EROSION_PX: u32 = 5;
+/// Half-size of the depth patch (5x5).
+pub const PATCH_HALF: i64 = 2;
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ExtremePoint {
+    /// Color pixel (u, v).
+    pub px: [f64; 2],
+    /// Depth used for it, metres.
+    pub depth_m: Option<f64>,
+    /// Where the depth came from: `patch5`, `patch11` (widened after a hole) or `plane`.
+    pub depth_source: Option<String>,
+    /// Back-projected point in the color camera frame.
+    pub point_m: Option<[f64; 3]>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ScaleResult {
+    pub frame: usize,
+    pub min_x: ExtremePoint,
+    pub max_x: ExtremePoint,
+    pub min_y: ExtremePoint,
+    pub max_y: ExtremePoint,
+    /// The X and Y extents with both corrections.
+    pub extent_x_m: Option<f64>,
+    pub extent_y_m: Option<f64>,
+    /// The literal paper values: image-plane lengths between the eroded extreme points.
+    pub literal_x_m: Option<f64>,
+    pub literal_y_m: Option<f64>,
+    /// Share of mask pixels with depth.
+    pub depth_valid_fraction: f64,
+    /// Share of the valid depths inside the mask that lie on or behind the support plane.
+    pub depth_behind_fraction: f64,
+    pub through_object: bool,
+    /// `depth` or `plane_footprint`.
+    pub method: String,
+}
+
+/// Depth at a color pixel: median of the non-zero values in a (2h+1)² patch.
+fn patch_depth(depth: &DepthMap, u: f64, v: f64, half: i64) -> Option<f64> {
+    let (cu, cv) = (u.round() as i64, v.round() as i64);
+    let mut vals = Vec::with_capacity(((2 * half + 1) * (2 * half + 1)) as usize);
+    for y in cv - half..=cv + half {
+        for x in cu - half..=cu + half {
+            if x >= 0 && y >= 0 && (x as u32) < depth.width && (y as u32) < depth.height {
+                let z = depth.get(x as u32, y as u32);
+                if z > 0.0 {
+                    vals.push(z as f64);
+                }
+            }
+        }
+    }
+    median(&mut vals)
+}
+
+/// The four extreme points of a mask; each is the middle of the pixels on its extreme row or
+/// column.
+fn extremes(mask: &Mask) -> Option<[[f64; 2]; 4]> {
+    let bb = mask.bbox()?;
+    let (x0, y0, x1, y1) = (bb[0], bb[1], bb[2] - 1, bb[3] - 1);
+    let mid_of = |coords: Vec<u32>| -> f64 {
+        let n = coords.len();
+        if n == 0 {
+            return 0.0;
+        }
+        coords[n / 2] as f64
+    };
+    let col = |x: u32| mid_of((y0..=y1).filter(|&y| mask.get(x, y)).collect());
+    let row = |y: u32| mid_of((x0..=x1).filter(|&x| mask.get(x, y)).collect());
+    Some([
+        [x0 as f64, col(x0)],
+        [x1 as f64, col(x1)],
+        [row(y0), y0 as f64],
+        [row(y1), y1 as f64],
+    ])
+}
+
+/// Measures one frame. `mask` and `depth` are on the color pixel grid.
+pub fn measure(
+    frame: usize,
+    mask: &Mask,
+    depth: &DepthMap,
+    k: &Intrinsics,
+    plane: &Plane,
+    plane_threshold_m: f64,
+) -> Result<ScaleResult, String> {
+    let total = mask.count();
+    if total == 0 {
+        return Err("the mask is empty".into());
+    }
+    // Depth validity inside the (uneroded) mask.
+    let h_min = min_height(plane_threshold_m);
+    let (mut valid, mut behind) = (0usize, 0usize);
+    for (i, m) in mask.data.iter().enumerate() {
+        if !*m {
+            continue;
+        }
+        let z = depth.data[i];
+        if z > 0.0 {
+            valid += 1;
+            let (u, v) = (
+                (i % mask.width as usize) as f64,
+                (i / mask.width as usize) as f64,
+            );
+            if plane.distance(&k.back_project(u, v, z as f64)) < h_min {
+                behind += 1;
+            }
+        }
+    }
+    let valid_fraction = valid as f64 / total as f64;
+    let behind_fraction = if valid > 0 {
+        behind as f64 / valid as f64
+    } else {
+        1.0
+    };
+    let through = valid_fraction < 0.25 || behind_fraction > 0.5;
+
+    let eroded = mask.erode(EROSION_PX);
+    let eroded = if eroded.count() >= 4 {
+        eroded
+    } else {
+        mask.clone()
+    };
+    let ex = extremes(&eroded).ok_or("the mask is empty")?;
+    let erosion = if eroded.count() == mask.count() {
+        0.0
+    } else {
+        EROSION_PX as f64
+    };
+
+    // Depth per extreme point.
+    let contact = {
+        let bottom = ex[3];
+        let dir = Vector3::new(
+            (bottom[0] - k.cx) / k.fx,
+            (bottom[1] + erosion - k.cy) / k.fy,
+            1.0,
+        );
+        plane.intersect_ray(&dir).map(|p| p.z)
+    };
+    let point = |px: [f64; 2]| -> ExtremePoint {
+        let (z, src) = if through {
+            (contact, contact.map(|_| "plane"))
+        } else if let Some(z) = patch_depth(depth, px[0], px[1], PATCH_HALF) {
+            (Some(z), Some("patch5"))
+        } else if let Some(z) = patch_depth(depth, px[0], px[1], 2 * PATCH_HALF + 1) {
+            (Some(z), Some("patch11"))
+        } else {
+            (None, None)
+        };
+        ExtremePoint {
+            px,
+            depth_m: z,
+            depth_source: src.map(str::to_owned),
+            point_m: z.map(|z| {
+                let p = k.back_project(px[0], px[1], z);
+                [p.x, p.y, p.z]
+            }),
+        }
+    };
+    let [a, b, c, d] = ex.map(point);
+    let lengths =
+        |p: &ExtremePoint, q: &ExtremePoint, f: f64, axis: usize| -> (Option<f64>, Option<f64>) {
+            let (Some(pp), Some(qq), Some(zp), Some(zq)) =
+                (p.point_m, q.point_m, p.depth_m, q.depth_m)
+            else {
+                return (None, None);
+            };
+            let (pv, qv) = (Vector3::from(pp), Vector3::from(qq));
+            let z = 0.5 * (zp + zq);
+            let literal = (pv[axis] - qv[axis]).abs();
+            // Mask pixels cover [u − ½, u + ½]: the extreme pixel centres sit half a pixel inside
+            // the silhouette, so one pixel is added besides the eroded width.
+            let corrected = (pv - qv).norm() + (2.0 * erosion + 1.0) * z / f;
+            (Some(corrected), Some(literal))
+        };
+    let (x, lx) = lengths(&b, &a, k.fx, 0);
+    let (y, ly) = lengths(&d, &c, k.fy, 1);
+    Ok(ScaleResult {
+        frame,
+        min_x: a,
+        max_x: b,
+        min_y: c,
+        max_y: d,
+        extent_x_m: x,
+        extent_y_m: y,
+        literal_x_m: lx,
+        literal_y_m: ly,
+        depth_valid_fraction: valid_fraction,
+        depth_behind_fraction: behind_fraction,
+        through_object: through,
+        method: if through { "plane_footprint" } else { "depth" }.to_owned(),
+    })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn k() -> Intrinsics {
+        Intrinsics {
+            width: 200,
+            height: 200,
+            fx: 200.0,
+            fy: 200.0,
+            cx: 99.5,
+            cy: 99.5,
+        }
+    }
+
+    /// A fronto-parallel plate 40 px wide at 0.5 m in front of a wall at 1 m.
+    fn scene(plate_depth: f32) -> (Mask, DepthMap, Plane) {
+        let mut mask = Mask::new(200, 200);
+        let mut depth = DepthMap::new(200, 200);
+        for y in 0..200 {
+            for x in 0..200 {
+                let inside = (80..120).contains(&x) && (60..140).contains(&y);
+                mask.data[y * 200 + x] = inside;
+                depth.set(x as u32, y as u32, if inside { plate_depth } else { 1.0 });
+            }
+        }
+        let plane = Plane::from_normal_point(Vector3::z(), Vector3::new(0.0, 0.0, 1.0)).unwrap();
+        (mask, depth, plane)
+    }
+
+    #[test]
+    fn extents_add_back_the_erosion() {
+        let (mask, depth, plane) = scene(0.5);
+        let r = measure(0, &mask, &depth, &k(), &plane, 0.005).unwrap();
+        // 40 px at 0.5 m and f = 200: 0.1 m; 80 px: 0.2 m.
+        let x = r.extent_x_m.unwrap();
+        let y = r.extent_y_m.unwrap();
+        assert!((x - 0.1).abs() < 0.003, "{x}");
+        assert!((y - 0.2).abs() < 0.003, "{y}");
+        // The literal value is 10 px short (and one more: extreme pixel centres).
+        assert!((r.literal_x_m.unwrap() - 0.0725).abs() < 0.003);
+        assert!(!r.through_object);
+        assert_eq!(r.min_x.depth_source.as_deref(), Some("patch5"));
+    }
+
+    #[test]
+    fn depth_through_the_object_is_flagged_and_falls_back_to_the_plane() {
+        let (mask, depth, plane) = scene(1.0);
+        let r = measure(0, &mask, &depth, &k(), &plane, 0.005).unwrap();
+        assert!(r.through_object);
+        assert_eq!(r.method, "plane_footprint");
+        assert_eq!(r.min_x.depth_source.as_deref(), Some("plane"));
+        assert!(r.depth_behind_fraction > 0.99);
+    }
+}

@@ -1,0 +1,521 @@
+//! The Rerun adapter: entity paths (DESIGN.md, viewer contract), one log function per stage
+//! output, and the layout, built in code and embedded in every recording.
+//!
+//! Timelines are `frame` (the capture's color frame index) and `log_time` (the MCAP log time);
+//! the SDK's wall-clock `log_time` and `log_tick` are switched off.
+
+use std::path::Path;
+
+use anyhow::Context as _;
+use rerun::blueprint::{
+    Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView,
+    Spatial3DView, Tabs, TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
+};
+use rerun::RecordingStream;
+
+use crate::capture::RgbdFrame;
+use crate::geometry::isometry_parts;
+use crate::pipeline::detect::Mask;
+use crate::pipeline::scale::ScaleResult;
+use crate::warnings::Warning;
+
+pub const APP_ID: &str = "physquant";
+
+/// Entity paths of the viewer contract.
+pub mod paths {
+    pub const CAMERA: &str = "world/camera";
+    pub const RGB: &str = "world/camera/rgb";
+    pub const DEPTH: &str = "world/camera/depth";
+    pub const MASK: &str = "world/camera/rgb/mask";
+    pub const DETECTION: &str = "world/camera/rgb/detection";
+    pub const SCALE_AXES: &str = "world/camera/rgb/scale_axes";
+    pub const OBJECT_POINTS: &str = "world/object/points";
+    pub const OBJECT_BOX: &str = "world/object/size";
+    pub const CROSS_SECTION: &str = "stages/cross_section";
+    pub const VLM: &str = "stages/vlm";
+    pub const PROMPT: &str = "stages/prompt";
+    pub const MASS: &str = "metrics/mass_kg";
+    pub const MASS_PER_FRAME: &str = "metrics/mass_kg/single_view";
+    pub const WARNINGS: &str = "stages/warnings";
+}
+
+pub const TIMELINE_FRAME: &str = "frame";
+pub const TIMELINE_LOG_TIME: &str = "log_time";
+
+/// Where the recording goes.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub enum Sink {
+    Save(std::path::PathBuf),
+    Spawn,
+    Connect(String),
+}
+
+/// The layout: the camera view with its overlays, the 3D world, depth, and the stage panels.
+pub fn blueprint() -> Blueprint {
+    let camera = Spatial2DView::new("camera")
+        .with_origin(paths::CAMERA)
+        .with_contents([format!("{}/**", paths::RGB)]);
+    let depth = Spatial2DView::new("depth")
+        .with_origin(paths::CAMERA)
+        .with_contents([paths::DEPTH.to_owned(), paths::DETECTION.to_owned()]);
+    // The object, its size box and the camera; the whole-scene depth cloud would zoom the
+    // view out to the table.
+    let world = Spatial3DView::new("world")
+        .with_origin("world")
+        .with_contents(["+ world/**".to_owned(), format!("- {}", paths::DEPTH)]);
+    let reasoning = TextDocumentView::new("reasoning").with_origin(paths::VLM);
+    let sections = Spatial2DView::new("cross-section").with_origin(paths::CROSS_SECTION);
+    let prompts = Spatial2DView::new("prompt images").with_origin(paths::PROMPT);
+    let mass = TimeSeriesView::new("mass (kg)").with_origin("metrics");
+    let warnings = TextLogView::new("warnings").with_origin(paths::WARNINGS);
+    let left = Vertical::new([
+        camera.into(),
+        Horizontal::new([depth.into(), world.into()]).into(),
+    ])
+    .with_row_shares([0.6, 0.4]);
+    let right = Vertical::new([
+        Tabs::new([reasoning.into(), prompts.into(), sections.into()]).into(),
+        Tabs::new([mass.into(), warnings.into()]).into(),
+    ])
+    .with_row_shares([0.62, 0.38]);
+    Blueprint::new(Horizontal::new([left.into(), right.into()]).with_column_shares([0.62, 0.38]))
+        .with_blueprint_panel(
+            BlueprintPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed),
+        )
+        .with_selection_panel(
+            SelectionPanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed),
+        )
+        .with_time_panel(
+            TimePanel::new().with_state(rerun::blueprint::components::PanelState::Collapsed),
+        )
+}
+
+/// The layouts `viewer_layouts/` holds, by file name.
+pub const LAYOUTS: &[&str] = &["replay.rbl"];
+
+/// Writes every layout into `dir`.
+pub fn write_layouts(dir: &Path) -> anyhow::Result<Vec<std::path::PathBuf>> {
+    std::fs::create_dir_all(dir).with_context(|| format!("cannot create {}", dir.display()))?;
+    let path = dir.join(LAYOUTS[0]);
+    write_layout(&path)?;
+    Ok(vec![path])
+}
+
+/// Writes the layout as a `.rbl` file (a blueprint-only Rerun file).
+pub fn write_layout(path: &Path) -> anyhow::Result<()> {
+    let (rec, storage) = rerun::RecordingStreamBuilder::new(APP_ID)
+        .memory()
+        .context("cannot start an in-memory recording")?;
+    blueprint()
+        .send(
+            &rec,
+            BlueprintActivation {
+                make_active: true,
+                make_default: true,
+            },
+        )
+        .context("cannot build the layout")?;
+    rec.flush_blocking().ok();
+    let msgs: Vec<_> = storage
+        .take()
+        .into_iter()
+        .filter(|m| m.store_id().kind() == rerun::StoreKind::Blueprint)
+        .collect();
+    let sink = rerun::sink::FileSink::new(path)
+        .with_context(|| format!("cannot write {}", path.display()))?;
+    for m in msgs {
+        sink.send(m);
+    }
+    sink.flush_blocking(std::time::Duration::from_secs(10))
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    Ok(())
+}
+
+/// Logs stage outputs to a recording.
+pub struct Viewer {
+    pub rec: RecordingStream,
+}
+
+fn err(e: rerun::RecordingStreamError) -> anyhow::Error {
+    anyhow::anyhow!("viewer logging failed: {e}")
+}
+
+impl Viewer {
+    /// Opens a recording with the layout embedded.
+    pub fn open(sink: &Sink, recording_name: &str) -> anyhow::Result<Self> {
+        let builder = rerun::RecordingStreamBuilder::new(APP_ID);
+        let rec = match sink {
+            Sink::Save(path) => builder
+                .save(path)
+                .with_context(|| format!("cannot write the recording {}", path.display()))?,
+            Sink::Spawn => builder
+                .spawn()
+                .context("cannot spawn a Rerun viewer (is `rerun` on PATH?)")?,
+            Sink::Connect(url) => builder
+                .connect_grpc_opts(url.clone())
+                .with_context(|| format!("cannot connect to a Rerun viewer at {url}"))?,
+        };
+        Self::with_recording(rec, recording_name)
+    }
+
+    /// Wraps an existing recording (the tests use an in-memory one).
+    pub fn with_recording(rec: RecordingStream, recording_name: &str) -> anyhow::Result<Self> {
+        rec.set_log_time_enabled(false);
+        rec.set_log_tick_enabled(false);
+        rec.send_recording_name(recording_name).map_err(err)?;
+        blueprint()
+            .send(
+                &rec,
+                BlueprintActivation {
+                    make_active: true,
+                    make_default: true,
+                },
+            )
+            .map_err(err)?;
+        rec.log_static(
+            paths::MASK,
+            &rerun::AnnotationContext::new([
+                (
+                    0,
+                    "background",
+                    rerun::Rgba32::from_unmultiplied_rgba(0, 0, 0, 0),
+                ),
+                (1, "target", rerun::Rgba32::from_rgb(250, 210, 40)),
+            ]),
+        )
+        .map_err(err)?;
+        Ok(Self { rec })
+    }
+
+    fn at(&self, frame: usize, log_time_ns: u64) {
+        self.rec.set_time_sequence(TIMELINE_FRAME, frame as i64);
+        self.rec
+            .set_timestamp_nanos_since_epoch(TIMELINE_LOG_TIME, log_time_ns as i64);
+    }
+
+    /// Camera (pinhole and pose), color and depth registered to color pixels.
+    pub fn frame(
+        &self,
+        frame: &RgbdFrame,
+        color_encoded: Option<&[u8]>,
+        depth_in_color: &crate::capture::decode::DepthMap,
+    ) -> anyhow::Result<()> {
+        self.at(frame.index, frame.log_time_ns);
+        let k = &frame.color_k;
+        self.rec
+            .log(
+                paths::CAMERA,
+                &rerun::Pinhole::from_focal_length_and_resolution(
+                    [k.fx as f32, k.fy as f32],
+                    [k.width as f32, k.height as f32],
+                )
+                .with_principal_point([k.cx as f32, k.cy as f32])
+                .with_camera_xyz(rerun::components::ViewCoordinates::RDF)
+                .with_image_plane_distance(0.15),
+            )
+            .map_err(err)?;
+        if let Some(pose) = &frame.world_from_camera {
+            let (t, q) = isometry_parts(pose);
+            self.rec
+                .log(
+                    paths::CAMERA,
+                    &rerun::Transform3D::from_translation_rotation(
+                        [t[0] as f32, t[1] as f32, t[2] as f32],
+                        rerun::Quaternion::from_xyzw([
+                            q[0] as f32,
+                            q[1] as f32,
+                            q[2] as f32,
+                            q[3] as f32,
+                        ]),
+                    ),
+                )
+                .map_err(err)?;
+        }
+        match color_encoded {
+            Some(bytes) => self
+                .rec
+                .log(
+                    paths::RGB,
+                    &rerun::EncodedImage::from_file_contents(bytes.to_vec()),
+                )
+                .map_err(err)?,
+            None => self
+                .rec
+                .log(
+                    paths::RGB,
+                    &rerun::Image::from_rgb24(
+                        frame.color.as_raw().clone(),
+                        [frame.color.width(), frame.color.height()],
+                    ),
+                )
+                .map_err(err)?,
+        }
+        let mut mm = Vec::with_capacity(depth_in_color.data.len() * 2);
+        for z in &depth_in_color.data {
+            let v = (z * 1000.0).round().clamp(0.0, 65535.0) as u16;
+            mm.extend_from_slice(&v.to_ne_bytes());
+        }
+        self.rec
+            .log(
+                paths::DEPTH,
+                &rerun::DepthImage::from_gray16(mm, [depth_in_color.width, depth_in_color.height])
+                    .with_meter(1000.0),
+            )
+            .map_err(err)?;
+        Ok(())
+    }
+
+    pub fn detection(
+        &self,
+        frame: usize,
+        log_time_ns: u64,
+        bbox: [f64; 4],
+        label: &str,
+    ) -> anyhow::Result<()> {
+        self.at(frame, log_time_ns);
+        self.rec
+            .log(
+                paths::DETECTION,
+                &rerun::Boxes2D::from_mins_and_sizes(
+                    [(bbox[0] as f32, bbox[1] as f32)],
+                    [((bbox[2] - bbox[0]) as f32, (bbox[3] - bbox[1]) as f32)],
+                )
+                .with_labels([label.to_owned()])
+                .with_colors([rerun::Color::from_rgb(40, 220, 60)]),
+            )
+            .map_err(err)
+    }
+
+    pub fn mask(&self, frame: usize, log_time_ns: u64, mask: &Mask) -> anyhow::Result<()> {
+        self.at(frame, log_time_ns);
+        let data: Vec<u8> = mask.data.iter().map(|b| u8::from(*b)).collect();
+        self.rec
+            .log(
+                paths::MASK,
+                &rerun::SegmentationImage::new(
+                    data,
+                    rerun::components::ImageFormat::segmentation(
+                        [mask.width, mask.height],
+                        rerun::datatypes::ChannelDatatype::U8,
+                    ),
+                )
+                .with_opacity(0.35),
+            )
+            .map_err(err)
+    }
+
+    pub fn scale(&self, frame: usize, log_time_ns: u64, s: &ScaleResult) -> anyhow::Result<()> {
+        self.at(frame, log_time_ns);
+        let p = |e: &crate::pipeline::scale::ExtremePoint| (e.px[0] as f32, e.px[1] as f32);
+        let fmt = |v: Option<f64>, a: &str| match v {
+            Some(m) => format!("{a} {}", crate::pipeline::prompt::length_text(m)),
+            None => format!("{a} ?"),
+        };
+        self.rec
+            .log(
+                paths::SCALE_AXES,
+                &rerun::LineStrips2D::new([
+                    vec![p(&s.min_x), p(&s.max_x)],
+                    vec![p(&s.min_y), p(&s.max_y)],
+                ])
+                .with_colors([
+                    rerun::Color::from_rgb(40, 220, 60),
+                    rerun::Color::from_rgb(40, 110, 255),
+                ])
+                .with_labels([fmt(s.extent_x_m, "X"), fmt(s.extent_y_m, "Y")])
+                .with_radii([rerun::Radius::new_ui_points(2.5)]),
+            )
+            .map_err(err)
+    }
+
+    /// The world's axes: z up for captures with poses (synthetic and imported captures use a
+    /// z-up world).
+    pub fn world_up(&self) -> anyhow::Result<()> {
+        self.rec
+            .log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())
+            .map_err(err)
+    }
+
+    /// The estimated size as an oriented box on the support plane.
+    pub fn object_box(
+        &self,
+        grid: &crate::pipeline::fuse::VoxelGrid,
+        size: [f64; 3],
+        label: &str,
+    ) -> anyhow::Result<()> {
+        use nalgebra::{Matrix3, Rotation3, UnitQuaternion, Vector3};
+        let [a0, a1, a2] = grid.axes.map(Vector3::from);
+        // Axis 0 of the grid is the footprint's length.
+        let centre = grid.centre(0, 0, 0) - (a0 + a1 + a2) * (grid.voxel_m / 2.0)
+            + a0 * (grid.dims[0] as f64 * grid.voxel_m / 2.0)
+            + a1 * (grid.dims[1] as f64 * grid.voxel_m / 2.0)
+            + a2 * (size[2] / 2.0);
+        let rot = Rotation3::from_matrix_unchecked(Matrix3::from_columns(&[a0, a1, a2]));
+        let q = UnitQuaternion::from_rotation_matrix(&rot);
+        self.rec
+            .log_static(
+                paths::OBJECT_BOX,
+                &rerun::Boxes3D::from_centers_and_half_sizes(
+                    [(centre.x as f32, centre.y as f32, centre.z as f32)],
+                    [(
+                        (size[0] / 2.0) as f32,
+                        (size[1] / 2.0) as f32,
+                        (size[2] / 2.0) as f32,
+                    )],
+                )
+                .with_quaternions([rerun::Quaternion::from_xyzw([
+                    q.i as f32, q.j as f32, q.k as f32, q.w as f32,
+                ])])
+                .with_labels([label.to_owned()])
+                .with_colors([rerun::Color::from_rgb(250, 210, 40)]),
+            )
+            .map_err(err)
+    }
+
+    pub fn object_points(&self, points: &[[f32; 3]]) -> anyhow::Result<()> {
+        self.rec
+            .log_static(
+                paths::OBJECT_POINTS,
+                &rerun::Points3D::new(points.iter().copied())
+                    .with_colors([rerun::Color::from_rgb(120, 190, 255)])
+                    .with_radii([rerun::Radius::new_ui_points(2.0)]),
+            )
+            .map_err(err)
+    }
+
+    pub fn image_png(&self, path: &str, png: &[u8]) -> anyhow::Result<()> {
+        self.rec
+            .log_static(path, &rerun::EncodedImage::from_file_contents(png.to_vec()))
+            .map_err(err)
+    }
+
+    pub fn markdown(&self, path: &str, md: &str) -> anyhow::Result<()> {
+        self.rec
+            .log_static(path, &rerun::TextDocument::from_markdown(md))
+            .map_err(err)
+    }
+
+    pub fn mass(&self, path: &str, frame: usize, log_time_ns: u64, kg: f64) -> anyhow::Result<()> {
+        self.at(frame, log_time_ns);
+        self.rec.log(path, &rerun::Scalars::new([kg])).map_err(err)
+    }
+
+    /// A warning on the timeline at the frame it concerns.
+    pub fn warning(&self, at: (usize, u64), w: &Warning) -> anyhow::Result<()> {
+        let text = format!("[{}/{}] {}", w.stage, w.code, w.message);
+        self.at(at.0, at.1);
+        self.rec
+            .log(
+                paths::WARNINGS,
+                &rerun::TextLog::new(text).with_level(rerun::TextLogLevel::WARN),
+            )
+            .map_err(err)
+    }
+
+    pub fn finish(self) -> anyhow::Result<()> {
+        self.rec
+            .flush_blocking()
+            .map_err(|e| anyhow::anyhow!("cannot finish the recording: {e}"))
+    }
+}
+
+/// The viewer as a pipeline recorder.
+pub struct ViewerRecorder {
+    pub viewer: Viewer,
+}
+
+impl crate::pipeline::Recorder for ViewerRecorder {
+    fn frame(
+        &mut self,
+        capture: &crate::capture::Capture,
+        frame: &RgbdFrame,
+        depth_in_color: &crate::capture::decode::DepthMap,
+    ) -> anyhow::Result<()> {
+        // JPEG and PNG frames go in as they are; raw frames as pixels.
+        let encoded = capture
+            .color_bytes(frame.pair)
+            .ok()
+            .and_then(|b| crate::capture::decode::compressed_payload(capture.color_kind(), &b));
+        self.viewer.frame(frame, encoded.as_deref(), depth_in_color)
+    }
+
+    fn detection(
+        &mut self,
+        frame: &RgbdFrame,
+        det: &crate::pipeline::Detection,
+        mask_color: &Mask,
+        label: &str,
+    ) -> anyhow::Result<()> {
+        let text = format!("{label} ({})", det.source.replace('_', " "));
+        self.viewer
+            .detection(frame.index, frame.log_time_ns, det.bbox_px, &text)?;
+        self.viewer.mask(frame.index, frame.log_time_ns, mask_color)
+    }
+
+    fn scale(&mut self, frame: &RgbdFrame, s: &ScaleResult) -> anyhow::Result<()> {
+        self.viewer.scale(frame.index, frame.log_time_ns, s)
+    }
+
+    fn single_view_mass(&mut self, frame: usize, log_time_ns: u64, kg: f64) -> anyhow::Result<()> {
+        self.viewer
+            .mass(paths::MASS_PER_FRAME, frame, log_time_ns, kg)
+    }
+
+    fn fused(&mut self, fused: &crate::pipeline::fuse::Fused) -> anyhow::Result<()> {
+        self.viewer.object_points(&fused.points)?;
+        if let (Some(grid), true) = (&fused.grid, fused.method != "single_view") {
+            self.viewer.world_up()?;
+            let label = format!(
+                "{} x {} x {}",
+                crate::pipeline::prompt::length_text(fused.length_m),
+                crate::pipeline::prompt::length_text(fused.width_m),
+                crate::pipeline::prompt::length_text(fused.height_m)
+            );
+            self.viewer.object_box(
+                grid,
+                [fused.length_m, fused.width_m, fused.height_m],
+                &label,
+            )?;
+        }
+        Ok(())
+    }
+
+    fn prompt_image(
+        &mut self,
+        tool: crate::pipeline::Tool,
+        _log_time_ns: u64,
+        _format: &str,
+        bytes: &[u8],
+    ) -> anyhow::Result<()> {
+        if tool == crate::pipeline::Tool::CrossSection {
+            self.viewer.image_png(paths::CROSS_SECTION, bytes)?;
+        }
+        self.viewer
+            .image_png(&format!("{}/{}", paths::PROMPT, tool.name()), bytes)
+    }
+
+    fn estimate(
+        &mut self,
+        replay: &crate::pipeline::Replay,
+        markdown: &str,
+        _log_time_ns: u64,
+    ) -> anyhow::Result<()> {
+        self.viewer
+            .markdown(&format!("{}/{}", paths::VLM, "mass"), markdown)?;
+        if let Some(kg) = replay.summary.mass_kg {
+            // A flat line over the sampled frames: the fused estimate next to the single views.
+            for f in &replay.frames {
+                self.viewer.mass(paths::MASS, f.index, f.log_time_ns, kg)?;
+            }
+        }
+        Ok(())
+    }
+
+    fn warning(&mut self, at: (usize, u64), w: &Warning) -> anyhow::Result<()> {
+        self.viewer.warning(at, w)
+    }
+
+    fn finish(self: Box<Self>) -> anyhow::Result<()> {
+        self.viewer.finish()
+    }
+}
