@@ -508,53 +508,45 @@ mod tests {
 
     #[test]
     fn a_box_on_a_table_is_one_component_nearest_the_centre() {
-        // A synthetic depth map: a table plane at z = 1 m (facing the camera) with a
-        // 10 cm cube in the middle and a smaller one at the edge.
-        let k = Intrinsics {
-            width: 160,
-            height: 120,
-            fx: 150.0,
-            fy: 150.0,
-            cx: 79.5,
-            cy: 59.5,
+        use crate::synth::{self, render, ShapeKind, SynthSpec};
+        // A 10 x 6 x 5 cm box rendered on the table, seen from the orbit's first pose.
+        let spec = SynthSpec {
+            frames: 4,
+            ..SynthSpec::new(ShapeKind::Box)
         };
-        let mut depth = DepthMap::new(160, 120);
-        for v in 0..120 {
-            for u in 0..160 {
-                let inside = (60..100).contains(&u) && (40..80).contains(&v);
-                let small = (5..15).contains(&u) && (50..60).contains(&v);
-                let z = if inside {
-                    0.9
-                } else if small {
-                    0.95
-                } else {
-                    1.0
-                };
-                depth.set(u, v, z);
-            }
-        }
+        let (object, mat) = synth::build_object(&spec).unwrap();
+        let pose = synth::orbit(&spec, &object)[0];
+        let scene = render::Scene::new(object, *mat, 0.3);
+        let color_k = synth::color_intrinsics(320, 240, 62.0);
+        let depth_k = color_k.scaled_to(160, 120);
+        let depth = render::render_depth(&scene, &pose, &depth_k, 1, 0);
         let id = Isometry3::identity();
         let view = DepthView {
             depth: &depth,
-            depth_k: &k,
-            color_k: &k,
+            depth_k: &depth_k,
+            color_k: &color_k,
             color_from_depth: &id,
         };
         let seg = segment(&view, &TargetHint::default(), 3).unwrap();
-        assert_eq!(seg.components.len(), 2, "{:?}", seg.components);
-        let i = choose(&seg, &TargetHint::default(), &k, None).unwrap();
+        assert_eq!(seg.components.len(), 1, "{:?}", seg.components);
+        let i = choose(&seg, &TargetHint::default(), &color_k, None).unwrap();
         let c = &seg.components[i];
-        assert_eq!(c.pixels, 40 * 40);
-        assert!((c.height_m - 0.1).abs() < 0.01);
-        let roi = TargetHint {
-            roi: Some([0.0, 45.0, 20.0, 65.0]),
+        assert!((c.height_m - 0.05).abs() < 0.006, "{c:?}");
+        assert!(!c.touches_border);
+        // Its box holds the image centre, and an ROI elsewhere finds nothing.
+        assert!(c.bbox_px[0] < 160.0 && c.bbox_px[2] > 160.0, "{c:?}");
+        let far = TargetHint {
+            roi: Some([0.0, 0.0, 20.0, 20.0]),
             point: None,
         };
-        let j = choose(&seg, &roi, &k, None).unwrap();
-        assert_eq!(seg.components[j].pixels, 100);
-        assert!(seg.components[j].touches_border || seg.components[j].bbox_px[0] < 10.0);
+        assert_eq!(choose(&seg, &far, &color_k, None), None);
         let mask = component_mask(&seg, i);
-        assert_eq!(mask.count(), 1600);
-        assert_eq!(mask_to_color(&mask, &view).count(), 1600);
+        assert_eq!(mask.count(), c.pixels);
+        // In color pixels the mask is four times as many pixels (twice the resolution).
+        let in_color = mask_to_color(&mask, &view).count() as f64;
+        assert!(
+            (in_color / (4.0 * c.pixels as f64) - 1.0).abs() < 0.1,
+            "{in_color}"
+        );
     }
 }
