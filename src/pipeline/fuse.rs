@@ -157,6 +157,8 @@ pub struct Fused {
     pub height_m: f64,
     pub voxel_m: Option<f64>,
     pub views: usize,
+    /// Frames left out because their mask disagreed with the other views.
+    pub dropped_frames: Vec<usize>,
     /// Support plane in the world frame (multi-view) or the camera frame (single view).
     pub plane: Plane,
     #[serde(skip)]
@@ -366,87 +368,48 @@ fn carve(frames: &[&FuseFrame<'_>]) -> Result<Fused, String> {
             ))
         })
         .collect();
-    let nviews = projectors.len();
     // One view seeing a voxel outside the silhouette removes it (the visual hull); free
-    // space needs two views, since a single depth reading can be an outlier.
-    let free_votes_needed = if nviews >= 4 { 2 } else { 1 };
+    // space needs two views, since a single depth reading can be an outlier. Color-cue
+    // silhouettes (depth unusable) are noisier than depth masks: two views must agree.
+    let nviews = projectors.len();
     let use_depth = !silhouette_only;
-    let plane_slices: Vec<usize> = (0..dims[2]).collect();
-    let threads = std::thread::available_parallelism()
-        .map(|n| n.get())
-        .unwrap_or(1);
-    let per = dims[2].div_ceil(threads).max(1);
-    // Per voxel: kept or carved, and the truncated signed distance to the measured surface
-    // averaged over the views that see it near the surface (positive in front).
-    let trunc = voxel + 3.0 * depth_sigma(0.5);
-    let results: Vec<Vec<(bool, f32, u8)>> = std::thread::scope(|s| {
-        let handles: Vec<_> = plane_slices
-            .chunks(per)
-            .map(|ks| {
-                let grid = &grid;
-                let projectors = &projectors;
-                s.spawn(move || {
-                    let mut out = Vec::with_capacity(ks.len() * dims[0] * dims[1]);
-                    for &k in ks {
-                        for j in 0..dims[1] {
-                            for i in 0..dims[0] {
-                                let x = grid.centre(i, j, k);
-                                let (mut seen, mut outside, mut free) = (0, 0, 0);
-                                let (mut sdf, mut weight) = (0.0f64, 0u8);
-                                for (p, mask, f) in projectors {
-                                    let xd = p.depth_from_world * Point3::from(x);
-                                    let Some((u, v)) = p.k.project(&xd.coords) else {
-                                        continue;
-                                    };
-                                    let (ui, vi) = (u.round(), v.round());
-                                    if ui < 0.0
-                                        || vi < 0.0
-                                        || ui >= p.k.width as f64
-                                        || vi >= p.k.height as f64
-                                    {
-                                        continue;
-                                    }
-                                    seen += 1;
-                                    let (ui, vi) = (ui as u32, vi as u32);
-                                    if !mask.get(ui, vi) {
-                                        outside += 1;
-                                        break;
-                                    }
-                                    if use_depth && !f.through_object {
-                                        let z = f.view.depth.get(ui, vi) as f64;
-                                        if z > 0.0 {
-                                            let d = z - xd.z;
-                                            let tol = 0.5 * voxel + 2.5 * depth_sigma(xd.z);
-                                            if d > tol {
-                                                free += 1;
-                                            }
-                                            if d > -trunc {
-                                                sdf += d.min(trunc);
-                                                weight = weight.saturating_add(1);
-                                            }
-                                        }
-                                    }
-                                }
-                                let kept = seen >= 3 && outside == 0 && free < free_votes_needed;
-                                let mean = if weight > 0 {
-                                    (sdf / weight as f64) as f32
-                                } else {
-                                    0.0
-                                };
-                                out.push((kept, mean, weight));
-                            }
-                        }
-                    }
-                    out
-                })
-            })
-            .collect();
-        handles
+    let strict = Votes {
+        outside: if silhouette_only && nviews >= 6 { 2 } else { 1 },
+        free: if nviews >= 4 { 2 } else { 1 },
+        use_depth,
+    };
+    // A first, lenient pass; a frame whose mask disagrees with the others (a wrong target, a
+    // cue gone astray) is dropped before the strict pass.
+    let lenient = Votes {
+        outside: (nviews / 4).max(strict.outside + 1),
+        ..strict
+    };
+    let mut dropped = Vec::new();
+    let first = carve_cells(&grid, &projectors, &lenient, voxel);
+    let mut hull = grid.clone();
+    hull.occupied = first.iter().map(|c| c.0).collect();
+    keep_largest(&mut hull);
+    // The lenient hull bounds the object: refit the grid around it for finer voxels.
+    if let Some(tight) = refit(&hull) {
+        grid = tight;
+    }
+    let voxel = grid.voxel_m;
+    let dims = grid.dims;
+    let projectors = if nviews >= 6 {
+        let (kept, out): (Vec<_>, Vec<_>) = projectors
             .into_iter()
-            .map(|h| h.join().unwrap_or_default())
-            .collect()
-    });
-    let cells: Vec<(bool, f32, u8)> = results.concat();
+            .partition(|(p, mask, _)| agreement(&hull, p, mask) >= 0.6);
+        if kept.len() >= 4 {
+            dropped = out.iter().map(|(_, _, f)| f.frame).collect();
+            kept
+        } else {
+            kept.into_iter().chain(out).collect()
+        }
+    } else {
+        projectors
+    };
+    let nviews = projectors.len();
+    let cells = carve_cells(&grid, &projectors, &strict, voxel);
     if cells.len() != dims[0] * dims[1] * dims[2] {
         return Err("voxel carving failed".into());
     }
@@ -483,11 +446,197 @@ fn carve(frames: &[&FuseFrame<'_>]) -> Result<Fused, String> {
         height_m: height,
         voxel_m: Some(voxel),
         views: nviews,
+        dropped_frames: dropped,
         plane,
         points: grid.surface(),
         grid: Some(grid),
         carved: Some(carved_grid),
     })
+}
+
+/// A grid with the same axes around the occupied voxels of `hull` (two voxels of margin), with
+/// voxels sized for 72 along its longest side.
+fn refit(hull: &VoxelGrid) -> Option<VoxelGrid> {
+    let [nx, ny, nz] = hull.dims;
+    let (mut lo, mut hi) = ([usize::MAX; 3], [0usize; 3]);
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                if hull.get(i, j, k) {
+                    for (a, v) in [i, j, k].into_iter().enumerate() {
+                        lo[a] = lo[a].min(v);
+                        hi[a] = hi[a].max(v + 1);
+                    }
+                }
+            }
+        }
+    }
+    if lo[0] == usize::MAX {
+        return None;
+    }
+    let s = hull.voxel_m;
+    let axes = hull.axes.map(Vector3::from);
+    // Extents in metres with a margin; the bottom stays on the plane.
+    let from = [(lo[0] as f64 - 2.0) * s, (lo[1] as f64 - 2.0) * s, 0.0];
+    let to = [
+        (hi[0] as f64 + 2.0) * s,
+        (hi[1] as f64 + 2.0) * s,
+        (hi[2] as f64 + 2.0) * s,
+    ];
+    let ext = [to[0] - from[0], to[1] - from[1], to[2] - from[2]];
+    let voxel = (ext.iter().cloned().fold(0.0, f64::max) / 72.0).clamp(0.0012, 0.01);
+    let dims = ext.map(|e| (e / voxel).ceil() as usize);
+    let origin = Vector3::from(hull.origin) + axes[0] * from[0] + axes[1] * from[1];
+    Some(VoxelGrid {
+        origin: [origin.x, origin.y, origin.z],
+        axes: hull.axes,
+        voxel_m: voxel,
+        dims,
+        occupied: vec![true; dims[0] * dims[1] * dims[2]],
+    })
+}
+
+/// How many views must say so before a voxel is removed.
+#[derive(Debug, Clone, Copy)]
+struct Votes {
+    outside: usize,
+    free: usize,
+    use_depth: bool,
+}
+
+/// One carving pass over the grid: per voxel, kept or not, and the truncated signed distance to
+/// the measured surface averaged over the views that see it near the surface (positive in
+/// front of it).
+fn carve_cells(
+    grid: &VoxelGrid,
+    projectors: &[(Projector, Mask, &FuseFrame<'_>)],
+    votes: &Votes,
+    voxel: f64,
+) -> Vec<(bool, f32, u8)> {
+    let dims = grid.dims;
+    let trunc = voxel + 3.0 * depth_sigma(0.5);
+    let slices: Vec<usize> = (0..dims[2]).collect();
+    let threads = std::thread::available_parallelism()
+        .map(|n| n.get())
+        .unwrap_or(1);
+    let per = dims[2].div_ceil(threads).max(1);
+    let results: Vec<Vec<(bool, f32, u8)>> = std::thread::scope(|s| {
+        let handles: Vec<_> = slices
+            .chunks(per)
+            .map(|ks| {
+                s.spawn(move || {
+                    let mut out = Vec::with_capacity(ks.len() * dims[0] * dims[1]);
+                    for &k in ks {
+                        for j in 0..dims[1] {
+                            for i in 0..dims[0] {
+                                out.push(carve_voxel(
+                                    grid.centre(i, j, k),
+                                    projectors,
+                                    votes,
+                                    voxel,
+                                    trunc,
+                                ));
+                            }
+                        }
+                    }
+                    out
+                })
+            })
+            .collect();
+        handles
+            .into_iter()
+            .map(|h| h.join().unwrap_or_default())
+            .collect()
+    });
+    results.concat()
+}
+
+fn carve_voxel(
+    x: Vector3<f64>,
+    projectors: &[(Projector, Mask, &FuseFrame<'_>)],
+    votes: &Votes,
+    voxel: f64,
+    trunc: f64,
+) -> (bool, f32, u8) {
+    let (mut seen, mut outside, mut free) = (0, 0, 0);
+    let (mut sdf, mut weight) = (0.0f64, 0u8);
+    for (p, mask, f) in projectors {
+        let xd = p.depth_from_world * Point3::from(x);
+        let Some((u, v)) = p.k.project(&xd.coords) else {
+            continue;
+        };
+        let (ui, vi) = (u.round(), v.round());
+        if ui < 0.0 || vi < 0.0 || ui >= p.k.width as f64 || vi >= p.k.height as f64 {
+            continue;
+        }
+        seen += 1;
+        let (ui, vi) = (ui as u32, vi as u32);
+        if !mask.get(ui, vi) {
+            outside += 1;
+            if outside >= votes.outside {
+                break;
+            }
+            continue;
+        }
+        if votes.use_depth && !f.through_object {
+            let z = f.view.depth.get(ui, vi) as f64;
+            if z > 0.0 {
+                let d = z - xd.z;
+                if d > 0.5 * voxel + 2.5 * depth_sigma(xd.z) {
+                    free += 1;
+                }
+                if d > -trunc {
+                    sdf += d.min(trunc);
+                    weight = weight.saturating_add(1);
+                }
+            }
+        }
+    }
+    let kept = seen >= 3 && outside < votes.outside && free < votes.free;
+    let mean = if weight > 0 {
+        (sdf / weight as f64) as f32
+    } else {
+        0.0
+    };
+    (kept, mean, weight)
+}
+
+/// Intersection over union of a frame's mask and the hull's projection into that frame.
+fn agreement(hull: &VoxelGrid, p: &Projector, mask: &Mask) -> f64 {
+    let mut proj = Mask::new(mask.width, mask.height);
+    let [nx, ny, nz] = hull.dims;
+    for k in 0..nz {
+        for j in 0..ny {
+            for i in 0..nx {
+                if !hull.get(i, j, k) {
+                    continue;
+                }
+                let xd = p.depth_from_world * Point3::from(hull.centre(i, j, k));
+                let Some((u, v)) = p.k.project(&xd.coords) else {
+                    continue;
+                };
+                let r = ((hull.voxel_m * p.k.fx / xd.z.max(1e-3)) / 2.0).ceil() as i64;
+                for dv in -r..=r {
+                    for du in -r..=r {
+                        let (x, y) = (u.round() as i64 + du, v.round() as i64 + dv);
+                        if x >= 0 && y >= 0 && (x as u32) < mask.width && (y as u32) < mask.height {
+                            proj.data[y as usize * mask.width as usize + x as usize] = true;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (a, b) in proj.data.iter().zip(&mask.data) {
+        inter += usize::from(*a && *b);
+        union += usize::from(*a || *b);
+    }
+    if union == 0 {
+        0.0
+    } else {
+        inter as f64 / union as f64
+    }
 }
 
 fn keep_largest(grid: &mut VoxelGrid) {
@@ -828,6 +977,7 @@ fn single_view(frames: &[FuseFrame<'_>]) -> Result<Fused, String> {
         height_m: height,
         voxel_m: None,
         views: 1,
+        dropped_frames: Vec::new(),
         plane,
         points: pts
             .iter()

@@ -440,9 +440,77 @@ pub fn run(
             }
         }
     }
+    // Where depth shows nothing (a transparent object), the plane-parallax color cue: needs
+    // poses, a support plane, and depth sharing the color camera's optical centre.
+    let small: Vec<Option<(image::RgbImage, crate::geometry::Intrinsics)>> = frames
+        .iter()
+        .zip(&chosen)
+        .map(|(f, _)| {
+            let usable = f.world_from_camera.is_some() && f.color_from_depth.is_none();
+            usable.then(|| {
+                let (w, h) = (f.depth.width, f.depth.height);
+                let img =
+                    image::imageops::resize(&f.color, w, h, image::imageops::FilterType::Triangle);
+                (img, f.color_k.scaled_to(w, h))
+            })
+        })
+        .collect();
+    let mut parallax: Vec<Option<Mask>> = vec![None; frames.len()];
+    for (i, f) in frames.iter().enumerate() {
+        let (Some(seg), None, Some((img, k)), Some(pose)) =
+            (&segs[i], chosen[i], &small[i], f.world_from_camera)
+        else {
+            continue;
+        };
+        // Views spread around the capture, so that the regions the object hides from each of
+        // them (their "ghosts") do not line up.
+        let posed: Vec<usize> = (0..frames.len())
+            .filter(|&j| j != i && small[j].is_some())
+            .collect();
+        let near: Vec<usize> = if posed.len() <= 4 {
+            posed.clone()
+        } else {
+            (1..=4).map(|q| posed[(q * posed.len()) / 5]).collect()
+        };
+        let others: Vec<detect::ParallaxView<'_>> = near
+            .iter()
+            .filter_map(|&j| {
+                let (img, k) = small[j].as_ref()?;
+                Some(detect::ParallaxView {
+                    color: img,
+                    k: *k,
+                    world_from_camera: frames[j].world_from_camera?,
+                })
+            })
+            .collect();
+        let this = detect::ParallaxView {
+            color: img,
+            k: *k,
+            world_from_camera: pose,
+        };
+        let on_plane = detect::OnPlane {
+            depth: &f.depth,
+            threshold_m: seg.plane_threshold_m,
+        };
+        parallax[i] = detect::parallax_mask(
+            &this,
+            &seg.plane,
+            &on_plane,
+            &others,
+            &settings.hint,
+            &f.color_k,
+        );
+    }
+    drop(small);
     let mut outputs: Vec<FrameOutput> = Vec::new();
     let mut masks_color: Vec<Option<Mask>> = Vec::new();
-    for (((f, ext), seg), pick) in frames.iter().zip(&extrinsics).zip(&segs).zip(&chosen) {
+    for ((((f, ext), seg), pick), cue) in frames
+        .iter()
+        .zip(&extrinsics)
+        .zip(&segs)
+        .zip(&chosen)
+        .zip(parallax)
+    {
         let view = DepthView {
             depth: &f.depth,
             depth_k: &f.depth_k,
@@ -466,6 +534,27 @@ pub fn run(
                     score: c.pixels as f64 / total.max(1) as f64,
                     source: "depth_component".into(),
                     partial: c.touches_border,
+                    plane: s.plane,
+                    plane_threshold_m: s.plane_threshold_m,
+                    components: s.components.len(),
+                    mask,
+                })
+            }
+            (Some(s), None) if cue.is_some() => {
+                let mask = cue.unwrap_or_default();
+                let sx = f.color_k.width as f64 / mask.width as f64;
+                let sy = f.color_k.height as f64 / mask.height as f64;
+                let b = mask.bbox().unwrap_or([0, 0, 0, 0]);
+                Some(Detection {
+                    bbox_px: [
+                        b[0] as f64 * sx,
+                        b[1] as f64 * sy,
+                        b[2] as f64 * sx,
+                        b[3] as f64 * sy,
+                    ],
+                    score: 1.0,
+                    source: "color_parallax".into(),
+                    partial: mask.touches_border(),
                     plane: s.plane,
                     plane_threshold_m: s.plane_threshold_m,
                     components: s.components.len(),
@@ -564,16 +653,24 @@ pub fn run(
         ) {
             Ok(s) => {
                 if s.through_object {
+                    let why = if s.depth_valid_fraction < 0.25 {
+                        format!(
+                            "only {:.0}% of the mask has depth",
+                            100.0 * s.depth_valid_fraction
+                        )
+                    } else {
+                        format!(
+                            "{:.0}% of the depth inside the mask lies on or behind the support plane",
+                            100.0 * s.depth_behind_fraction
+                        )
+                    };
                     warnings.warn(
                         "scale",
                         "depth_through_object",
                         format!(
-                            "frame {}: only {:.0}% of the mask has depth and {:.0}% of that lies on \
-                             or behind the support plane (transparent or reflective?); the \
-                             extents use the mask's footprint on the plane",
-                            f.index,
-                            100.0 * s.depth_valid_fraction,
-                            100.0 * s.depth_behind_fraction
+                            "frame {}: {why}: the depth passes through the object (transparent or \
+                             reflective?); the extents use the mask's footprint on the plane",
+                            f.index
                         ),
                     );
                 } else if [&s.min_x, &s.max_x, &s.min_y, &s.max_y]
@@ -625,7 +722,16 @@ pub fn run(
         })
         .collect();
     let fused = match fuse::fuse(&fuse_frames) {
-        Ok(f) => Some(f),
+        Ok(f) => {
+            for d in &f.dropped_frames {
+                warnings.warn(
+                    "fuse",
+                    "mask_inconsistent",
+                    format!("frame {d}: its mask disagrees with the other views and was left out of the fusion"),
+                );
+            }
+            Some(f)
+        }
         Err(e) => {
             warnings.warn("fuse", "fusion_failed", format!("no volume: {e}"));
             None
