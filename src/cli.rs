@@ -38,6 +38,68 @@ pub enum Command {
     Replay(ReplayArgs),
     /// Write the viewer layouts (.rbl) into a folder.
     Layout(LayoutArgs),
+    /// Bring captures from other formats into a capture MCAP.
+    #[command(subcommand)]
+    Import(ImportCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum ImportCommand {
+    /// A Record3D export (.r3d).
+    R3d(ImportR3dArgs),
+    /// A folder of color/depth image pairs (or one pair with --color/--depth).
+    Frames(ImportFramesArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct ImportR3dArgs {
+    pub file: PathBuf,
+    pub out: PathBuf,
+    #[arg(long)]
+    pub object: Option<String>,
+    /// Ground-truth mass, stored in the capture's metadata.
+    #[arg(long)]
+    pub mass_kg: Option<f64>,
+    /// Depth pixels with a lower Record3D confidence (0, 1, 2) are marked invalid.
+    #[arg(long, default_value_t = 1)]
+    pub min_confidence: u8,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+#[derive(Debug, Args)]
+pub struct ImportFramesArgs {
+    /// DIR OUT.mcap, or just OUT.mcap with --color and --depth.
+    #[arg(num_args = 1..=2, required = true)]
+    pub paths: Vec<PathBuf>,
+    /// One color image (with --depth).
+    #[arg(long, value_name = "FILE")]
+    pub color: Option<PathBuf>,
+    /// One 16-bit depth PNG (with --color).
+    #[arg(long, value_name = "FILE")]
+    pub depth: Option<PathBuf>,
+    #[arg(long)]
+    pub fx: Option<f64>,
+    #[arg(long)]
+    pub fy: Option<f64>,
+    #[arg(long)]
+    pub cx: Option<f64>,
+    #[arg(long)]
+    pub cy: Option<f64>,
+    /// Depth units per metre: 1000 for millimetres (default), 5000 for TUM.
+    #[arg(long)]
+    pub depth_scale: Option<f64>,
+    /// Frame rate for folders without timestamps.
+    #[arg(long, default_value_t = 30.0)]
+    pub fps: f64,
+    #[arg(long)]
+    pub object: Option<String>,
+    #[arg(long)]
+    pub mass_kg: Option<f64>,
+    /// Print the report as JSON.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, Args)]
@@ -282,6 +344,93 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         }
         Command::Synth(args) => run_synth(args),
         Command::Replay(args) => crate::replay::run(args),
+        Command::Import(ImportCommand::R3d(args)) => {
+            let mut warnings = crate::warnings::Warnings::new();
+            if args.mass_kg.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
+                return Err(usage("--mass-kg must be a positive number"));
+            }
+            let opts = crate::import::r3d::R3dOptions {
+                object: args.object.clone(),
+                mass_kg: args.mass_kg,
+                min_confidence: args.min_confidence,
+            };
+            let report = crate::import::r3d::import(&args.file, &args.out, &opts, &mut warnings)
+                .with_context(|| format!("cannot import {}", args.file.display()))?;
+            if args.json {
+                print_json(&report)?;
+            } else {
+                print(&format!(
+                    "{}: {} frames ({} skipped), color {}x{}, depth {}x{}, {}, {}\n",
+                    report.out,
+                    report.frames,
+                    report.skipped,
+                    report.color.0,
+                    report.color.1,
+                    report.depth.0,
+                    report.depth.1,
+                    if report.per_frame_intrinsics {
+                        "per-frame intrinsics"
+                    } else {
+                        "one K"
+                    },
+                    if report.poses {
+                        "with poses"
+                    } else {
+                        "no poses"
+                    }
+                ))?;
+            }
+            Ok(Outcome::from_warnings(warnings.as_slice()))
+        }
+        Command::Import(ImportCommand::Frames(args)) => {
+            let (dir, out) =
+                match (args.paths.as_slice(), &args.color) {
+                    ([out], Some(_)) => (None, out.clone()),
+                    ([dir, out], None) => (Some(dir.clone()), out.clone()),
+                    ([_], None) => return Err(usage(
+                        "import frames needs DIR OUT.mcap (or --color FILE --depth FILE OUT.mcap)",
+                    )),
+                    _ => return Err(usage("with --color/--depth give only OUT.mcap")),
+                };
+            if args.fps <= 0.0 || !args.fps.is_finite() {
+                return Err(usage("--fps must be positive"));
+            }
+            let opts = crate::import::frames::FramesOptions {
+                color: args.color.clone(),
+                depth: args.depth.clone(),
+                fx: args.fx,
+                fy: args.fy,
+                cx: args.cx,
+                cy: args.cy,
+                depth_scale: args.depth_scale,
+                fps: args.fps,
+                object: args.object.clone(),
+                mass_kg: args.mass_kg,
+            };
+            let mut warnings = crate::warnings::Warnings::new();
+            let report = crate::import::frames::import(dir.as_deref(), &out, &opts, &mut warnings)
+                .context("cannot import the frames")?;
+            if args.json {
+                print_json(&report)?;
+            } else {
+                let k = &report.intrinsics;
+                print(&format!(
+                    "{}: {} frames ({:?} layout), {}x{} fx {:.2} fy {:.2} cx {:.2} cy {:.2}, depth {} units/m{}\n",
+                    report.out,
+                    report.frames,
+                    report.layout,
+                    k.width,
+                    k.height,
+                    k.fx,
+                    k.fy,
+                    k.cx,
+                    k.cy,
+                    report.depth_scale,
+                    if report.poses { ", with poses" } else { "" }
+                ))?;
+            }
+            Ok(Outcome::from_warnings(warnings.as_slice()))
+        }
         Command::Layout(args) => {
             for path in crate::viewer::write_layouts(&args.out_dir)? {
                 print(&format!("{}\n", path.display()))?;

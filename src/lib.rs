@@ -9,6 +9,7 @@ pub mod capture;
 pub mod cli;
 pub mod draw;
 pub mod geometry;
+pub mod import;
 pub mod inspect;
 pub mod mcapio;
 pub mod pipeline;

@@ -10,6 +10,7 @@ pub mod cdr;
 pub mod decode;
 pub mod meta;
 pub mod roles;
+pub mod writer;
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -728,6 +728,44 @@ fn dist_to(c: &[usize], w: u32, t: (f64, f64)) -> f64 {
     (sx / n - t.0).powi(2) + (sy / n - t.1).powi(2)
 }
 
+/// Keeps only the depth pixels whose color projection falls inside `r` grown by `margin` of
+/// its size on each side.
+pub fn clip_to_rect(mask: &mut Mask, view: &DepthView<'_>, r: &[f64; 4], margin: f64) {
+    let (mw, mh) = ((r[2] - r[0]) * margin, (r[3] - r[1]) * margin);
+    let g = [r[0] - mw, r[1] - mh, r[2] + mw, r[3] + mh];
+    let w = mask.width;
+    for i in 0..mask.data.len() {
+        if !mask.data[i] {
+            continue;
+        }
+        let (u, v) = (i as u32 % w, i as u32 / w);
+        let inside = view
+            .point(u, v)
+            .is_some_and(|(_, (x, y))| x >= g[0] && x < g[2] && y >= g[1] && y < g[3]);
+        mask.data[i] = inside;
+    }
+}
+
+/// Color-pixel bounding box of a depth-grid mask's points.
+pub fn mask_bbox_px(mask: &Mask, view: &DepthView<'_>) -> Option<[f64; 4]> {
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for (i, m) in mask.data.iter().enumerate() {
+        if !*m {
+            continue;
+        }
+        let (u, v) = (i as u32 % mask.width, i as u32 / mask.width);
+        if let Some((_, (x, y))) = view.point(u, v) {
+            b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+        }
+    }
+    b[0].is_finite().then_some(b)
+}
+
 /// A rectangle mask in color pixels (the ROI fallback).
 pub fn rect_mask(width: u32, height: u32, r: &[f64; 4]) -> Mask {
     let mut m = Mask::new(width, height);

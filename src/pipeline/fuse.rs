@@ -732,21 +732,35 @@ fn zero_crossings(grid: &VoxelGrid, cells: &[(bool, f32, u8)]) -> Vec<Vector3<f6
 fn points_size(grid: &VoxelGrid, points: &[Vector3<f64>]) -> Option<(f64, f64, f64)> {
     let o = Vector3::from(grid.origin);
     let axes = grid.axes.map(Vector3::from);
+    let inside: Vec<Vector3<f64>> = points
+        .iter()
+        .filter(|p| {
+            let d = *p - o;
+            let c = [d.dot(&axes[0]), d.dot(&axes[1]), d.dot(&axes[2])];
+            let idx: Option<Vec<usize>> = (0..3)
+                .map(|a| {
+                    let i = (c[a] / grid.voxel_m).floor();
+                    (i >= 0.0 && (i as usize) < grid.dims[a]).then_some(i as usize)
+                })
+                .collect();
+            idx.is_some_and(|idx| grid.get(idx[0], idx[1], idx[2]))
+        })
+        .copied()
+        .collect();
+    robust_size(grid, &inside)
+}
+
+/// Length ≥ width and height of points in the frame of `grid`'s axes (the third up from the
+/// support plane through `grid.origin`): the footprint's orientation refined on the points,
+/// each extent from [`edge`].
+fn robust_size(grid: &VoxelGrid, points: &[Vector3<f64>]) -> Option<(f64, f64, f64)> {
+    let o = Vector3::from(grid.origin);
+    let axes = grid.axes.map(Vector3::from);
     let mut coords: [Vec<f64>; 3] = [Vec::new(), Vec::new(), Vec::new()];
     for p in points {
         let d = p - o;
-        let c = [d.dot(&axes[0]), d.dot(&axes[1]), d.dot(&axes[2])];
-        let idx: Option<Vec<usize>> = (0..3)
-            .map(|a| {
-                let i = (c[a] / grid.voxel_m).floor();
-                (i >= 0.0 && (i as usize) < grid.dims[a]).then_some(i as usize)
-            })
-            .collect();
-        let Some(idx) = idx else { continue };
-        if grid.get(idx[0], idx[1], idx[2]) {
-            for a in 0..3 {
-                coords[a].push(c[a]);
-            }
+        for (a, c) in coords.iter_mut().enumerate() {
+            c.push(d.dot(&axes[a]));
         }
     }
     if coords[0].len() < 50 {
@@ -927,11 +941,19 @@ fn single_view(frames: &[FuseFrame<'_>]) -> Result<Fused, String> {
         .or_else(|| frames.iter().max_by_key(|f| f.mask.count()))
         .ok_or("no frame to measure")?;
     let plane = f.plane;
-    let (u0, v0, _) = plane.basis();
+    let (u0, v0, n) = plane.basis();
+    // The silhouette's outer pixel ring is where sensors mix foreground and background
+    // ("flying pixels" that smear the footprint backwards): it is left out.
+    let inner = f.mask.erode(1);
+    let inner = if inner.count() >= 30 {
+        inner
+    } else {
+        f.mask.clone()
+    };
     let mut pts = Vec::new();
-    for v in 0..f.mask.height {
-        for u in 0..f.mask.width {
-            if f.mask.get(u, v) {
+    for v in 0..inner.height {
+        for u in 0..inner.width {
+            if inner.get(u, v) {
                 if let Some((p, _)) = f.view.point(u, v) {
                     pts.push(p);
                 }
@@ -948,8 +970,24 @@ fn single_view(frames: &[FuseFrame<'_>]) -> Result<Fused, String> {
         .collect();
     let mut hs: Vec<f64> = pts.iter().map(|p| plane.distance(p)).collect();
     hs.sort_by(f64::total_cmp);
-    let height = hs[(hs.len() * 98) / 100];
     let rect = min_area_rect(&ab).ok_or("no footprint")?;
+    // Robust extents along the footprint's axes, as for fused views.
+    let e1 = u0 * rect.axis[0] + v0 * rect.axis[1];
+    let e2 = n.cross(&e1);
+    let frame = VoxelGrid {
+        origin: [origin.x, origin.y, origin.z],
+        axes: [[e1.x, e1.y, e1.z], [e2.x, e2.y, e2.z], [n.x, n.y, n.z]],
+        voxel_m: 1.0,
+        dims: [0, 0, 0],
+        occupied: Vec::new(),
+    };
+    let (length, width, height) =
+        robust_size(&frame, &pts).unwrap_or((rect.length, rect.width, hs[(hs.len() * 98) / 100]));
+    let rect = OrientedRect {
+        length,
+        width,
+        ..rect
+    };
     let hull = convex_hull(&ab);
     let fill = polygon_area(&hull) / (rect.length * rect.width).max(1e-12);
     let flat_top = hs.iter().filter(|h| **h > 0.9 * height).count() as f64 / hs.len() as f64;

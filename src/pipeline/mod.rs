@@ -526,14 +526,29 @@ pub fn run(
         };
         let det = match (seg, pick) {
             (Some(s), Some(i)) => {
-                let mask = detect::component_mask(s, *i);
+                let mut mask = detect::component_mask(s, *i);
+                if let Some(r) = &settings.hint.roi {
+                    // The user's box bounds the object: what lies outside it is something
+                    // else that touches it (a chair, the wall behind).
+                    detect::clip_to_rect(&mut mask, &view, r, 0.1);
+                }
                 let c = &s.components[*i];
                 let total: usize = s.components.iter().map(|c| c.pixels).sum();
+                let bbox_px = if settings.hint.roi.is_some() {
+                    detect::mask_bbox_px(&mask, &view).unwrap_or(c.bbox_px)
+                } else {
+                    c.bbox_px
+                };
+                let partial = if settings.hint.roi.is_some() {
+                    mask.touches_border()
+                } else {
+                    c.touches_border
+                };
                 Some(Detection {
-                    bbox_px: c.bbox_px,
+                    bbox_px,
                     score: c.pixels as f64 / total.max(1) as f64,
                     source: "depth_component".into(),
-                    partial: c.touches_border,
+                    partial,
                     plane: s.plane,
                     plane_threshold_m: s.plane_threshold_m,
                     components: s.components.len(),

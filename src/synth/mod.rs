@@ -15,29 +15,16 @@ use std::f64::consts::PI;
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context as _};
-use foxglove::schemas::{CameraCalibration, CompressedImage, FrameTransform, RawImage, Timestamp};
 use image::codecs::jpeg::JpegEncoder;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use crate::capture::decode::DepthMap;
-use crate::capture::meta::{CaptureMeta, CAPTURE_METADATA};
-use crate::geometry::{isometry_parts, Intrinsics, Rng};
-use crate::mcapio::McapOut;
+use crate::capture::meta::CaptureMeta;
+use crate::capture::writer::{CaptureWriter, DepthEncoding, FrameOut};
+use crate::geometry::{Intrinsics, Rng};
 use materials::Material;
 use render::Scene;
 pub use shapes::{Object, ShapeKind};
-
-/// Topics written by `synth` (and by the importers).
-pub mod topics {
-    pub const COLOR: &str = "/camera/color/image";
-    pub const DEPTH: &str = "/camera/depth/image";
-    pub const COLOR_INFO: &str = "/camera/color/camera_info";
-    pub const DEPTH_INFO: &str = "/camera/depth/camera_info";
-    pub const POSE: &str = "/tf";
-    pub const CAMERA_FRAME: &str = "camera";
-    pub const WORLD_FRAME: &str = "world";
-}
 
 /// First frame's log time: 2024-01-01T00:00:00Z, so files are identical run to run.
 pub const START_NS: u64 = 1_704_067_200_000_000_000;
@@ -199,64 +186,6 @@ pub fn is_shaky(seed: u64, frame: usize) -> bool {
     rng.f64() < 0.11
 }
 
-fn stamp(ns: u64) -> Timestamp {
-    Timestamp::new((ns / 1_000_000_000) as u32, (ns % 1_000_000_000) as u32)
-}
-
-pub fn calibration(k: &Intrinsics, ns: u64) -> CameraCalibration {
-    CameraCalibration {
-        timestamp: Some(stamp(ns)),
-        frame_id: topics::CAMERA_FRAME.to_owned(),
-        width: k.width,
-        height: k.height,
-        distortion_model: "plumb_bob".to_owned(),
-        d: vec![0.0; 5],
-        k: vec![k.fx, 0.0, k.cx, 0.0, k.fy, k.cy, 0.0, 0.0, 1.0],
-        r: vec![1.0, 0.0, 0.0, 0.0, 1.0, 0.0, 0.0, 0.0, 1.0],
-        p: vec![
-            k.fx, 0.0, k.cx, 0.0, 0.0, k.fy, k.cy, 0.0, 0.0, 0.0, 1.0, 0.0,
-        ],
-    }
-}
-
-pub fn frame_transform(world_from_camera: &Isometry3<f64>, ns: u64) -> FrameTransform {
-    let (t, q) = isometry_parts(world_from_camera);
-    FrameTransform {
-        timestamp: Some(stamp(ns)),
-        parent_frame_id: topics::WORLD_FRAME.to_owned(),
-        child_frame_id: topics::CAMERA_FRAME.to_owned(),
-        translation: Some(foxglove::schemas::Vector3 {
-            x: t[0],
-            y: t[1],
-            z: t[2],
-        }),
-        rotation: Some(foxglove::schemas::Quaternion {
-            x: q[0],
-            y: q[1],
-            z: q[2],
-            w: q[3],
-        }),
-    }
-}
-
-/// Depth as 16UC1 millimetres (0 = no depth).
-pub fn depth_raw_image(depth: &DepthMap, ns: u64) -> RawImage {
-    let mut data = Vec::with_capacity(depth.data.len() * 2);
-    for z in &depth.data {
-        let mm = (z * 1000.0).round().clamp(0.0, 65535.0) as u16;
-        data.extend_from_slice(&mm.to_le_bytes());
-    }
-    RawImage {
-        timestamp: Some(stamp(ns)),
-        frame_id: topics::CAMERA_FRAME.to_owned(),
-        width: depth.width,
-        height: depth.height,
-        encoding: "16UC1".to_owned(),
-        step: depth.width * 2,
-        data: data.into(),
-    }
-}
-
 pub fn jpeg(img: &image::RgbImage, quality: u8) -> anyhow::Result<Vec<u8>> {
     let mut out = Vec::new();
     JpegEncoder::new_with_quality(&mut out, quality)
@@ -309,7 +238,6 @@ pub fn write_capture(
     let color_k = color_intrinsics(spec.color.0, spec.color.1, spec.hfov_deg);
     let depth_k = color_k.scaled_to(spec.depth.0, spec.depth.1);
 
-    let mut w = McapOut::create(out)?;
     let meta = CaptureMeta {
         object: Some(truth.object.clone()),
         mass_kg: Some(round_sig(truth.mass_kg, 6)),
@@ -332,12 +260,7 @@ pub fn write_capture(
             ),
         ]),
     };
-    w.metadata(CAPTURE_METADATA, meta.to_map())?;
-    let color_ch = w.channel::<CompressedImage>(topics::COLOR)?;
-    let depth_ch = w.channel::<RawImage>(topics::DEPTH)?;
-    let cinfo_ch = w.channel::<CameraCalibration>(topics::COLOR_INFO)?;
-    let dinfo_ch = w.channel::<CameraCalibration>(topics::DEPTH_INFO)?;
-    let pose_ch = w.channel::<FrameTransform>(topics::POSE)?;
+    let mut w = CaptureWriter::create(out, &meta, DepthEncoding::Millimetres)?;
     let period_ns = (1e9 / spec.fps).round() as u64;
     for (i, pose) in poses.iter().enumerate() {
         let ns = START_NS + i as u64 * period_ns;
@@ -348,20 +271,16 @@ pub fn write_capture(
         };
         let color = render::render_color(&scene, pose, &color_k, spec.seed, i, shake);
         let depth = render::render_depth(&scene, pose, &depth_k, spec.seed, i);
-        w.write(cinfo_ch, ns, &calibration(&color_k, ns))?;
-        w.write(dinfo_ch, ns, &calibration(&depth_k, ns))?;
-        w.write(pose_ch, ns, &frame_transform(pose, ns))?;
-        w.write(
-            color_ch,
-            ns,
-            &CompressedImage {
-                timestamp: Some(stamp(ns)),
-                frame_id: topics::CAMERA_FRAME.to_owned(),
-                data: jpeg(&color, spec.jpeg_quality)?.into(),
-                format: "jpeg".to_owned(),
-            },
-        )?;
-        w.write(depth_ch, ns, &depth_raw_image(&depth, ns))?;
+        let jpeg = jpeg(&color, spec.jpeg_quality)?;
+        w.frame(&FrameOut {
+            log_time_ns: ns,
+            color: &jpeg,
+            color_format: "jpeg",
+            color_k: &color_k,
+            depth: &depth,
+            depth_k: &depth_k,
+            world_from_camera: Some(pose),
+        })?;
         progress(i + 1, poses.len());
     }
     w.finish()?;

@@ -329,11 +329,15 @@ impl Viewer {
     }
 
     /// The world's axes: z up for captures with poses (synthetic and imported captures use a
-    /// z-up world).
-    pub fn world_up(&self) -> anyhow::Result<()> {
-        self.rec
-            .log_static("world", &rerun::ViewCoordinates::RIGHT_HAND_Z_UP())
-            .map_err(err)
+    /// z-up world); without poses the world is the camera's own frame (x right, y down, z
+    /// forward).
+    pub fn world_axes(&self, posed: bool) -> anyhow::Result<()> {
+        let axes = if posed {
+            rerun::ViewCoordinates::RIGHT_HAND_Z_UP()
+        } else {
+            rerun::ViewCoordinates::RDF()
+        };
+        self.rec.log_static("world", &axes).map_err(err)
     }
 
     /// The estimated size as an oriented box on the support plane.
@@ -463,8 +467,9 @@ impl crate::pipeline::Recorder for ViewerRecorder {
 
     fn fused(&mut self, fused: &crate::pipeline::fuse::Fused) -> anyhow::Result<()> {
         self.viewer.object_points(&fused.points)?;
-        if let (Some(grid), true) = (&fused.grid, fused.method != "single_view") {
-            self.viewer.world_up()?;
+        let posed = fused.method != "single_view";
+        self.viewer.world_axes(posed)?;
+        if let (Some(grid), true) = (&fused.grid, posed) {
             let label = format!(
                 "{} x {} x {}",
                 crate::pipeline::prompt::length_text(fused.length_m),

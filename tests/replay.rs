@@ -1,0 +1,361 @@
+//! The replay pipeline end to end: accuracy on synthetic captures with ground truth, the
+//! transparent-object case, run files that replay alone, real captures.
+
+mod common;
+
+use std::path::Path;
+use std::process::Command;
+
+use physquant::capture::{Capture, CaptureOptions};
+use physquant::pipeline::{self, detect::TargetHint, ReplaySettings, Summary};
+use physquant::synth::{self, ShapeKind, SynthSpec};
+
+fn render(
+    dir: &Path,
+    name: &str,
+    shape: ShapeKind,
+    size: &[f64],
+    distance: f64,
+    seed: u64,
+) -> std::path::PathBuf {
+    let path = dir.join(format!("{name}.mcap"));
+    let spec = SynthSpec {
+        size_m: size.to_vec(),
+        frames: 24,
+        fps: 1.6,
+        seed,
+        distance_m: Some(distance),
+        ..SynthSpec::new(shape)
+    };
+    synth::write_capture(&spec, &path, &mut |_, _| {}).unwrap();
+    path
+}
+
+fn replay(path: &Path, settings: &ReplaySettings) -> Summary {
+    let cap = Capture::open(path, &CaptureOptions::default()).unwrap();
+    pipeline::run(&cap, settings, &mut []).unwrap().summary
+}
+
+/// A synthetic object: name, shape, `--size-m`, true length/width/height, true volume.
+type Case = (&'static str, ShapeKind, &'static [f64], [f64; 3], f64);
+
+fn within(got: f64, want: f64, tol: f64) -> bool {
+    (got / want - 1.0).abs() <= tol
+}
+
+#[test]
+fn box_cylinder_and_sphere_sizes_within_3_percent_and_volumes_within_10() {
+    let tmp = common::TempDir::new("accuracy");
+    let cases: [Case; 3] = [
+        (
+            "box",
+            ShapeKind::Box,
+            &[0.10, 0.06, 0.05],
+            [0.10, 0.06, 0.05],
+            0.10 * 0.06 * 0.05,
+        ),
+        (
+            "cylinder",
+            ShapeKind::Cylinder,
+            &[0.07, 0.10],
+            [0.07, 0.07, 0.10],
+            std::f64::consts::PI * 0.035 * 0.035 * 0.10,
+        ),
+        (
+            "sphere",
+            ShapeKind::Sphere,
+            &[0.07],
+            [0.07, 0.07, 0.07],
+            4.0 / 3.0 * std::f64::consts::PI * 0.035f64.powi(3),
+        ),
+    ];
+    let mut report = Vec::new();
+    for (name, shape, size, want, volume) in cases {
+        for distance in [0.3, 0.5] {
+            let path = render(
+                tmp.path(),
+                &format!("{name}_{distance}"),
+                shape,
+                size,
+                distance,
+                4,
+            );
+            let s = replay(&path, &ReplaySettings::default());
+            let got = s.size_m.expect("a size");
+            let v = s.volume_m3.expect("a volume");
+            let ok = within(got.length, want[0], 0.03)
+                && within(got.width, want[1], 0.03)
+                && within(got.height, want[2], 0.03)
+                && within(v, volume, 0.10);
+            report.push(format!(
+                "{name} at {distance} m: {:.4} x {:.4} x {:.4} m (want {want:?}), {v:.3e} m³ (want {volume:.3e}){}",
+                got.length,
+                got.width,
+                got.height,
+                if ok { "" } else { "  <-- out of tolerance" }
+            ));
+        }
+    }
+    let text = report.join("\n");
+    assert!(!text.contains("out of tolerance"), "{text}");
+}
+
+#[test]
+fn the_glass_is_flagged_depth_through_object_and_still_measured() {
+    let glass = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/glass.mcap");
+    let s = replay(&glass, &ReplaySettings::default());
+    let through = s
+        .warnings
+        .iter()
+        .filter(|w| w.code == "depth_through_object")
+        .count();
+    assert!(through >= s.frames_used.len() / 2, "{:?}", s.warnings);
+    // The silhouettes still give a shape: a 7 cm x 10 cm glass.
+    let size = s.size_m.expect("a size from the silhouettes");
+    assert!(
+        (0.06..0.09).contains(&size.width) && (0.085..0.12).contains(&size.height),
+        "{size:?}"
+    );
+    let mass = s.mass_kg.unwrap();
+    assert!(s.mnre.unwrap() > 0.6, "mass {mass} vs {:?}", s.true_mass_kg);
+}
+
+#[test]
+fn a_run_file_replays_alone_to_the_same_summary() {
+    let tmp = common::TempDir::new("runfile");
+    let mug = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/mug.mcap");
+    let run = tmp.join("run.mcap");
+    let json = |args: &[&str]| -> serde_json::Value {
+        let out = Command::new(common::bin())
+            .args(args)
+            .current_dir(tmp.path())
+            .output()
+            .unwrap();
+        assert!(
+            out.status.success(),
+            "{}",
+            String::from_utf8_lossy(&out.stderr)
+        );
+        serde_json::from_slice(&out.stdout).unwrap()
+    };
+    let first = json(&[
+        "replay",
+        mug.to_str().unwrap(),
+        "--results",
+        run.to_str().unwrap(),
+        "--json",
+        "--object",
+        "coffee mug",
+    ]);
+    // The run file stands alone: no capture beside it.
+    let again = json(&["replay", run.to_str().unwrap(), "--json"]);
+    let strip = |mut v: serde_json::Value| {
+        let o = v.as_object_mut().unwrap();
+        o.remove("capture");
+        o.remove("timings_ms");
+        v
+    };
+    assert_eq!(
+        strip(first.clone()),
+        strip(again),
+        "the run file replays to a different summary"
+    );
+    assert_eq!(first["object"], "coffee mug");
+    // Every result channel of the contract is in the run file.
+    let src = physquant::mcapio::McapSource::open(&run).unwrap();
+    for topic in [
+        "/physquant/detection",
+        "/physquant/mask",
+        "/physquant/scale",
+        "/physquant/prompt_image/object_detection",
+        "/physquant/prompt_image/scale_estimation",
+        "/physquant/prompt_image/cross_section",
+        "/physquant/cross_section",
+        "/physquant/estimate",
+        "/camera/color/image",
+        "/camera/depth/image",
+    ] {
+        let ch = src
+            .channel_by_topic(topic)
+            .unwrap_or_else(|| panic!("{topic} missing"));
+        assert!(!src.channel_messages(ch.id).is_empty(), "{topic} is empty");
+    }
+}
+
+#[test]
+fn the_json_summary_has_every_contract_key() {
+    let tmp = common::TempDir::new("json");
+    let box_ = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/box.mcap");
+    let out = Command::new(common::bin())
+        .args(["replay", box_.to_str().unwrap(), "--json"])
+        .current_dir(tmp.path())
+        .output()
+        .unwrap();
+    // A recording with a known label and nothing wrong: exit 0, and the default .rrd beside.
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(tmp.join("box.rrd").is_file());
+    let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    for key in [
+        "capture",
+        "object",
+        "backend",
+        "model",
+        "frames_used",
+        "tools",
+        "tools_reason",
+        "bbox_px",
+        "extent_m",
+        "size_m",
+        "volume_m3",
+        "mass_kg",
+        "mass_interval_kg",
+        "answer_text",
+        "parsed",
+        "warnings",
+        "timings_ms",
+    ] {
+        assert!(v.get(key).is_some(), "key {key} is missing from {v}");
+    }
+    assert_eq!(v["backend"], "geometry");
+    assert!(v["model"].is_null());
+    assert_eq!(v["parsed"], true);
+    for t in ["decode", "detect", "scale", "vlm", "total"] {
+        assert!(v["timings_ms"][t].is_u64(), "timing {t}");
+    }
+    let answer = v["answer_text"].as_str().unwrap();
+    assert!(answer.contains("Answer: "), "{answer}");
+    // The wooden box's mass from pine-like wood: within a factor of 1.5 of the truth.
+    assert!(v["mnre"].as_f64().unwrap() > 0.66, "{v}");
+}
+
+#[test]
+fn nothing_on_the_table_is_a_clear_error() {
+    use physquant::capture::meta::CaptureMeta;
+    use physquant::capture::writer::{CaptureWriter, DepthEncoding, FrameOut};
+    // A bare table seen from above: depth of a plane, a plain color image.
+    let tmp = common::TempDir::new("empty");
+    let path = tmp.join("empty.mcap");
+    let k = synth::color_intrinsics(160, 120, 60.0);
+    let mut depth = physquant::capture::decode::DepthMap::new(160, 120);
+    for v in 0..120 {
+        for u in 0..160 {
+            depth.set(u, v, 0.8 + 0.002 * v as f32);
+        }
+    }
+    let img = image::RgbImage::from_pixel(160, 120, image::Rgb([120, 90, 60]));
+    let jpeg = synth::jpeg(&img, 90).unwrap();
+    let mut w =
+        CaptureWriter::create(&path, &CaptureMeta::default(), DepthEncoding::Millimetres).unwrap();
+    for i in 0..3 {
+        w.frame(&FrameOut {
+            log_time_ns: i * 1_000_000_000,
+            color: &jpeg,
+            color_format: "jpeg",
+            color_k: &k,
+            depth: &depth,
+            depth_k: &k,
+            world_from_camera: None,
+        })
+        .unwrap();
+    }
+    w.finish().unwrap();
+    let cap = Capture::open(&path, &CaptureOptions::default()).unwrap();
+    let err = pipeline::run(&cap, &ReplaySettings::default(), &mut [])
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("no object found in any of the 3 sampled frames") && err.contains("--roi"),
+        "{err}"
+    );
+    assert!(err.contains("empty.mcap"), "{err}");
+}
+
+#[test]
+fn realsense_capture_with_an_roi_gives_plausible_extents() {
+    let path = common::fixtures().join("ros2/realsense_d435/rs_d435_ros2.mcap");
+    let settings = ReplaySettings {
+        object: Some("backpack".into()),
+        hint: TargetHint {
+            roi: Some([215.0, 262.0, 362.0, 445.0]),
+            point: None,
+        },
+        ..ReplaySettings::default()
+    };
+    let s = replay(&path, &settings);
+    let size = s.size_m.unwrap();
+    // A backpack on a chair, partly in view: tens of centimetres, not metres.
+    assert!((0.15..0.9).contains(&size.length), "{size:?}");
+    assert!(
+        (0.05..0.9).contains(&size.width) && (0.1..0.9).contains(&size.height),
+        "{size:?}"
+    );
+    let e = s.extent_m.unwrap();
+    assert!(
+        (0.1..1.0).contains(&e.x.unwrap()) && (0.1..1.0).contains(&e.y.unwrap()),
+        "{e:?}"
+    );
+    let b = s.bbox_px.unwrap();
+    assert!(
+        b[0] >= 190.0 && b[2] <= 390.0,
+        "the box stays around the ROI: {b:?}"
+    );
+}
+
+#[test]
+fn tabletop_frames_replay_with_an_roi_to_plausible_sizes() {
+    let tmp = common::TempDir::new("tabletop");
+    let dir = common::fixtures().join("rgbd_frames/uoc_tabletop");
+    let out = tmp.join("scene4.mcap");
+    // Converted here, with the folder's own intrinsics.
+    let status = Command::new(common::bin())
+        .args(["import", "frames", "--color"])
+        .arg(dir.join("000004-color.png"))
+        .arg("--depth")
+        .arg(dir.join("000004-depth.png"))
+        .args([
+            "--fx", "612.937", "--fy", "613.173", "--cx", "322.549", "--cy", "248.158",
+        ])
+        .arg(&out)
+        .output()
+        .unwrap();
+    assert!(
+        status.status.success(),
+        "{}",
+        String::from_utf8_lossy(&status.stderr)
+    );
+    let measure = |roi: [f64; 4], object: &str| {
+        replay(
+            &out,
+            &ReplaySettings {
+                object: Some(object.into()),
+                hint: TargetHint {
+                    roi: Some(roi),
+                    point: None,
+                },
+                ..ReplaySettings::default()
+            },
+        )
+    };
+    // A disinfecting-wipes canister (about 10.7 cm across, 19 cm tall; its top leaves the
+    // frame) and a plastic cup (about 8 cm across, 9 cm tall).
+    let wipes = measure([180.0, 20.0, 290.0, 225.0], "disinfecting wipes");
+    let z = wipes.size_m.unwrap();
+    assert!(
+        (0.07..0.14).contains(&z.width) && (0.07..0.15).contains(&z.length),
+        "{z:?}"
+    );
+    assert!((0.14..0.26).contains(&z.height), "{z:?}");
+    let cup = measure([420.0, 220.0, 500.0, 330.0], "plastic cup");
+    let z = cup.size_m.unwrap();
+    assert!(
+        (0.05..0.10).contains(&z.width) && (0.05..0.10).contains(&z.length),
+        "{z:?}"
+    );
+    assert!((0.06..0.11).contains(&z.height), "{z:?}");
+    assert_eq!(cup.frames_used, vec![0]);
+}
