@@ -158,7 +158,12 @@ pub fn encode_jpeg(img: &RgbImage, quality: u8) -> Result<Vec<u8>, image::ImageE
 /// PNG bytes of an image.
 pub fn encode_png(img: &RgbImage) -> Result<Vec<u8>, image::ImageError> {
     let mut out = Vec::new();
-    image::codecs::png::PngEncoder::new(&mut out).write_image(
+    image::codecs::png::PngEncoder::new_with_quality(
+        &mut out,
+        image::codecs::png::CompressionType::Fast,
+        image::codecs::png::FilterType::Adaptive,
+    )
+    .write_image(
         img.as_raw(),
         img.width(),
         img.height(),

@@ -442,11 +442,15 @@ pub fn run(
     }
     // Where depth shows nothing (a transparent object), the plane-parallax color cue: needs
     // poses, a support plane, and depth sharing the color camera's optical centre.
+    // Thumbnails at the depth grid's size, only when some frame needs the cue.
+    let needed = chosen
+        .iter()
+        .zip(&segs)
+        .any(|(c, s)| c.is_none() && s.is_some());
     let small: Vec<Option<(image::RgbImage, crate::geometry::Intrinsics)>> = frames
         .iter()
-        .zip(&chosen)
-        .map(|(f, _)| {
-            let usable = f.world_from_camera.is_some() && f.color_from_depth.is_none();
+        .map(|f| {
+            let usable = needed && f.world_from_camera.is_some() && f.color_from_depth.is_none();
             usable.then(|| {
                 let (w, h) = (f.depth.width, f.depth.height);
                 let img =

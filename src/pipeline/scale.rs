@@ -79,6 +79,18 @@ fn patch_depth(depth: &DepthMap, u: f64, v: f64, half: i64) -> Option<f64> {
     median(&mut vals)
 }
 
+/// The part of a mask inside [x0, x1) × [y0, y1).
+fn crop_mask(mask: &Mask, x0: u32, y0: u32, x1: u32, y1: u32) -> Mask {
+    let (w, h) = (x1 - x0, y1 - y0);
+    let mut out = Mask::new(w, h);
+    for y in 0..h {
+        let src = ((y0 + y) * mask.width + x0) as usize;
+        out.data[(y * w) as usize..((y + 1) * w) as usize]
+            .copy_from_slice(&mask.data[src..src + w as usize]);
+    }
+    out
+}
+
 /// The four extreme points of a mask; each is the middle of the pixels on its extreme row or
 /// column.
 fn extremes(mask: &Mask) -> Option<[[f64; 2]; 4]> {
@@ -110,25 +122,30 @@ pub fn measure(
     plane: &Plane,
     plane_threshold_m: f64,
 ) -> Result<ScaleResult, String> {
-    let total = mask.count();
-    if total == 0 {
+    // Work on the mask's bounding box (plus the patch margin): a small part of a large frame.
+    let Some(bb) = mask.bbox() else {
         return Err("the mask is empty".into());
-    }
+    };
+    let margin = EROSION_PX + 2 * PATCH_HALF as u32 + 2;
+    let (x0, y0) = (bb[0].saturating_sub(margin), bb[1].saturating_sub(margin));
+    let (x1, y1) = (
+        (bb[2] + margin).min(mask.width),
+        (bb[3] + margin).min(mask.height),
+    );
+    let crop = crop_mask(mask, x0, y0, x1, y1);
+    let total = crop.count();
     // Depth validity inside the (uneroded) mask.
     let h_min = min_height(plane_threshold_m);
     let (mut valid, mut behind) = (0usize, 0usize);
-    for (i, m) in mask.data.iter().enumerate() {
+    for (i, m) in crop.data.iter().enumerate() {
         if !*m {
             continue;
         }
-        let z = depth.data[i];
+        let (u, v) = (x0 + i as u32 % crop.width, y0 + i as u32 / crop.width);
+        let z = depth.get(u, v);
         if z > 0.0 {
             valid += 1;
-            let (u, v) = (
-                (i % mask.width as usize) as f64,
-                (i / mask.width as usize) as f64,
-            );
-            if plane.distance(&k.back_project(u, v, z as f64)) < h_min {
+            if plane.distance(&k.back_project(u as f64, v as f64, z as f64)) < h_min {
                 behind += 1;
             }
         }
@@ -141,14 +158,16 @@ pub fn measure(
     };
     let through = valid_fraction < 0.25 || behind_fraction > 0.5;
 
-    let eroded = mask.erode(EROSION_PX);
+    let eroded = crop.erode(EROSION_PX);
     let eroded = if eroded.count() >= 4 {
         eroded
     } else {
-        mask.clone()
+        crop.clone()
     };
-    let ex = extremes(&eroded).ok_or("the mask is empty")?;
-    let erosion = if eroded.count() == mask.count() {
+    let ex = extremes(&eroded)
+        .ok_or("the mask is empty")?
+        .map(|p| [p[0] + x0 as f64, p[1] + y0 as f64]);
+    let erosion = if eroded.count() == crop.count() {
         0.0
     } else {
         EROSION_PX as f64

@@ -1,0 +1,73 @@
+//! Replay benchmark: `cargo bench --bench replay`.
+//!
+//! `physquant replay` on the 450-frame 1920x1440 synthetic capture (15 frames sampled, the
+//! paper's default), writing the .rrd and the run file, as a user runs it. Each run is a fresh
+//! process: wall time, the per-stage breakdown from its `--json` summary, and its peak
+//! resident memory.
+
+mod common;
+
+use std::process::Command;
+use std::time::Instant;
+
+fn main() {
+    let base = common::base_capture();
+    let out = common::data_dir();
+    let exe = env!("CARGO_BIN_EXE_physquant");
+    let mut runs = Vec::new();
+    for i in 0..3 {
+        let rrd = out.join(format!("replay_{i}.rrd"));
+        let run = out.join(format!("replay_{i}.mcap"));
+        let t = Instant::now();
+        let res = Command::new(exe)
+            .arg("replay")
+            .arg(&base)
+            .arg("--save")
+            .arg(&rrd)
+            .arg("--results")
+            .arg(&run)
+            .arg("--json")
+            .output()
+            .expect("run physquant");
+        let wall = t.elapsed().as_secs_f64();
+        assert!(
+            res.status.code().is_some_and(|c| c == 0 || c == 3),
+            "{}",
+            String::from_utf8_lossy(&res.stderr)
+        );
+        let summary: serde_json::Value = serde_json::from_slice(&res.stdout).expect("summary");
+        let size = |p: &std::path::Path| {
+            std::fs::metadata(p)
+                .map(|m| m.len() as f64 / 1e6)
+                .unwrap_or(0.0)
+        };
+        runs.push((wall, summary, size(&rrd), size(&run)));
+    }
+    let peak = common::children_peak_rss_mb();
+    runs.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let (wall, summary, rrd_mb, run_mb) = &runs[1];
+    println!(
+        "replay benchmark: {} (450 frames, 1920x1440 JPEG + 256x192 depth)",
+        base.display()
+    );
+    println!(
+        "  frames used {}, mass {:.3} kg (truth {:.3} kg)",
+        summary["frames_used"]
+            .as_array()
+            .map(|a| a.len())
+            .unwrap_or(0),
+        summary["mass_kg"].as_f64().unwrap_or(f64::NAN),
+        summary["true_mass_kg"].as_f64().unwrap_or(f64::NAN)
+    );
+    println!(
+        "  wall time (median of 3): {wall:.3} s   [all: {}]",
+        runs.iter()
+            .map(|r| format!("{:.3}", r.0))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    println!("  per stage (ms): {}", summary["timings_ms"]);
+    println!("  peak RSS of the largest run: {peak:.1} MB");
+    println!("  outputs: .rrd {rrd_mb:.1} MB, run file {run_mb:.1} MB");
+    println!("goals: under 2 s wall, peak RSS under 500 MB");
+}
