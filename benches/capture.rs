@@ -7,7 +7,7 @@
 //! - full decode of every frame (frames per second),
 //! - sampling the paper's 15 frames (every 30th) from each capture: open, catalog, read, decode.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::Command;
 use std::time::Instant;
 
