@@ -8,7 +8,6 @@
 mod common;
 
 use std::process::Command;
-use std::time::Instant;
 
 fn main() {
     let base = common::base_capture();
@@ -18,18 +17,16 @@ fn main() {
     for i in 0..3 {
         let rrd = out.join(format!("replay_{i}.rrd"));
         let run = out.join(format!("replay_{i}.mcap"));
-        let t = Instant::now();
-        let res = Command::new(exe)
-            .arg("replay")
-            .arg(&base)
-            .arg("--save")
-            .arg(&rrd)
-            .arg("--results")
-            .arg(&run)
-            .arg("--json")
-            .output()
-            .expect("run physquant");
-        let wall = t.elapsed().as_secs_f64();
+        let (res, wall, peak) = common::run_measured(
+            Command::new(exe)
+                .arg("replay")
+                .arg(&base)
+                .arg("--save")
+                .arg(&rrd)
+                .arg("--results")
+                .arg(&run)
+                .arg("--json"),
+        );
         assert!(
             res.status.code().is_some_and(|c| c == 0 || c == 3),
             "{}",
@@ -41,11 +38,11 @@ fn main() {
                 .map(|m| m.len() as f64 / 1e6)
                 .unwrap_or(0.0)
         };
-        runs.push((wall, summary, size(&rrd), size(&run)));
+        runs.push((wall, summary, size(&rrd), size(&run), peak));
     }
-    let peak = common::children_peak_rss_mb();
     runs.sort_by(|a, b| a.0.total_cmp(&b.0));
-    let (wall, summary, rrd_mb, run_mb) = &runs[1];
+    let peak = runs.iter().map(|r| r.4).fold(0.0, f64::max);
+    let (wall, summary, rrd_mb, run_mb, _) = &runs[1];
     println!(
         "replay benchmark: {} (450 frames, 1920x1440 JPEG + 256x192 depth)",
         base.display()
@@ -67,7 +64,7 @@ fn main() {
             .join(", ")
     );
     println!("  per stage (ms): {}", summary["timings_ms"]);
-    println!("  peak RSS of the largest run: {peak:.1} MB");
+    println!("  peak RSS (largest of the 3 runs): {peak:.1} MB");
     println!("  outputs: .rrd {rrd_mb:.1} MB, run file {run_mb:.1} MB");
     println!("goals: under 2 s wall, peak RSS under 500 MB");
 }

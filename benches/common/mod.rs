@@ -77,31 +77,40 @@ pub fn repeated_capture(base: &Path, times: u64) -> PathBuf {
     path
 }
 
-/// Peak resident memory of the largest waited-for child process, in MB (Linux).
-pub fn children_peak_rss_mb() -> f64 {
-    #[repr(C)]
-    struct Rusage {
-        utime: [i64; 2],
-        stime: [i64; 2],
-        maxrss: i64,
-        rest: [i64; 13],
-    }
-    extern "C" {
-        fn getrusage(who: i32, usage: *mut Rusage) -> i32;
-    }
-    const RUSAGE_CHILDREN: i32 = -1;
-    let mut r = Rusage {
-        utime: [0; 2],
-        stime: [0; 2],
-        maxrss: 0,
-        rest: [0; 13],
+/// Runs a command and returns its output, wall time and peak resident memory (MB): the
+/// child's own VmHWM (reset at exec, never decreasing), read until it exits.
+pub fn run_measured(cmd: &mut std::process::Command) -> (std::process::Output, f64, f64) {
+    use std::process::Stdio;
+    let start = std::time::Instant::now();
+    let child = cmd
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("spawn");
+    let status_path = format!("/proc/{}/status", child.id());
+    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
+    let watcher = {
+        let done = done.clone();
+        std::thread::spawn(move || {
+            let mut peak_kb = 0.0f64;
+            while !done.load(std::sync::atomic::Ordering::Relaxed) {
+                if let Ok(s) = std::fs::read_to_string(&status_path) {
+                    if let Some(kb) = s
+                        .lines()
+                        .find_map(|l| l.strip_prefix("VmHWM:"))
+                        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
+                    {
+                        peak_kb = peak_kb.max(kb);
+                    }
+                }
+                std::thread::sleep(std::time::Duration::from_millis(5));
+            }
+            peak_kb
+        })
     };
-    // SAFETY: getrusage writes one struct rusage, whose layout on 64-bit Linux starts with two
-    // timevals and then ru_maxrss (in kB), as declared above.
-    let rc = unsafe { getrusage(RUSAGE_CHILDREN, &mut r) };
-    if rc == 0 {
-        r.maxrss as f64 / 1024.0
-    } else {
-        f64::NAN
-    }
+    let out = child.wait_with_output().expect("wait");
+    let wall = start.elapsed().as_secs_f64();
+    done.store(true, std::sync::atomic::Ordering::Relaxed);
+    let peak = watcher.join().unwrap_or(f64::NAN) / 1024.0;
+    (out, wall, peak)
 }
