@@ -145,7 +145,106 @@ pub fn fit_within(img: &RgbImage, max_side: u32) -> RgbImage {
         ((w as f64) * s).round().max(1.0) as u32,
         ((h as f64) * s).round().max(1.0) as u32,
     );
-    image::imageops::resize(img, nw, nh, image::imageops::FilterType::Triangle)
+    downscale_area(img, nw, nh)
+}
+
+/// Fixed-point weights of one axis of an area-average resample: for each output sample, the
+/// first source sample and the share of each of the next `taps` samples it covers (summing to
+/// `1 << 14`; zero-padded, and always inside the source).
+struct AreaWeights {
+    first: Vec<usize>,
+    taps: usize,
+    weights: Vec<u32>,
+}
+
+fn area_weights(src: u32, dst: u32) -> AreaWeights {
+    const ONE: u32 = 1 << 14;
+    let scale = src as f64 / dst as f64;
+    let taps = (scale.ceil() as usize + 1).min(src as usize);
+    let mut first = Vec::with_capacity(dst as usize);
+    let mut weights = vec![0u32; dst as usize * taps];
+    for i in 0..dst as usize {
+        let (lo, hi) = (i as f64 * scale, ((i + 1) as f64 * scale).min(src as f64));
+        // Start early enough that all taps stay inside the source.
+        let start = (lo.floor() as usize).min(src as usize - taps);
+        let w = &mut weights[i * taps..(i + 1) * taps];
+        for (k, wk) in w.iter_mut().enumerate() {
+            let j = (start + k) as f64;
+            let cover = hi.min(j + 1.0) - lo.max(j);
+            *wk = (cover.max(0.0) / (hi - lo) * ONE as f64).round() as u32;
+        }
+        // Exactly ONE in total, so that a flat image stays flat.
+        let sum: u32 = w.iter().sum();
+        if let Some(k) = (0..taps).max_by_key(|&k| w[k]) {
+            w[k] = (w[k] + ONE).saturating_sub(sum);
+        }
+        first.push(start);
+    }
+    AreaWeights {
+        first,
+        taps,
+        weights,
+    }
+}
+
+/// Downscales by averaging the source area under each output pixel (a box filter with exact
+/// fractional coverage), in integer arithmetic: the anti-aliased shrink a prompt image needs,
+/// several times faster than a general resampling filter. Never enlarges: a larger target is
+/// clamped to the source size.
+pub fn downscale_area(img: &RgbImage, width: u32, height: u32) -> RgbImage {
+    let (sw, sh) = img.dimensions();
+    let (w, h) = (width.clamp(1, sw.max(1)), height.clamp(1, sh.max(1)));
+    if (w, h) == (sw, sh) || sw == 0 || sh == 0 {
+        return img.clone();
+    }
+    let (xs, ys) = (area_weights(sw, w), area_weights(sh, h));
+    let src = img.as_raw();
+    let (sstride, stride) = (sw as usize * 3, w as usize * 3);
+    // Horizontal pass into 16-bit samples (8 bits of headroom), then vertical.
+    let mut mid = vec![0u16; stride * sh as usize];
+    for (row, out) in src.chunks_exact(sstride).zip(mid.chunks_exact_mut(stride)) {
+        for ((px, &start), wts) in out
+            .chunks_exact_mut(3)
+            .zip(&xs.first)
+            .zip(xs.weights.chunks_exact(xs.taps))
+        {
+            let taps = &row[start * 3..(start + xs.taps) * 3];
+            let mut acc = [32u32; 3];
+            // Sums stay below 255 << 16: no overflow, so plain wrapping arithmetic (which
+            // vectorizes; this crate keeps overflow checks on in release builds).
+            for (p, &wt) in taps.chunks_exact(3).zip(wts) {
+                acc[0] = acc[0].wrapping_add(wt.wrapping_mul(p[0] as u32));
+                acc[1] = acc[1].wrapping_add(wt.wrapping_mul(p[1] as u32));
+                acc[2] = acc[2].wrapping_add(wt.wrapping_mul(p[2] as u32));
+            }
+            px[0] = (acc[0] >> 6) as u16;
+            px[1] = (acc[1] >> 6) as u16;
+            px[2] = (acc[2] >> 6) as u16;
+        }
+    }
+    let mut out = vec![0u8; stride * h as usize];
+    let mut acc = vec![0u32; stride];
+    for ((orow, &start), wts) in out
+        .chunks_exact_mut(stride)
+        .zip(&ys.first)
+        .zip(ys.weights.chunks_exact(ys.taps))
+    {
+        acc.fill(1 << 21);
+        for (k, &wt) in wts.iter().enumerate() {
+            if wt == 0 {
+                continue;
+            }
+            let row = &mid[(start + k) * stride..(start + k + 1) * stride];
+            // At most 65280 << 14 in total: below u32::MAX.
+            for (a, &v) in acc.iter_mut().zip(row) {
+                *a = a.wrapping_add(wt.wrapping_mul(v as u32));
+            }
+        }
+        for (o, a) in orow.iter_mut().zip(&acc) {
+            *o = (a >> 22).min(255) as u8;
+        }
+    }
+    RgbImage::from_raw(w, h, out).expect("sized buffer")
 }
 
 /// JPEG bytes of an image.
@@ -184,6 +283,39 @@ mod tests {
         label(&mut img, 90, 30, "8.1 cm", 2, GREEN);
         let ink = img.pixels().filter(|p| p.0 == GREEN.0).count();
         assert!(ink > 50);
+    }
+
+    #[test]
+    fn area_downscale_averages_exactly() {
+        // A flat image stays flat at any ratio.
+        let flat = RgbImage::from_pixel(1920, 1440, Rgb([200, 17, 255]));
+        let small = downscale_area(&flat, 1024, 768);
+        assert_eq!(small.dimensions(), (1024, 768));
+        assert!(small.pixels().all(|p| p.0 == [200, 17, 255]));
+        // 2x2 blocks average to their mean; a 1-px checkerboard goes grey, not aliased.
+        let checker = RgbImage::from_fn(8, 6, |x, y| {
+            if (x + y) % 2 == 0 {
+                Rgb([0, 0, 0])
+            } else {
+                Rgb([255, 255, 255])
+            }
+        });
+        let half = downscale_area(&checker, 4, 3);
+        assert!(
+            half.pixels()
+                .all(|p| p.0.iter().all(|&c| (127..=128).contains(&c))),
+            "{half:?}"
+        );
+        // A fractional ratio: 3 source columns [0, 90, 180] into 2 output columns split
+        // the middle one: (0 + 45) / 1.5 = 30 and (45 + 180) / 1.5 = 150.
+        let ramp = RgbImage::from_fn(3, 1, |x, _| Rgb([(x * 90) as u8; 3]));
+        let two = downscale_area(&ramp, 2, 1);
+        assert_eq!(
+            [two.get_pixel(0, 0).0[0], two.get_pixel(1, 0).0[0]],
+            [30, 150]
+        );
+        // Never enlarges.
+        assert_eq!(downscale_area(&ramp, 10, 10).dimensions(), (3, 1));
     }
 
     #[test]
