@@ -35,12 +35,122 @@ pub enum Command {
     /// Deterministic rendered captures with ground truth: one object, or a benchmark suite.
     Synth(SynthArgs),
     /// Replay a capture through the pipeline: viewer recording, run file, summary.
-    Replay(ReplayArgs),
+    Replay(Box<ReplayArgs>),
     /// Write the viewer layouts (.rbl) into a folder.
     Layout(LayoutArgs),
     /// Bring captures from other formats into a capture MCAP.
     #[command(subcommand)]
     Import(ImportCommand),
+    /// Model backends: check that one answers.
+    #[command(subcommand)]
+    Vlm(VlmCommand),
+}
+
+#[derive(Debug, Subcommand)]
+pub enum VlmCommand {
+    /// Send one tiny request to the backend of a profile (or of the flags) and print the reply.
+    Ping(PingArgs),
+}
+
+#[derive(Debug, Args)]
+pub struct PingArgs {
+    #[command(flatten)]
+    pub model: ModelArgs,
+    /// Print the exchange as JSON.
+    #[arg(long)]
+    pub json: bool,
+}
+
+/// Which model answers, and how it is called. Flags win over the `--profile` of
+/// `physquant.toml`; API keys come only from the environment.
+#[derive(Debug, Args, Clone, Default)]
+pub struct ModelArgs {
+    /// Where the mass comes from: `geometry` (embedded, no network), `openai` (any
+    /// OpenAI-compatible server), `gemini`, `ollama`, or `recorded` (the answers of an earlier
+    /// run file). Default: the profile's, else geometry (recorded when replaying a run file
+    /// of a model backend).
+    #[arg(long, value_enum)]
+    pub backend: Option<Backend>,
+    /// The model, e.g. Qwen/Qwen3-VL-8B-Instruct or gemini-2.5-pro.
+    #[arg(long)]
+    pub model: Option<String>,
+    /// The server, e.g. http://127.0.0.1:8000/v1 for vLLM (default: the backend's public API;
+    /// http://127.0.0.1:11434 for ollama).
+    #[arg(long, value_name = "URL")]
+    pub base_url: Option<String>,
+    /// A named profile of physquant.toml.
+    #[arg(long)]
+    pub profile: Option<String>,
+    /// The config file (default: ./physquant.toml, then $XDG_CONFIG_HOME/physquant/physquant.toml).
+    #[arg(long, value_name = "FILE")]
+    pub config: Option<PathBuf>,
+    /// The environment variable holding the API key (default OPENAI_API_KEY or GEMINI_API_KEY).
+    #[arg(long, value_name = "VAR")]
+    pub api_key_env: Option<String>,
+    /// The image-editing model for cross-section sheets (gemini backend), e.g.
+    /// gemini-2.5-flash-image.
+    #[arg(long)]
+    pub image_model: Option<String>,
+    /// Who proposes the target's box: auto (the model, when it chooses object detection),
+    /// embedded (depth only), vlm, grounding-dino.
+    #[arg(long)]
+    pub detector: Option<String>,
+    /// The Roboflow Inference server for --detector grounding-dino.
+    #[arg(long, value_name = "URL")]
+    pub detector_url: Option<String>,
+    /// The model's box convention: qwen3 (0–1000), qwen2.5 (pixels), gemini ([y,x,y,x] on
+    /// 0–1000). Default: guessed from the model name.
+    #[arg(long)]
+    pub box_format: Option<String>,
+    /// Timeout of one HTTP request.
+    #[arg(long, value_name = "SECONDS")]
+    pub timeout_s: Option<f64>,
+    /// Retries of one call on 429, 5xx and connection errors.
+    #[arg(long)]
+    pub max_retries: Option<u32>,
+    /// Concurrent model calls (grounding per frame).
+    #[arg(long)]
+    pub concurrency: Option<usize>,
+    /// The run file whose answers `--backend recorded` replays (default: the replayed file).
+    #[arg(long, value_name = "RUN.mcap")]
+    pub recorded: Option<PathBuf>,
+}
+
+impl ModelArgs {
+    /// The flags as a profile, over the named profile of the config file.
+    pub fn profile(&self) -> anyhow::Result<crate::vlm::config::Profile> {
+        use crate::vlm::config::{load_config, Profile};
+        let flags = Profile {
+            backend: self.backend.map(|b| b.name().to_owned()),
+            model: self.model.clone(),
+            base_url: self.base_url.clone(),
+            api_key_env: self.api_key_env.clone(),
+            image_model: self.image_model.clone(),
+            detector: self.detector.clone(),
+            detector_url: self.detector_url.clone(),
+            box_format: self.box_format.clone(),
+            timeout_s: self.timeout_s,
+            max_retries: self.max_retries,
+            max_image_side: None,
+            concurrency: self.concurrency,
+        };
+        let Some(name) = &self.profile else {
+            return Ok(flags);
+        };
+        let config = load_config(self.config.as_deref())?;
+        let named = config.profiles.get(name).cloned().ok_or_else(|| {
+            let known: Vec<&str> = config.profiles.keys().map(String::as_str).collect();
+            usage(format!(
+                "no profile {name:?} in the config file (profiles: {})",
+                if known.is_empty() {
+                    "none".to_owned()
+                } else {
+                    known.join(", ")
+                }
+            ))
+        })?;
+        Ok(flags.over(named))
+    }
 }
 
 #[derive(Debug, Subcommand)]
@@ -120,11 +230,11 @@ pub struct ReplayArgs {
     pub frames: Option<usize>,
     /// Prompt tools: auto, none, or a comma list of object_detection, scale_estimation,
     /// cross_section.
-    #[arg(long, default_value = "auto")]
-    pub tools: String,
-    /// Where the mass comes from. `geometry` needs no network.
-    #[arg(long, value_enum, default_value_t = Backend::Geometry)]
-    pub backend: Backend,
+    /// Default: auto (or the run file's setting).
+    #[arg(long)]
+    pub tools: Option<String>,
+    #[command(flatten)]
+    pub model: ModelArgs,
     /// Write the viewer recording here (default: <capture stem>.rrd in the working directory).
     #[arg(long, value_name = "RUN.rrd", conflicts_with_all = ["spawn", "connect"])]
     pub save: Option<PathBuf>,
@@ -140,9 +250,10 @@ pub struct ReplayArgs {
     /// Print the summary as one JSON object on stdout.
     #[arg(long)]
     pub json: bool,
-    /// Longest side of the prompt images, in pixels.
-    #[arg(long, default_value_t = 1024)]
-    pub prompt_max_side: u32,
+    /// Longest side of the images a model is shown (frames and tool images), in pixels
+    /// (default 1024, or the profile's max_image_side).
+    #[arg(long, value_name = "PX")]
+    pub prompt_max_side: Option<u32>,
     /// Largest color–depth time difference for a frame pair, in milliseconds.
     #[arg(long, default_value_t = 100.0)]
     pub pair_tolerance_ms: f64,
@@ -154,6 +265,26 @@ pub struct ReplayArgs {
 pub enum Backend {
     /// The embedded estimator: fused volume × density prior.
     Geometry,
+    /// Any OpenAI-compatible chat completions server.
+    Openai,
+    /// Google's generateContent API.
+    Gemini,
+    /// Ollama's native /api/chat.
+    Ollama,
+    /// The answers recorded in an earlier run file.
+    Recorded,
+}
+
+impl Backend {
+    pub fn name(self) -> &'static str {
+        match self {
+            Backend::Geometry => "geometry",
+            Backend::Openai => "openai",
+            Backend::Gemini => "gemini",
+            Backend::Ollama => "ollama",
+            Backend::Recorded => "recorded",
+        }
+    }
 }
 
 #[derive(Debug, Args)]
@@ -343,7 +474,8 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
             Ok(Outcome::from_warnings(&report.warnings))
         }
         Command::Synth(args) => run_synth(args),
-        Command::Replay(args) => crate::replay::run(args),
+        Command::Replay(args) => crate::replay::run(*args),
+        Command::Vlm(VlmCommand::Ping(args)) => run_ping(args),
         Command::Import(ImportCommand::R3d(args)) => {
             let mut warnings = crate::warnings::Warnings::new();
             if args.mass_kg.is_some_and(|m| !(m.is_finite() && m > 0.0)) {
@@ -537,4 +669,36 @@ fn run_synth(args: SynthArgs) -> anyhow::Result<Outcome> {
         ))?;
     }
     Ok(Outcome::Clean)
+}
+
+fn run_ping(args: PingArgs) -> anyhow::Result<Outcome> {
+    let profile = args.model.profile()?;
+    if profile.backend.as_deref().unwrap_or("geometry") == "geometry" {
+        return Err(usage(
+            "vlm ping needs a model backend: --backend openai|gemini|ollama, or a --profile that names one",
+        ));
+    }
+    let settings = crate::vlm::config::resolve(&profile, args.model.recorded.clone())
+        .map_err(|e| usage(e.to_string()))?;
+    let agent = crate::pipeline::agent::Agent::new(settings)?;
+    let ex = agent.ping();
+    if args.json {
+        print_json(&ex)?;
+    } else {
+        if let (None, Some(reply)) = (&ex.error, &ex.reply_text) {
+            print(&format!(
+                "{} {}: {:?} in {} ms ({} attempt{})\n",
+                ex.backend,
+                ex.model.as_deref().unwrap_or("?"),
+                crate::vlm::truncate(reply.trim(), 200),
+                ex.latency_ms,
+                ex.attempts,
+                if ex.attempts == 1 { "" } else { "s" }
+            ))?;
+        }
+    }
+    match ex.error {
+        Some(e) => Err(anyhow::anyhow!("{} did not answer: {e}", ex.backend)),
+        None => Ok(Outcome::Clean),
+    }
 }

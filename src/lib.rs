@@ -18,4 +18,5 @@ pub mod replay;
 pub mod results;
 pub mod synth;
 pub mod viewer;
+pub mod vlm;
 pub mod warnings;

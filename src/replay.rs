@@ -14,6 +14,7 @@ use crate::viewer::{Sink, Viewer, ViewerRecorder};
 
 /// Settings a run file records, so that replaying it repeats the run.
 #[derive(Debug, Clone, Default, serde::Serialize, serde::Deserialize)]
+#[serde(default)]
 pub struct RunSettings {
     pub capture: String,
     pub object: Option<String>,
@@ -23,6 +24,47 @@ pub struct RunSettings {
     pub tools: String,
     pub backend: String,
     pub prompt_max_side: u32,
+    pub model: Option<String>,
+    pub image_model: Option<String>,
+    pub detector: Option<String>,
+    pub box_format: Option<String>,
+}
+
+/// The model side of a replay: the flags over the profile, with what a run file recorded
+/// filling the gaps when its answers are replayed.
+fn model_profile(
+    args: &ReplayArgs,
+    capture: &Capture,
+    earlier: &RunSettings,
+) -> anyhow::Result<crate::vlm::config::Profile> {
+    let mut p = args.model.profile()?;
+    let earlier_used_a_model = !matches!(earlier.backend.as_str(), "" | "geometry");
+    if p.backend.is_none() && capture.is_run_file && earlier_used_a_model {
+        tracing::info!(
+            "{} was made by the {} backend: its recorded answers are replayed (--backend \
+             recorded); give --backend to ask a model again",
+            args.file.display(),
+            earlier.backend
+        );
+        p.backend = Some("recorded".into());
+    }
+    if p.backend.as_deref() == Some("recorded") {
+        p.detector = p.detector.or(earlier.detector.clone());
+        p.box_format = p.box_format.or(earlier.box_format.clone());
+    }
+    if p.backend.as_deref().unwrap_or("geometry") == "geometry" {
+        if let Some(d) = p
+            .detector
+            .as_deref()
+            .filter(|d| *d != "auto" && *d != "embedded")
+        {
+            return Err(usage(format!(
+                "--detector {d} needs a model backend (--backend openai|gemini|ollama|recorded); \
+                 the geometry backend uses the embedded depth detector"
+            )));
+        }
+    }
+    Ok(p)
 }
 
 pub fn parse_tools(s: &str) -> anyhow::Result<ToolsSetting> {
@@ -59,18 +101,32 @@ fn default_rrd(capture: &Path) -> PathBuf {
 pub fn render(s: &Summary, rrd: Option<&Path>, results: Option<&Path>) -> String {
     let mut out = String::new();
     let object = s.object.as_deref().unwrap_or("object");
+    let backend = match &s.model {
+        Some(m) => format!("{} ({m})", s.backend),
+        None => s.backend.clone(),
+    };
+    let kg = pipeline::format_kg;
     match (s.mass_kg, s.mass_interval_kg) {
         (Some(m), Some([lo, hi])) => out.push_str(&format!(
-            "{object}: {} kg ({}–{} kg), backend {}\n",
-            pipeline::format_kg(m),
-            pipeline::format_kg(lo),
-            pipeline::format_kg(hi),
-            s.backend
+            "{object}: {} kg ({}–{} kg), backend {backend}\n",
+            kg(m),
+            kg(lo),
+            kg(hi)
         )),
-        _ => out.push_str(&format!(
-            "{object}: no mass estimate, backend {}\n",
-            s.backend
+        (Some(m), None) => out.push_str(&format!("{object}: {} kg, backend {backend}\n", kg(m))),
+        (None, _) => out.push_str(&format!(
+            "{object}: no mass estimate{}, backend {backend}\n",
+            if s.answer_text.is_some() {
+                " (the answer did not parse)"
+            } else {
+                ""
+            }
         )),
+    }
+    if s.backend != "geometry" {
+        if let Some(g) = s.geometry_mass_kg {
+            out.push_str(&format!("  geometry estimate beside it: {} kg\n", kg(g)));
+        }
     }
     if let Some(z) = &s.size_m {
         out.push_str(&format!(
@@ -114,6 +170,11 @@ pub fn render(s: &Summary, rrd: Option<&Path>, results: Option<&Path>) -> String
                 .join(", ")
         }
     ));
+    if s.backend != "geometry" {
+        if let Some(r) = s.tools_reason.as_deref().filter(|r| !r.is_empty()) {
+            out.push_str(&format!("  why these tools: {r}\n"));
+        }
+    }
     if let Some(p) = rrd {
         out.push_str(&format!("  viewer recording: {}\n", p.display()));
     }
@@ -164,10 +225,36 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
     if args.frames == Some(0) {
         return Err(usage("--frames must be at least 1"));
     }
-    if !(64..=4096).contains(&args.prompt_max_side) {
+    let profile = model_profile(&args, &capture, &earlier)?;
+    let max_side = args
+        .prompt_max_side
+        .or(profile.max_image_side)
+        .or((capture.is_run_file && earlier.prompt_max_side > 0).then_some(earlier.prompt_max_side))
+        .unwrap_or(1024);
+    if !(64..=4096).contains(&max_side) {
         return Err(usage("--prompt-max-side must be between 64 and 4096"));
     }
-    let tools = parse_tools(&args.tools)?;
+    let tools_text = args
+        .tools
+        .clone()
+        .or((capture.is_run_file && !earlier.tools.is_empty()).then(|| earlier.tools.clone()))
+        .unwrap_or_else(|| "auto".into());
+    let tools = parse_tools(&tools_text)?;
+    // The model backend, checked (keys, model, detector) before any work starts.
+    let agent = match profile.backend.as_deref().unwrap_or("geometry") {
+        "geometry" => None,
+        _ => {
+            let recorded_from = args
+                .model
+                .recorded
+                .clone()
+                .or_else(|| capture.is_run_file.then(|| args.file.clone()));
+            let mut model = crate::vlm::config::resolve(&profile, recorded_from)
+                .map_err(|e| usage(e.to_string()))?;
+            model.max_image_side = max_side;
+            Some(crate::pipeline::agent::Agent::new(model)?)
+        }
+    };
     let object = args.object.clone().or(earlier.object.clone());
     let settings = ReplaySettings {
         object: object.clone(),
@@ -176,7 +263,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
         fixed_frames: (capture.is_run_file && args.frames.is_none())
             .then(|| (0..capture.frame_count()).collect()),
         tools,
-        prompt_max_side: args.prompt_max_side,
+        prompt_max_side: max_side,
         ..ReplaySettings::default()
     };
     let run_settings = RunSettings {
@@ -189,9 +276,18 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
         roi,
         point,
         frames: args.frames,
-        tools: args.tools.clone(),
-        backend: "geometry".into(),
-        prompt_max_side: args.prompt_max_side,
+        tools: tools_text,
+        backend: agent
+            .as_ref()
+            .map(|a| a.backend().to_owned())
+            .unwrap_or_else(|| "geometry".into()),
+        prompt_max_side: max_side,
+        model: agent.as_ref().and_then(|a| a.model()),
+        image_model: agent.as_ref().and_then(|a| a.client.image_model()),
+        detector: agent
+            .as_ref()
+            .map(|a| a.settings.detector.name().to_owned()),
+        box_format: agent.as_ref().map(|a| a.box_format().name().to_owned()),
     };
 
     let sink = if args.spawn {
@@ -206,9 +302,8 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
         .file_name()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let mut recorders: Vec<Box<dyn Recorder>> = vec![Box::new(ViewerRecorder {
-        viewer: Viewer::open(&sink, &name)?,
-    })];
+    let mut recorders: Vec<Box<dyn Recorder>> =
+        vec![Box::new(ViewerRecorder::new(Viewer::open(&sink, &name)?))];
     if let Some(path) = &args.results {
         let mut writer = RunWriter::create(path)?;
         if let Some(m) = capture.source.metadata_named(CAPTURE_METADATA) {
@@ -216,7 +311,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
         }
         recorders.push(Box::new(RunRecorder::new(writer, &run_settings)?));
     }
-    let replay = pipeline::run(&capture, &settings, &mut recorders)?;
+    let replay = pipeline::run(&capture, &settings, agent.as_ref(), &mut recorders)?;
     for r in recorders {
         r.finish()?;
     }

@@ -254,18 +254,23 @@ impl crate::pipeline::Recorder for RunRecorder {
 
     fn prompt_image(
         &mut self,
-        tool: crate::pipeline::Tool,
+        name: &str,
         log_time_ns: u64,
         format: &str,
         bytes: &[u8],
     ) -> anyhow::Result<()> {
-        let topic = format!("{}/{}", topics::PROMPT_IMAGE, tool.name());
+        let topic = format!("{}/{name}", topics::PROMPT_IMAGE);
         self.writer.image(&topic, log_time_ns, format, bytes)?;
-        if tool == crate::pipeline::Tool::CrossSection {
+        if name == crate::pipeline::Tool::CrossSection.name() {
             self.writer
                 .image(topics::CROSS_SECTION, log_time_ns, format, bytes)?;
         }
         Ok(())
+    }
+
+    fn vlm(&mut self, ex: &crate::vlm::Exchange, log_time_ns: u64) -> anyhow::Result<()> {
+        self.writer
+            .json(topics::VLM, "physquant.VlmExchange", log_time_ns, ex)
     }
 
     fn estimate(

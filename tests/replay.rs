@@ -33,7 +33,9 @@ fn render(
 
 fn replay(path: &Path, settings: &ReplaySettings) -> Summary {
     let cap = Capture::open(path, &CaptureOptions::default()).unwrap();
-    pipeline::run(&cap, settings, &mut []).unwrap().summary
+    pipeline::run(&cap, settings, None, &mut [])
+        .unwrap()
+        .summary
 }
 
 /// A synthetic object: name, shape, `--size-m`, true length/width/height, true volume.
@@ -265,7 +267,7 @@ fn nothing_on_the_table_is_a_clear_error() {
     }
     w.finish().unwrap();
     let cap = Capture::open(&path, &CaptureOptions::default()).unwrap();
-    let err = pipeline::run(&cap, &ReplaySettings::default(), &mut [])
+    let err = pipeline::run(&cap, &ReplaySettings::default(), None, &mut [])
         .unwrap_err()
         .to_string();
     assert!(

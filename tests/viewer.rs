@@ -17,8 +17,8 @@ fn record(capture: &Path) -> (BTreeSet<String>, BTreeSet<String>, usize) {
         .unwrap();
     let viewer = Viewer::with_recording(rec, "test").unwrap();
     let cap = Capture::open(capture, &CaptureOptions::default()).unwrap();
-    let mut recorders: Vec<Box<dyn Recorder>> = vec![Box::new(ViewerRecorder { viewer })];
-    pipeline::run(&cap, &ReplaySettings::default(), &mut recorders).unwrap();
+    let mut recorders: Vec<Box<dyn Recorder>> = vec![Box::new(ViewerRecorder::new(viewer))];
+    pipeline::run(&cap, &ReplaySettings::default(), None, &mut recorders).unwrap();
     for r in recorders {
         r.finish().unwrap();
     }

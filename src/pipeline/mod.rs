@@ -3,6 +3,7 @@
 //! [`mass`], [`prompt`]). [`run`] calls them in order and hands every output to the
 //! [`Recorder`]s (the Rerun viewer, the run MCAP); stages never touch rerun, mcap or HTTP.
 
+pub mod agent;
 pub mod detect;
 pub mod fuse;
 pub mod mass;
@@ -169,6 +170,10 @@ pub struct Summary {
     pub true_mass_kg: Option<f64>,
     /// min(m/m̂, m̂/m) against the ground truth.
     pub mnre: Option<f64>,
+    /// The geometry backend's estimate, also computed when a model gives the mass.
+    pub geometry_mass_kg: Option<f64>,
+    /// The model's reasoning or thought summary, when it returns one.
+    pub reasoning: Option<String>,
     pub warnings: Vec<Warning>,
     pub timings_ms: BTreeMap<String, u64>,
 }
@@ -205,11 +210,13 @@ pub trait Recorder {
     /// An image exactly as a model would be shown it; `format` is `jpeg` or `png`.
     fn prompt_image(
         &mut self,
-        tool: Tool,
+        name: &str,
         log_time_ns: u64,
         format: &str,
         bytes: &[u8],
     ) -> anyhow::Result<()>;
+    /// One model exchange (Stage 1, grounding, image model, Stage 2), as sent and received.
+    fn vlm(&mut self, ex: &crate::vlm::Exchange, log_time_ns: u64) -> anyhow::Result<()>;
     fn estimate(&mut self, replay: &Replay, markdown: &str, log_time_ns: u64)
         -> anyhow::Result<()>;
     fn warning(&mut self, at: (usize, u64), w: &Warning) -> anyhow::Result<()>;
@@ -329,9 +336,13 @@ fn rect_on_depth_grid(view: &DepthView<'_>, r: &[f64; 4]) -> Mask {
 }
 
 /// Runs the pipeline with the geometry backend.
+/// Runs the pipeline: with `agent`, the model chooses the tools, grounds the target, draws the
+/// cross-sections (when it has an image model) and gives the mass; without, the geometry
+/// backend does.
 pub fn run(
     capture: &Capture,
     settings: &ReplaySettings,
+    agent: Option<&agent::Agent>,
     recorders: &mut [Box<dyn Recorder>],
 ) -> anyhow::Result<Replay> {
     let t_total = Instant::now();
@@ -376,6 +387,48 @@ pub fn run(
     }
     timings.insert("decode".into(), ms(t));
 
+    // Stage 1 (with a model): which tools.
+    let mut trace = agent::Trace::default();
+    let (tools, tools_reason): (Vec<Tool>, Option<String>) = match (&settings.tools, agent) {
+        (ToolsSetting::Auto, Some(a)) => {
+            let colors: Vec<&image::RgbImage> = frames.iter().map(|f| &f.color).collect();
+            let (t, r) = a.select_tools(&colors, label.as_deref(), &mut trace);
+            (t, Some(r))
+        }
+        (ToolsSetting::Auto, None) => (
+            Tool::ALL.to_vec(),
+            Some("geometry backend: no model chooses tools, so every tool's image is made for inspection".to_owned()),
+        ),
+        (ToolsSetting::None, _) => (Vec::new(), Some("--tools none: frames only (the paper's baseline)".to_owned())),
+        (ToolsSetting::List(l), _) => (l.clone(), Some("fixed by --tools".to_owned())),
+    };
+    // Grounding (with a model or a Grounding DINO server): a box per frame, which the depth
+    // detector then refines.
+    let grounder = agent.filter(|a| match a.settings.detector {
+        crate::vlm::config::Detector::Embedded => false,
+        crate::vlm::config::Detector::Auto => tools.contains(&Tool::ObjectDetection),
+        _ => true,
+    });
+    let boxes: Vec<Option<[f64; 4]>> = match grounder {
+        Some(a) => {
+            let views: Vec<(usize, &image::RgbImage)> =
+                frames.iter().map(|f| (f.index, &f.color)).collect();
+            a.ground(&views, &label_text, &mut trace)
+        }
+        None => vec![None; frames.len()],
+    };
+    let box_source = match grounder.map(|a| &a.settings.detector) {
+        Some(crate::vlm::config::Detector::GroundingDino { .. }) => "grounding_dino_box",
+        _ => "vlm_box",
+    };
+    let hints: Vec<TargetHint> = boxes
+        .iter()
+        .map(|b| TargetHint {
+            roi: b.or(settings.hint.roi),
+            point: settings.hint.point,
+        })
+        .collect();
+
     // 3. detect
     let t = Instant::now();
     let extrinsics: Vec<Isometry3<f64>> = frames
@@ -383,30 +436,28 @@ pub fn run(
         .map(|f| f.color_from_depth.unwrap_or_else(Isometry3::identity))
         .collect();
     let mut segs = Vec::with_capacity(frames.len());
-    for (f, ext) in frames.iter().zip(&extrinsics) {
+    for ((f, ext), hint) in frames.iter().zip(&extrinsics).zip(&hints) {
         let view = DepthView {
             depth: &f.depth,
             depth_k: &f.depth_k,
             color_k: &f.color_k,
             color_from_depth: ext,
         };
-        segs.push(detect::segment(
-            &view,
-            &settings.hint,
-            settings.seed ^ f.index as u64,
-        ));
+        segs.push(detect::segment(&view, hint, settings.seed ^ f.index as u64));
     }
     let mut chosen: Vec<Option<usize>> = segs
         .iter()
         .zip(&frames)
-        .map(|(s, f)| {
+        .zip(&hints)
+        .map(|((s, f), hint)| {
             s.as_ref()
-                .and_then(|s| detect::choose(s, &settings.hint, &f.color_k, None))
+                .and_then(|s| detect::choose(s, hint, &f.color_k, None))
         })
         .collect();
     // Across frames with poses, the target is the same object: re-choose outliers by the
     // median world position of the picks.
-    if settings.hint.roi.is_none() && frames.iter().all(|f| f.world_from_camera.is_some()) {
+    if hints.iter().all(|h| h.roi.is_none()) && frames.iter().all(|f| f.world_from_camera.is_some())
+    {
         let world: Vec<Vector3<f64>> = frames
             .iter()
             .zip(&segs)
@@ -496,25 +547,22 @@ pub fn run(
             depth: &f.depth,
             threshold_m: seg.plane_threshold_m,
         };
-        parallax[i] = detect::parallax_mask(
-            &this,
-            &seg.plane,
-            &on_plane,
-            &others,
-            &settings.hint,
-            &f.color_k,
-        );
+        parallax[i] =
+            detect::parallax_mask(&this, &seg.plane, &on_plane, &others, &hints[i], &f.color_k);
     }
     drop(small);
     let mut outputs: Vec<FrameOutput> = Vec::new();
     let mut masks_color: Vec<Option<Mask>> = Vec::new();
-    for ((((f, ext), seg), pick), cue) in frames
+    for (k, ((((f, ext), seg), pick), cue)) in frames
         .iter()
         .zip(&extrinsics)
         .zip(&segs)
         .zip(&chosen)
         .zip(parallax)
+        .enumerate()
     {
+        let hint = &hints[k];
+        let from_box = boxes[k].is_some();
         let view = DepthView {
             depth: &f.depth,
             depth_k: &f.depth_k,
@@ -531,19 +579,19 @@ pub fn run(
         let det = match (seg, pick) {
             (Some(s), Some(i)) => {
                 let mut mask = detect::component_mask(s, *i);
-                if let Some(r) = &settings.hint.roi {
-                    // The user's box bounds the object: what lies outside it is something
-                    // else that touches it (a chair, the wall behind).
+                if let Some(r) = &hint.roi {
+                    // The user's (or the model's) box bounds the object: what lies outside it
+                    // is something else that touches it (a chair, the wall behind).
                     detect::clip_to_rect(&mut mask, &view, r, 0.1);
                 }
                 let c = &s.components[*i];
                 let total: usize = s.components.iter().map(|c| c.pixels).sum();
-                let bbox_px = if settings.hint.roi.is_some() {
+                let bbox_px = if hint.roi.is_some() {
                     detect::mask_bbox_px(&mask, &view).unwrap_or(c.bbox_px)
                 } else {
                     c.bbox_px
                 };
-                let partial = if settings.hint.roi.is_some() {
+                let partial = if hint.roi.is_some() {
                     mask.touches_border()
                 } else {
                     c.touches_border
@@ -551,7 +599,12 @@ pub fn run(
                 Some(Detection {
                     bbox_px,
                     score: c.pixels as f64 / total.max(1) as f64,
-                    source: "depth_component".into(),
+                    source: if from_box {
+                        box_source
+                    } else {
+                        "depth_component"
+                    }
+                    .into(),
                     partial,
                     plane: s.plane,
                     plane_threshold_m: s.plane_threshold_m,
@@ -580,15 +633,16 @@ pub fn run(
                     mask,
                 })
             }
-            (Some(s), None) if settings.hint.roi.is_some() => {
-                let r = settings.hint.roi.unwrap_or_default();
+            (Some(s), None) if hint.roi.is_some() => {
+                let r = hint.roi.unwrap_or_default();
                 warnings.warn(
                     "detect",
                     "roi_fallback",
                     format!(
-                        "frame {}: nothing stands out of the support plane under --roi; the ROI \
-                         itself is used as the object's mask",
-                        f.index
+                        "frame {}: nothing stands out of the support plane in the {} box; the \
+                         box itself is used as the object's mask",
+                        f.index,
+                        if from_box { "model's" } else { "--roi" }
                     ),
                 );
                 Some(Detection {
@@ -802,16 +856,8 @@ pub fn run(
     }
     timings.insert("mass".into(), ms(t));
 
-    // 7. prompt images
+    // 7. prompt images: exactly what the model sees (or would see).
     let t = Instant::now();
-    let (tools, tools_reason) = match &settings.tools {
-        ToolsSetting::Auto => (
-            Tool::ALL.to_vec(),
-            Some("geometry backend: no model chooses tools, so every tool's image is made for inspection".to_owned()),
-        ),
-        ToolsSetting::None => (Vec::new(), Some("--tools none: frames only (the paper's baseline)".to_owned())),
-        ToolsSetting::List(l) => (l.clone(), Some("fixed by --tools".to_owned())),
-    };
     let reference = outputs
         .iter()
         .position(|o| {
@@ -819,12 +865,13 @@ pub fn run(
                 && o.scale.as_ref().is_some_and(|s| !s.through_object)
         })
         .or_else(|| outputs.iter().position(|o| o.detection.is_some()));
+    // In the reference order: the bounding-box image first, scale and cross-section last.
     let mut prompt_images: Vec<(Tool, &'static str, Vec<u8>)> = Vec::new();
     if let Some(r) = reference {
         let (f, o) = (&frames[r], &outputs[r]);
         if let (Some(det), Some(mask_color)) = (&o.detection, &masks_color[r]) {
-            for tool in &tools {
-                let img = match tool {
+            for tool in Tool::ALL.iter().filter(|t| tools.contains(t)) {
+                let drawn = match tool {
                     Tool::ObjectDetection => Some(prompt::bbox_image(
                         &f.color,
                         det.bbox_px,
@@ -834,16 +881,30 @@ pub fn run(
                     Tool::ScaleEstimation => o.scale.as_ref().map(|s| {
                         prompt::scale_image(&f.color, mask_color, s, settings.prompt_max_side)
                     }),
-                    Tool::CrossSection => fused.as_ref().and_then(|fu| {
-                        prompt::cross_section_sheet(
-                            &f.color,
-                            det.bbox_px,
-                            fu,
-                            settings.prompt_max_side / 2,
-                        )
-                    }),
+                    Tool::CrossSection => {
+                        // The image model's sheet when there is one; else the geometric one.
+                        let generated =
+                            agent.and_then(|a| a.cross_section(&f.color, det.bbox_px, &mut trace));
+                        if let Some(img) = generated {
+                            let format = if img.mime == "image/jpeg" {
+                                "jpeg"
+                            } else {
+                                "png"
+                            };
+                            prompt_images.push((*tool, format, img.bytes));
+                            continue;
+                        }
+                        fused.as_ref().and_then(|fu| {
+                            prompt::cross_section_sheet(
+                                &f.color,
+                                det.bbox_px,
+                                fu,
+                                settings.prompt_max_side / 2,
+                            )
+                        })
+                    }
                 };
-                let Some(img) = img else { continue };
+                let Some(img) = drawn else { continue };
                 let (format, bytes) = if *tool == Tool::CrossSection {
                     ("png", crate::draw::encode_png(&img)?)
                 } else {
@@ -854,6 +915,36 @@ pub fn run(
         }
     }
     timings.insert("prompt".into(), ms(t));
+
+    // Stage 2 (with a model): the mass from the frames and the tools' images.
+    let mut frame_images: Vec<(u64, crate::vlm::Image)> = Vec::new();
+    let answer = match agent {
+        Some(a) => {
+            for f in &frames {
+                frame_images.push((
+                    f.log_time_ns,
+                    agent::frame_image(
+                        &f.color,
+                        a.settings.max_image_side,
+                        format!("frame {}", f.index),
+                    )?,
+                ));
+            }
+            let tool_images: Vec<crate::vlm::Image> = prompt_images
+                .iter()
+                .map(|(t, format, bytes)| crate::vlm::Image {
+                    mime: format!("image/{format}"),
+                    bytes: bytes.clone(),
+                    label: t.name().to_owned(),
+                })
+                .collect();
+            let frames_only: Vec<crate::vlm::Image> =
+                frame_images.iter().map(|(_, i)| i.clone()).collect();
+            Some(a.mass(&frames_only, &tool_images, label.as_deref(), &mut trace))
+        }
+        None => None,
+    };
+    warnings.extend(trace.warnings.drain(..));
 
     // Summary.
     let used: Vec<&FrameOutput> = outputs.iter().filter(|o| o.scale.is_some()).collect();
@@ -868,7 +959,7 @@ pub fn run(
         x: med(&|s: &ScaleResult| s.extent_x_m),
         y: med(&|s: &ScaleResult| s.extent_y_m),
     });
-    let answer = estimate.as_ref().map(|e| {
+    let geometry_answer = estimate.as_ref().map(|e| {
         let f = fused.as_ref();
         format!(
             "Geometry estimate: enclosed volume {:.3e} m³ ({}, {} view{}) × effective density {:.0} \
@@ -886,12 +977,31 @@ pub fn run(
         )
     });
     let true_mass = capture.meta.mass_kg;
-    let mass_kg = estimate.as_ref().map(|e| e.mass_kg);
+    let geometry_mass = estimate.as_ref().map(|e| e.mass_kg);
+    let (backend, model, mass_kg, interval, answer_text) = match (&answer, agent) {
+        (Some(ans), Some(a)) => (
+            a.backend().to_owned(),
+            ans.model.clone(),
+            ans.parsed.as_ref().map(|p| p.kg),
+            ans.parsed
+                .as_ref()
+                .and_then(|p| p.range_kg)
+                .map(|(lo, hi)| [lo, hi]),
+            ans.text.clone(),
+        ),
+        _ => (
+            "geometry".to_owned(),
+            None,
+            geometry_mass,
+            estimate.as_ref().map(|e| e.interval_kg),
+            geometry_answer,
+        ),
+    };
     let mut summary = Summary {
         capture: file.clone(),
         object: label.clone(),
-        backend: "geometry".into(),
-        model: None,
+        backend,
+        model,
         frames_used: outputs
             .iter()
             .filter(|o| o.detection.is_some())
@@ -908,9 +1018,11 @@ pub fn run(
         }),
         volume_m3: fused.as_ref().map(|f| f.volume_m3),
         mass_kg,
-        mass_interval_kg: estimate.as_ref().map(|e| e.interval_kg),
-        answer_text: answer,
+        mass_interval_kg: interval,
+        answer_text,
         parsed: mass_kg.is_some(),
+        geometry_mass_kg: geometry_mass,
+        reasoning: answer.as_ref().and_then(|a| a.reasoning.clone()),
         true_mass_kg: true_mass,
         mnre: match (mass_kg, true_mass) {
             (Some(m), Some(t)) if m > 0.0 && t > 0.0 => Some((m / t).min(t / m)),
@@ -934,7 +1046,23 @@ pub fn run(
             r.fused(f)?;
         }
         for (tool, format, bytes) in &prompt_images {
-            r.prompt_image(*tool, ref_t, format, bytes)?;
+            r.prompt_image(tool.name(), ref_t, format, bytes)?;
+        }
+        for (i, (t, img)) in frame_images.iter().enumerate() {
+            let format = if img.mime == "image/png" {
+                "png"
+            } else {
+                "jpeg"
+            };
+            r.prompt_image(&format!("frame/{i}"), *t, format, &img.bytes)?;
+        }
+        for ex in &trace.exchanges {
+            let t = ex
+                .frame
+                .and_then(|n| frames.iter().find(|f| f.index == n))
+                .map(|f| f.log_time_ns)
+                .unwrap_or(ref_t);
+            r.vlm(ex, t)?;
         }
     }
     summary.warnings = warnings.as_slice().to_vec();
@@ -963,7 +1091,7 @@ pub fn run(
     record_ms += ms(tr);
     let mut replay = replay;
     timings.insert("record".into(), record_ms);
-    timings.insert("vlm".into(), 0);
+    timings.insert("vlm".into(), trace.vlm_ms);
     timings.insert("total".into(), ms(t_total));
     replay.summary.timings_ms = timings;
     Ok(replay)

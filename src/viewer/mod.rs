@@ -33,6 +33,7 @@ pub mod paths {
     pub const OBJECT_BOX: &str = "world/object/size";
     pub const CROSS_SECTION: &str = "stages/cross_section";
     pub const VLM: &str = "stages/vlm";
+    pub const GEOMETRY: &str = "stages/geometry";
     pub const PROMPT: &str = "stages/prompt";
     pub const MASS: &str = "metrics/mass_kg";
     pub const MASS_PER_FRAME: &str = "metrics/mass_kg/single_view";
@@ -63,7 +64,12 @@ pub fn blueprint() -> Blueprint {
     let world = Spatial3DView::new("world")
         .with_origin("world")
         .with_contents(["+ world/**".to_owned(), format!("- {}", paths::DEPTH)]);
-    let reasoning = TextDocumentView::new("reasoning").with_origin(paths::VLM);
+    let mass_doc = TextDocumentView::new("mass").with_origin(format!("{}/mass", paths::VLM));
+    let tools_doc = TextDocumentView::new("tool selection")
+        .with_origin(format!("{}/tool_selection", paths::VLM));
+    let grounding_doc =
+        TextDocumentView::new("grounding").with_origin(format!("{}/grounding", paths::VLM));
+    let geometry_doc = TextDocumentView::new("geometry").with_origin(paths::GEOMETRY);
     let sections = Spatial2DView::new("cross-section").with_origin(paths::CROSS_SECTION);
     let prompts = Spatial2DView::new("prompt images").with_origin(paths::PROMPT);
     let mass = TimeSeriesView::new("mass (kg)").with_origin("metrics");
@@ -74,7 +80,15 @@ pub fn blueprint() -> Blueprint {
     ])
     .with_row_shares([0.6, 0.4]);
     let right = Vertical::new([
-        Tabs::new([reasoning.into(), prompts.into(), sections.into()]).into(),
+        Tabs::new([
+            mass_doc.into(),
+            tools_doc.into(),
+            grounding_doc.into(),
+            geometry_doc.into(),
+            prompts.into(),
+            sections.into(),
+        ])
+        .into(),
         Tabs::new([mass.into(), warnings.into()]).into(),
     ])
     .with_row_shares([0.62, 0.38]);
@@ -426,6 +440,100 @@ impl Viewer {
 /// The viewer as a pipeline recorder.
 pub struct ViewerRecorder {
     pub viewer: Viewer,
+    /// Markdown of each stage's exchanges so far.
+    pub stage_docs: std::collections::BTreeMap<String, String>,
+}
+
+impl ViewerRecorder {
+    pub fn new(viewer: Viewer) -> Self {
+        Self {
+            viewer,
+            stage_docs: Default::default(),
+        }
+    }
+}
+
+/// One exchange for a person: what was asked, with which images, what came back.
+pub fn exchange_markdown(ex: &crate::vlm::Exchange) -> String {
+    let mut md = format!(
+        "## {}{}\n\n`{}` · model `{}` · {} ms · {} attempt(s) · request `{}`\n\n",
+        ex.stage.name().replace('_', " "),
+        ex.frame
+            .map(|f| format!(" — frame {f}"))
+            .unwrap_or_default(),
+        ex.backend,
+        ex.model.as_deref().unwrap_or("?"),
+        ex.latency_ms,
+        ex.attempts,
+        &ex.request_digest[..ex.request_digest.len().min(12)]
+    );
+    md.push_str("**Prompt**\n\n");
+    for line in ex.prompt_text.lines() {
+        md.push_str(&format!("> {line}\n"));
+    }
+    if !ex.image_labels.is_empty() {
+        md.push_str(&format!(
+            "\n**Images** ({}): {}\n",
+            ex.image_labels.len(),
+            ex.image_labels.join(", ")
+        ));
+    }
+    if let Some(r) = &ex.reasoning {
+        md.push_str(&format!(
+            "\n**Reasoning**\n\n{}\n",
+            crate::vlm::truncate(r, 4000)
+        ));
+    }
+    match (&ex.reply_text, &ex.error) {
+        (_, Some(e)) => md.push_str(&format!("\n**Error**: {e}\n")),
+        (Some(t), None) => md.push_str(&format!(
+            "\n**Reply**\n\n{}\n",
+            crate::vlm::truncate(t, 6000)
+        )),
+        _ => {}
+    }
+    if !ex.reply_images.is_empty() {
+        md.push_str(&format!(
+            "\n({} image(s) returned)\n",
+            ex.reply_images.len()
+        ));
+    }
+    if let (Some(t), None) = (&ex.reply_text, &ex.error) {
+        use crate::vlm::{parse, Stage};
+        let parsed = match ex.stage {
+            Stage::Mass | Stage::MassReask => Some(match parse::parse_mass(t) {
+                Some(p) => format!(
+                    "{} kg (from {:?})",
+                    crate::pipeline::format_kg(p.kg),
+                    p.snippet
+                ),
+                None => "no \"Answer: X kg\" found".to_owned(),
+            }),
+            Stage::ToolSelection => Some(match parse::parse_tools(t) {
+                Some((tools, _, unknown)) => {
+                    let mut names: Vec<&str> = tools.iter().map(|t| t.name()).collect();
+                    if names.is_empty() {
+                        names.push("none");
+                    }
+                    let mut s = names.join(", ");
+                    if !unknown.is_empty() {
+                        s.push_str(&format!(" (unknown: {})", unknown.join(", ")));
+                    }
+                    s
+                }
+                None => "not the JSON asked for: scale estimation is used".to_owned(),
+            }),
+            _ => None,
+        };
+        if let Some(p) = parsed {
+            md.push_str(&format!("\n**Parsed**: {p}\n"));
+        }
+    }
+    if let (Some(u), Some(c)) = (ex.usage.prompt_tokens, ex.usage.completion_tokens) {
+        md.push_str(&format!("\nTokens: {u} in, {c} out\n"));
+    }
+    md.push_str("\n---\n\n");
+    md
 }
 
 impl crate::pipeline::Recorder for ViewerRecorder {
@@ -487,16 +595,31 @@ impl crate::pipeline::Recorder for ViewerRecorder {
 
     fn prompt_image(
         &mut self,
-        tool: crate::pipeline::Tool,
+        name: &str,
         _log_time_ns: u64,
         _format: &str,
         bytes: &[u8],
     ) -> anyhow::Result<()> {
-        if tool == crate::pipeline::Tool::CrossSection {
+        if name.starts_with("frame") {
+            // The frames a model sees are the camera frames, resized: not logged twice.
+            return Ok(());
+        }
+        if name == crate::pipeline::Tool::CrossSection.name() {
             self.viewer.image_png(paths::CROSS_SECTION, bytes)?;
         }
         self.viewer
-            .image_png(&format!("{}/{}", paths::PROMPT, tool.name()), bytes)
+            .image_png(&format!("{}/{name}", paths::PROMPT), bytes)
+    }
+
+    fn vlm(&mut self, ex: &crate::vlm::Exchange, _log_time_ns: u64) -> anyhow::Result<()> {
+        // Gathered per stage, logged once with the estimate.
+        let stage = match ex.stage {
+            crate::vlm::Stage::MassReask => crate::vlm::Stage::Mass,
+            s => s,
+        };
+        let doc = self.stage_docs.entry(stage.name().to_owned()).or_default();
+        doc.push_str(&exchange_markdown(ex));
+        Ok(())
     }
 
     fn estimate(
@@ -505,8 +628,17 @@ impl crate::pipeline::Recorder for ViewerRecorder {
         markdown: &str,
         _log_time_ns: u64,
     ) -> anyhow::Result<()> {
-        self.viewer
-            .markdown(&format!("{}/{}", paths::VLM, "mass"), markdown)?;
+        // The geometry backend's reasoning is the mass panel; next to a model it is its own.
+        let path = if replay.summary.backend == "geometry" {
+            format!("{}/mass", paths::VLM)
+        } else {
+            paths::GEOMETRY.to_owned()
+        };
+        self.viewer.markdown(&path, markdown)?;
+        for (stage, doc) in std::mem::take(&mut self.stage_docs) {
+            self.viewer
+                .markdown(&format!("{}/{stage}", paths::VLM), &doc)?;
+        }
         if let Some(kg) = replay.summary.mass_kg {
             // A flat line over the sampled frames: the fused estimate next to the single views.
             for f in &replay.frames {

@@ -1,0 +1,159 @@
+//! Gemini's native `generateContent`: the key in `x-goog-api-key`, images as `inline_data`
+//! parts, thought summaries (`"thought": true` parts) kept as reasoning, the model's turn kept
+//! verbatim (with its `thoughtSignature`) to send back on a follow-up, and image output
+//! through `responseModalities` (the last non-thought image is the result).
+
+use serde_json::{json, Value};
+
+use super::{post_json, ApiKey, HttpSettings, Image, Part, Reply, Request, Turn, Usage, VlmError};
+
+pub const DEFAULT_BASE_URL: &str = "https://generativelanguage.googleapis.com";
+
+#[derive(Debug)]
+pub struct Gemini {
+    pub base_url: String,
+    pub model: String,
+    /// The image-editing model for the cross-section sheet, if any.
+    pub image_model: Option<String>,
+    pub key: ApiKey,
+    pub http: reqwest::Client,
+    pub settings: HttpSettings,
+}
+
+fn parts_json(parts: &[Part]) -> Value {
+    Value::Array(
+        parts
+            .iter()
+            .map(|p| match p {
+                Part::Text(t) => json!({"text": t}),
+                Part::Image(i) => json!({"inline_data": {"mime_type": i.mime, "data": i.base64()}}),
+            })
+            .collect(),
+    )
+}
+
+impl Gemini {
+    pub fn url(&self, model: &str) -> String {
+        format!(
+            "{}/v1beta/models/{}:generateContent",
+            self.base_url.trim_end_matches('/'),
+            model
+        )
+    }
+
+    pub fn body(&self, req: &Request) -> Value {
+        let mut contents = Vec::new();
+        for t in &req.history {
+            match t {
+                Turn::User(parts) => {
+                    contents.push(json!({"role": "user", "parts": parts_json(parts)}))
+                }
+                // The model's own content goes back as it came, signatures and all.
+                Turn::Model { raw: Some(raw), .. } => contents.push(raw.clone()),
+                Turn::Model { text, raw: None } => {
+                    contents.push(json!({"role": "model", "parts": [{"text": text}]}))
+                }
+            }
+        }
+        contents.push(json!({"role": "user", "parts": parts_json(&req.parts)}));
+        let mut config = json!({});
+        if req.want_image {
+            config["responseModalities"] = json!(["TEXT", "IMAGE"]);
+        } else {
+            config["thinkingConfig"] = json!({"includeThoughts": true});
+        }
+        if let Some((_, schema)) = &req.schema {
+            config["responseMimeType"] = json!("application/json");
+            config["responseJsonSchema"] = schema.clone();
+        }
+        json!({"contents": contents, "generationConfig": config})
+    }
+
+    pub async fn complete(&self, req: &Request, seed: u64) -> Result<(Reply, u32), VlmError> {
+        let model = req.model.clone().unwrap_or_else(|| self.model.clone());
+        let url = self.url(&model);
+        let headers = [("x-goog-api-key", self.key.expose().to_owned())];
+        let (v, attempts) = post_json(
+            &self.http,
+            &url,
+            &headers,
+            &self.body(req),
+            &self.settings,
+            &self.key,
+            seed,
+        )
+        .await?;
+        let reply = parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail })?;
+        Ok((reply, attempts))
+    }
+}
+
+/// Reads a generateContent reply.
+pub fn parse_reply(v: &Value) -> Result<Reply, String> {
+    let Some(content) = v.pointer("/candidates/0/content") else {
+        let why = v
+            .pointer("/promptFeedback/blockReason")
+            .and_then(Value::as_str)
+            .map(|r| format!("the prompt was blocked ({r})"))
+            .unwrap_or_else(|| "no candidates[0].content in the reply".into());
+        return Err(why);
+    };
+    let parts = content
+        .get("parts")
+        .and_then(Value::as_array)
+        .cloned()
+        .unwrap_or_default();
+    let (mut text, mut thoughts, mut images) = (String::new(), String::new(), Vec::new());
+    for p in &parts {
+        let thought = p.get("thought").and_then(Value::as_bool).unwrap_or(false);
+        if let Some(t) = p.get("text").and_then(Value::as_str) {
+            if thought {
+                thoughts.push_str(t);
+            } else {
+                text.push_str(t);
+            }
+        }
+        let inline = p.get("inlineData").or_else(|| p.get("inline_data"));
+        if let (Some(d), false) = (inline, thought) {
+            let mime = d
+                .get("mimeType")
+                .or_else(|| d.get("mime_type"))
+                .and_then(Value::as_str)
+                .unwrap_or("image/png");
+            let data = d.get("data").and_then(Value::as_str).unwrap_or("");
+            let bytes = base64::Engine::decode(&base64::engine::general_purpose::STANDARD, data)
+                .map_err(|e| format!("an inlineData image is not base64: {e}"))?;
+            images.push(Image {
+                mime: mime.to_owned(),
+                bytes,
+                label: "generated".into(),
+            });
+        }
+    }
+    if text.trim().is_empty() && images.is_empty() {
+        let finish = v
+            .pointer("/candidates/0/finishReason")
+            .and_then(Value::as_str)
+            .unwrap_or("?");
+        return Err(format!(
+            "the reply has neither text nor image (finishReason {finish})"
+        ));
+    }
+    let u = v.get("usageMetadata");
+    let n = |k: &str| u.and_then(|u| u.get(k)).and_then(Value::as_u64);
+    Ok(Reply {
+        text,
+        reasoning: (!thoughts.is_empty()).then_some(thoughts),
+        images,
+        usage: Usage {
+            prompt_tokens: n("promptTokenCount"),
+            completion_tokens: n("candidatesTokenCount"),
+            total_tokens: n("totalTokenCount"),
+        },
+        model: v
+            .get("modelVersion")
+            .and_then(Value::as_str)
+            .map(str::to_owned),
+        raw_turn: Some(content.clone()),
+    })
+}

@@ -1,0 +1,92 @@
+//! A self-hosted Roboflow Inference server's Grounding DINO: `POST {url}/grounding_dino/infer`
+//! with a base64 image and the text classes; predictions are centre-based boxes in pixels.
+//! Thresholds are the paper's: box 0.35, text 0.25.
+
+use serde_json::{json, Value};
+
+use super::{post_json, ApiKey, HttpSettings, Image, VlmError};
+
+pub const BOX_THRESHOLD: f64 = 0.35;
+pub const TEXT_THRESHOLD: f64 = 0.25;
+
+#[derive(Debug)]
+pub struct GroundingDino {
+    pub url: String,
+    /// ROBOFLOW_API_KEY, when the server wants one.
+    pub key: ApiKey,
+    pub http: reqwest::Client,
+    pub settings: HttpSettings,
+}
+
+/// A detection in the image's pixels: x0, y0, x1, y1 and the confidence.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DinoBox {
+    pub bbox: [f64; 4],
+    pub confidence: f64,
+}
+
+impl GroundingDino {
+    pub fn endpoint(&self) -> String {
+        format!("{}/grounding_dino/infer", self.url.trim_end_matches('/'))
+    }
+
+    pub fn body(&self, image: &Image, label: &str) -> Value {
+        let mut b = json!({
+            "image": {"type": "base64", "value": image.base64()},
+            "text": [label],
+            "box_threshold": BOX_THRESHOLD,
+            "text_threshold": TEXT_THRESHOLD,
+        });
+        if !self.key.is_empty() {
+            b["api_key"] = json!(self.key.expose());
+        }
+        b
+    }
+
+    /// The most confident box for `label`, if any.
+    pub async fn detect(
+        &self,
+        image: &Image,
+        label: &str,
+        seed: u64,
+    ) -> Result<Option<DinoBox>, VlmError> {
+        let url = self.endpoint();
+        let (v, _) = post_json(
+            &self.http,
+            &url,
+            &[],
+            &self.body(image, label),
+            &self.settings,
+            &self.key,
+            seed,
+        )
+        .await?;
+        let preds = v
+            .get("predictions")
+            .and_then(Value::as_array)
+            .ok_or_else(|| VlmError::Protocol {
+                url: url.clone(),
+                detail: "no `predictions` array".into(),
+            })?;
+        let mut best: Option<DinoBox> = None;
+        for p in preds {
+            let f = |k: &str| p.get(k).and_then(Value::as_f64);
+            let (Some(x), Some(y), Some(w), Some(h)) = (f("x"), f("y"), f("width"), f("height"))
+            else {
+                continue;
+            };
+            let c = f("confidence").unwrap_or(0.0);
+            if c < BOX_THRESHOLD || w <= 0.0 || h <= 0.0 {
+                continue;
+            }
+            let b = DinoBox {
+                bbox: [x - w / 2.0, y - h / 2.0, x + w / 2.0, y + h / 2.0],
+                confidence: c,
+            };
+            if best.is_none_or(|o| c > o.confidence) {
+                best = Some(b);
+            }
+        }
+        Ok(best)
+    }
+}

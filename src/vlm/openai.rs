@@ -1,0 +1,130 @@
+//! OpenAI-compatible chat completions: OpenAI, vLLM, llama.cpp's llama-server, Ollama's /v1,
+//! LM Studio. Images go as `data:` URLs; structured output uses the nested
+//! `response_format: {type: json_schema, json_schema: {name, schema, strict}}` form (the flat
+//! form is silently ignored by llama-server); reasoning comes back as `message.reasoning`
+//! (vLLM) or `message.reasoning_content` (llama.cpp, DeepSeek).
+
+use serde_json::{json, Value};
+
+use super::{post_json, ApiKey, HttpSettings, Part, Reply, Request, Turn, Usage, VlmError};
+
+pub const DEFAULT_BASE_URL: &str = "https://api.openai.com/v1";
+
+#[derive(Debug)]
+pub struct OpenAi {
+    pub base_url: String,
+    pub model: String,
+    pub key: ApiKey,
+    pub http: reqwest::Client,
+    pub settings: HttpSettings,
+}
+
+fn content(parts: &[Part]) -> Value {
+    Value::Array(
+        parts
+            .iter()
+            .map(|p| match p {
+                Part::Text(t) => json!({"type": "text", "text": t}),
+                Part::Image(i) => json!({"type": "image_url", "image_url": {"url": i.data_url()}}),
+            })
+            .collect(),
+    )
+}
+
+impl OpenAi {
+    pub fn url(&self) -> String {
+        format!("{}/chat/completions", self.base_url.trim_end_matches('/'))
+    }
+
+    /// The request body (public for the tests that check what goes on the wire).
+    pub fn body(&self, req: &Request) -> Value {
+        let mut messages = Vec::new();
+        for t in &req.history {
+            match t {
+                Turn::User(parts) => {
+                    messages.push(json!({"role": "user", "content": content(parts)}))
+                }
+                Turn::Model { text, .. } => {
+                    messages.push(json!({"role": "assistant", "content": text}))
+                }
+            }
+        }
+        messages.push(json!({"role": "user", "content": content(&req.parts)}));
+        let mut body = json!({
+            "model": req.model.clone().unwrap_or_else(|| self.model.clone()),
+            "messages": messages,
+            "temperature": 0,
+        });
+        if let Some((name, schema)) = &req.schema {
+            body["response_format"] = json!({
+                "type": "json_schema",
+                "json_schema": {"name": name, "schema": schema, "strict": true},
+            });
+        }
+        body
+    }
+
+    pub async fn complete(&self, req: &Request, seed: u64) -> Result<(Reply, u32), VlmError> {
+        let url = self.url();
+        let mut headers = Vec::new();
+        if !self.key.is_empty() {
+            headers.push(("authorization", format!("Bearer {}", self.key.expose())));
+        }
+        let (v, attempts) = post_json(
+            &self.http,
+            &url,
+            &headers,
+            &self.body(req),
+            &self.settings,
+            &self.key,
+            seed,
+        )
+        .await?;
+        Ok((
+            parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail })?,
+            attempts,
+        ))
+    }
+}
+
+/// Reads a chat-completions reply.
+pub fn parse_reply(v: &Value) -> Result<Reply, String> {
+    let msg = v
+        .pointer("/choices/0/message")
+        .ok_or("no choices[0].message in the reply")?;
+    let text = match msg.get("content") {
+        Some(Value::String(s)) => s.clone(),
+        Some(Value::Array(parts)) => parts
+            .iter()
+            .filter_map(|p| p.get("text").and_then(Value::as_str))
+            .collect::<Vec<_>>()
+            .join(""),
+        _ => String::new(),
+    };
+    let reasoning = ["reasoning", "reasoning_content"]
+        .iter()
+        .find_map(|k| msg.get(*k).and_then(Value::as_str))
+        .filter(|s| !s.trim().is_empty())
+        .map(str::to_owned);
+    if text.trim().is_empty() && reasoning.is_none() {
+        let finish = v
+            .pointer("/choices/0/finish_reason")
+            .and_then(Value::as_str)
+            .unwrap_or("?");
+        return Err(format!("the reply has no content (finish_reason {finish})"));
+    }
+    let u = v.get("usage");
+    let n = |k: &str| u.and_then(|u| u.get(k)).and_then(Value::as_u64);
+    Ok(Reply {
+        text,
+        reasoning,
+        images: Vec::new(),
+        usage: Usage {
+            prompt_tokens: n("prompt_tokens"),
+            completion_tokens: n("completion_tokens"),
+            total_tokens: n("total_tokens"),
+        },
+        model: v.get("model").and_then(Value::as_str).map(str::to_owned),
+        raw_turn: None,
+    })
+}
