@@ -2,6 +2,7 @@
 #![allow(dead_code)]
 
 pub mod r3d;
+pub mod server;
 
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicUsize, Ordering};

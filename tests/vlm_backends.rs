@@ -1,0 +1,653 @@
+//! The model backends against a loopback server that speaks each protocol: what the client
+//! sends (asserted byte for byte where it matters) and how it reads realistic replies,
+//! including the failure modes (429 then success, 500 forever, a reply slower than the
+//! timeout, a key echoed in an error).
+
+mod common;
+
+use std::time::{Duration, Instant};
+
+use base64::Engine as _;
+use common::server::{chat_completion, gemini_reply, Response, Server};
+use image::{Rgb, RgbImage};
+use physquant::pipeline::agent::{Agent, Trace};
+use physquant::pipeline::Tool;
+use physquant::vlm::config::{Detector, ModelSettings};
+use physquant::vlm::{ApiKey, HttpSettings, Part, Request, Stage, VlmError};
+use serde_json::{json, Value};
+
+const KEY: &str = "sk-physquant-FAKE-0123456789abcdef";
+
+fn settings(backend: &str, base_url: String, model: &str) -> ModelSettings {
+    ModelSettings {
+        backend: backend.into(),
+        model: Some(model.into()),
+        base_url,
+        key: ApiKey::new(KEY.into()),
+        key_source: Some("TEST_KEY".into()),
+        image_model: None,
+        detector: Detector::Auto,
+        box_format: None,
+        http: HttpSettings {
+            timeout: Duration::from_secs(10),
+            max_retries: 2,
+            retry_budget: Duration::from_secs(20),
+            backoff: Duration::from_millis(20),
+        },
+        max_image_side: 1024,
+        concurrency: 4,
+        recorded_from: None,
+    }
+}
+
+fn agent(s: ModelSettings) -> Agent {
+    Agent::new(s).expect("an agent")
+}
+
+/// A 640x480 frame: a grey table with a darker object in the middle.
+fn frame() -> RgbImage {
+    RgbImage::from_fn(640, 480, |x, y| {
+        if (220..420).contains(&x) && (90..390).contains(&y) {
+            Rgb([90, 60, 40])
+        } else {
+            Rgb([180, 180, 175])
+        }
+    })
+}
+
+fn jpeg_part(label: &str) -> Part {
+    let bytes = physquant::draw::encode_jpeg(&frame(), 90).unwrap();
+    Part::Image(physquant::vlm::Image::jpeg(bytes, label))
+}
+
+fn exchange(
+    a: &Agent,
+    req: Request,
+) -> (
+    Result<physquant::vlm::Reply, VlmError>,
+    physquant::vlm::Exchange,
+) {
+    let rt = physquant::vlm::runtime().unwrap();
+    let client = a.client.clone();
+    rt.block_on(async move { client.exchange(&req).await })
+}
+
+fn assert_no_key(what: &str, text: &str) {
+    assert!(!text.contains(KEY), "the API key appears in {what}: {text}");
+}
+
+#[test]
+fn openai_sends_data_urls_and_the_nested_schema_and_reads_vllm_reasoning() {
+    let server = Server::start(|_, _| {
+        Response::json(chat_completion(
+            "Qwen/Qwen3-VL-8B-Instruct",
+            "{\"tools\": [\"scale_estimation\", \"cross_section\"], \"reason\": \"A mug: size and wall thickness matter.\"}",
+            Some(("reasoning", "The object is a ceramic mug; its size is unclear from the frames.")),
+        ))
+    });
+    let a = agent(settings(
+        "openai",
+        format!("{}/v1", server.url()),
+        "Qwen/Qwen3-VL-8B-Instruct",
+    ));
+    let f = frame();
+    let frames = vec![&f; 8];
+    let mut trace = Trace::default();
+    let (tools, reason) = a.select_tools(&frames, Some("mug"), &mut trace);
+    assert_eq!(tools, vec![Tool::ScaleEstimation, Tool::CrossSection]);
+    assert!(reason.contains("wall thickness"), "{reason}");
+    assert!(trace.warnings.is_empty(), "{:?}", trace.warnings);
+    let ex = &trace.exchanges[0];
+    assert_eq!(ex.stage, Stage::ToolSelection);
+    assert_eq!(
+        ex.reasoning.as_deref(),
+        Some("The object is a ceramic mug; its size is unclear from the frames.")
+    );
+    assert_eq!(ex.usage.total_tokens, Some(3199));
+    assert_eq!(
+        ex.image_labels.len(),
+        3,
+        "frames 0, 3 and 7: {:?}",
+        ex.image_labels
+    );
+
+    let reqs = server.requests();
+    assert_eq!(reqs.len(), 1);
+    let r = &reqs[0];
+    assert_eq!(
+        (r.method.as_str(), r.path.as_str()),
+        ("POST", "/v1/chat/completions")
+    );
+    assert_eq!(
+        r.header("authorization"),
+        Some(format!("Bearer {KEY}").as_str())
+    );
+    assert_eq!(r.header("content-type"), Some("application/json"));
+    assert_no_key("the request body", &String::from_utf8_lossy(&r.body));
+    let body = r.json();
+    assert_eq!(body["model"], "Qwen/Qwen3-VL-8B-Instruct");
+    // The nested structured-output form, never the flat one.
+    assert_eq!(body["response_format"]["type"], "json_schema");
+    assert_eq!(
+        body["response_format"]["json_schema"]["name"],
+        "tool_selection"
+    );
+    let schema = &body["response_format"]["json_schema"]["schema"];
+    assert_eq!(schema["type"], "object");
+    assert!(
+        schema["properties"]["tools"]["maxItems"].as_u64().is_some(),
+        "bounded arrays: {schema}"
+    );
+    assert!(body.get("json_schema").is_none());
+    // Images only as data URLs, at half size.
+    let content = body["messages"][0]["content"].as_array().unwrap();
+    let urls: Vec<&str> = content
+        .iter()
+        .filter(|p| p["type"] == "image_url")
+        .map(|p| p["image_url"]["url"].as_str().unwrap())
+        .collect();
+    assert_eq!(urls.len(), 3);
+    for u in &urls {
+        let b64 = u
+            .strip_prefix("data:image/jpeg;base64,")
+            .expect("a JPEG data URL");
+        let bytes = base64::engine::general_purpose::STANDARD
+            .decode(b64)
+            .unwrap();
+        let img = image::load_from_memory(&bytes).unwrap();
+        assert_eq!((img.width(), img.height()), (320, 240), "half size");
+    }
+    let text: String = content.iter().filter_map(|p| p["text"].as_str()).collect();
+    assert!(text.contains("The object is: mug."), "{text}");
+}
+
+#[test]
+fn llama_server_reasoning_content_and_fenced_json_are_read() {
+    let server = Server::start(|_, _| {
+        Response::json(chat_completion(
+            "qwen3-vl-8b-instruct-q4_k_m.gguf",
+            "Here is my choice:\n```json\n{\"tools\": [\"object_detection\"], \"reason\": \"Two objects on the table.\"}\n```",
+            Some(("reasoning_content", "There are two objects; the target must be singled out.")),
+        ))
+    });
+    let a = agent(settings(
+        "openai",
+        format!("{}/v1", server.url()),
+        "qwen3-vl",
+    ));
+    let f = frame();
+    let mut trace = Trace::default();
+    let (tools, _) = a.select_tools(&[&f], None, &mut trace);
+    assert_eq!(tools, vec![Tool::ObjectDetection]);
+    assert_eq!(
+        trace.exchanges[0].reasoning.as_deref(),
+        Some("There are two objects; the target must be singled out.")
+    );
+    assert_eq!(
+        trace.exchanges[0].model.as_deref(),
+        Some("qwen3-vl-8b-instruct-q4_k_m.gguf")
+    );
+}
+
+#[test]
+fn an_unparseable_tool_choice_falls_back_to_scale_estimation_with_a_warning() {
+    let server = Server::start(|_, _| {
+        Response::json(chat_completion(
+            "m",
+            "I would use a ruler and a scale.",
+            None,
+        ))
+    });
+    let a = agent(settings("openai", format!("{}/v1", server.url()), "m"));
+    let f = frame();
+    let mut trace = Trace::default();
+    let (tools, _) = a.select_tools(&[&f], None, &mut trace);
+    assert_eq!(tools, vec![Tool::ScaleEstimation]);
+    assert!(
+        trace
+            .warnings
+            .iter()
+            .any(|w| w.code == "tool_selection_unparsed"),
+        "{:?}",
+        trace.warnings
+    );
+}
+
+#[test]
+fn a_429_is_retried_after_its_retry_after_and_then_succeeds() {
+    let server = Server::start(|_, n| {
+        if n == 0 {
+            Response::status(
+                429,
+                &format!("{{\"error\": {{\"message\": \"Rate limit reached for key {KEY}\"}}}}"),
+            )
+            .with_header("retry-after", "1")
+        } else {
+            Response::json(chat_completion("m", "Answer: 0.3 kg", None))
+        }
+    });
+    let a = agent(settings("openai", format!("{}/v1", server.url()), "m"));
+    let t = Instant::now();
+    let (reply, ex) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    let took = t.elapsed();
+    assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
+    assert_eq!(ex.attempts, 2);
+    assert_eq!(server.requests().len(), 2);
+    // Retry-After (1 s) wins over the 20 ms backoff.
+    assert!(took >= Duration::from_millis(950), "retried after {took:?}");
+}
+
+#[test]
+fn a_500_that_never_recovers_fails_after_the_bounded_retries() {
+    let server = Server::start(|_, _| Response::status(500, "{\"error\": \"CUDA out of memory\"}"));
+    let a = agent(settings("openai", format!("{}/v1", server.url()), "m"));
+    let (reply, ex) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    let err = reply.unwrap_err().to_string();
+    assert!(
+        err.contains("HTTP 500") && err.contains("CUDA out of memory"),
+        "{err}"
+    );
+    assert_eq!(server.requests().len(), 3, "1 attempt + max_retries 2");
+    assert!(ex.error.as_deref().unwrap().contains("HTTP 500"));
+}
+
+#[test]
+fn a_reply_slower_than_the_timeout_is_a_timeout_error() {
+    let server = Server::start(|_, _| {
+        Response::json(chat_completion("m", "Answer: 1 kg", None)).delayed(Duration::from_secs(3))
+    });
+    let mut s = settings("openai", format!("{}/v1", server.url()), "m");
+    s.http.timeout = Duration::from_millis(300);
+    s.http.max_retries = 0;
+    let a = agent(s);
+    let t = Instant::now();
+    let (reply, _) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    let err = reply.unwrap_err();
+    assert!(matches!(err, VlmError::Timeout { .. }), "{err}");
+    assert!(err.to_string().contains("timed out after 0.3 s"), "{err}");
+    assert!(
+        t.elapsed() < Duration::from_secs(2),
+        "did not wait for the slow reply"
+    );
+}
+
+#[test]
+fn a_key_echoed_in_an_error_is_redacted() {
+    let server = Server::start(|_, _| {
+        Response::status(
+            401,
+            &format!("{{\"error\": {{\"message\": \"Incorrect API key provided: {KEY}\"}}}}"),
+        )
+    });
+    let a = agent(settings("openai", format!("{}/v1", server.url()), "m"));
+    let (reply, ex) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    let err = reply.unwrap_err().to_string();
+    // The error value itself may hold the body; everything that leaves the client is redacted.
+    let recorded = serde_json::to_string(&ex).unwrap();
+    assert_no_key("the exchange record", &recorded);
+    assert!(
+        ex.error.as_deref().unwrap().contains("[redacted]"),
+        "{:?}",
+        ex.error
+    );
+    assert_no_key("the error message", &a.settings.key.redact(&err));
+    assert_eq!(server.requests().len(), 1, "a 401 is not retried");
+}
+
+#[test]
+fn gemini_keeps_thoughts_and_the_signature_and_sends_them_back_verbatim() {
+    let server = Server::start(|req, n| {
+        let body: Value = serde_json::from_slice(&req.body).unwrap();
+        if n == 0 {
+            Response::json(gemini_reply(
+                "gemini-2.5-pro",
+                Some("**Estimating the mug**\nA ceramic mug of this size is usually 300-400 g."),
+                vec![
+                    json!({"text": "It looks like an ordinary ceramic mug.", "thoughtSignature": "CiQB0e2Kb7Yd9mX4pQ=="}),
+                ],
+            ))
+        } else {
+            // The follow-up carries the model's own turn back, signature included.
+            let turn = &body["contents"][1];
+            assert_eq!(turn["role"], "model");
+            assert_eq!(turn["parts"][1]["thoughtSignature"], "CiQB0e2Kb7Yd9mX4pQ==");
+            Response::json(gemini_reply(
+                "gemini-2.5-pro",
+                None,
+                vec![json!({"text": "Answer: 0.35 kg"})],
+            ))
+        }
+    });
+    let a = agent(settings("gemini", server.url(), "gemini-2.5-pro"));
+    let img = match jpeg_part("frame 0") {
+        Part::Image(i) => i,
+        Part::Text(_) => unreachable!(),
+    };
+    let mut trace = Trace::default();
+    let ans = a.mass(&[img], &[], Some("mug"), &mut trace);
+    assert_eq!(ans.parsed.as_ref().map(|p| p.kg), Some(0.35));
+    assert!(ans.reasoning.as_deref().unwrap().contains("300-400 g"));
+    assert_eq!(trace.exchanges.len(), 2, "one re-ask");
+    assert_eq!(trace.exchanges[1].stage, Stage::MassReask);
+    let reqs = server.requests();
+    for r in &reqs {
+        assert_eq!(r.path, "/v1beta/models/gemini-2.5-pro:generateContent");
+        assert_eq!(r.header("x-goog-api-key"), Some(KEY));
+        assert!(r.header("authorization").is_none());
+        assert_no_key("a request body", &String::from_utf8_lossy(&r.body));
+        assert_no_key("a request path", &r.path);
+    }
+    let first = reqs[0].json();
+    assert_eq!(
+        first["generationConfig"]["thinkingConfig"]["includeThoughts"],
+        true
+    );
+    let parts = first["contents"][0]["parts"].as_array().unwrap();
+    let inline = parts
+        .iter()
+        .find_map(|p| p.get("inline_data"))
+        .expect("an inline_data image");
+    assert_eq!(inline["mime_type"], "image/jpeg");
+    assert!(base64::engine::general_purpose::STANDARD
+        .decode(inline["data"].as_str().unwrap())
+        .is_ok());
+}
+
+#[test]
+fn gemini_image_model_returns_the_last_non_thought_image() {
+    let png = |c: u8| {
+        let img = RgbImage::from_pixel(64, 64, Rgb([c, c, c]));
+        base64::engine::general_purpose::STANDARD.encode(physquant::draw::encode_png(&img).unwrap())
+    };
+    let (draft, fin) = (png(10), png(200));
+    let server = Server::start(move |_, _| {
+        Response::json(gemini_reply(
+            "gemini-2.5-flash-image",
+            Some("Planning a 2x2 sheet."),
+            vec![
+                json!({"inlineData": {"mimeType": "image/png", "data": draft}, "thought": true}),
+                json!({"text": "Here is the sheet."}),
+                json!({"inlineData": {"mimeType": "image/png", "data": fin}}),
+            ],
+        ))
+    });
+    let mut s = settings("gemini", server.url(), "gemini-2.5-pro");
+    s.image_model = Some("gemini-2.5-flash-image".into());
+    let a = agent(s);
+    let mut trace = Trace::default();
+    let img = a
+        .cross_section(&frame(), [220.0, 90.0, 420.0, 390.0], &mut trace)
+        .expect("a sheet");
+    let decoded = image::load_from_memory(&img.bytes).unwrap().to_rgb8();
+    assert_eq!(
+        decoded.get_pixel(0, 0).0,
+        [200, 200, 200],
+        "the final image, not the thought draft"
+    );
+    let r = &server.requests()[0];
+    assert_eq!(
+        r.path,
+        "/v1beta/models/gemini-2.5-flash-image:generateContent"
+    );
+    let body = r.json();
+    assert_eq!(
+        body["generationConfig"]["responseModalities"],
+        json!(["TEXT", "IMAGE"])
+    );
+    let prompt = body["contents"][0]["parts"][0]["text"].as_str().unwrap();
+    assert!(prompt.contains("2x2") || prompt.contains("2×2"), "{prompt}");
+    // The reply images are recorded so that a recorded run can answer with them.
+    assert_eq!(trace.exchanges[0].reply_images.len(), 1);
+}
+
+#[test]
+fn ollama_sends_raw_base64_images_and_a_format_schema() {
+    let server = Server::start(|_, _| {
+        Response::json(json!({
+            "model": "qwen2.5vl:7b",
+            "created_at": "2026-12-13T10:00:00.000000Z",
+            "message": {"role": "assistant", "content": "{\"tools\": [\"scale_estimation\"], \"reason\": \"size\"}", "thinking": "Size matters most."},
+            "done_reason": "stop",
+            "done": true,
+            "total_duration": 5_191_566_416u64,
+            "prompt_eval_count": 1520,
+            "eval_count": 32
+        }))
+    });
+    let a = agent(settings("ollama", server.url(), "qwen2.5vl:7b"));
+    let f = frame();
+    let mut trace = Trace::default();
+    let (tools, _) = a.select_tools(&[&f], None, &mut trace);
+    assert_eq!(tools, vec![Tool::ScaleEstimation]);
+    assert_eq!(trace.exchanges[0].usage.total_tokens, Some(1552));
+    assert_eq!(
+        trace.exchanges[0].reasoning.as_deref(),
+        Some("Size matters most.")
+    );
+    let r = &server.requests()[0];
+    assert_eq!(r.path, "/api/chat");
+    let body = r.json();
+    assert_eq!(body["stream"], false);
+    assert_eq!(body["format"]["type"], "object");
+    let img = body["messages"][0]["images"][0].as_str().unwrap();
+    assert!(!img.starts_with("data:"), "raw base64, no data URL");
+    assert!(base64::engine::general_purpose::STANDARD
+        .decode(img)
+        .is_ok());
+}
+
+fn ground(a: &Agent) -> Option<[f64; 4]> {
+    let f = frame();
+    let mut trace = Trace::default();
+    let b = a.ground(&[(0, &f)], "mug", &mut trace);
+    assert!(trace.warnings.is_empty(), "{:?}", trace.warnings);
+    b[0]
+}
+
+fn near(a: [f64; 4], b: [f64; 4]) -> bool {
+    a.iter().zip(b).all(|(x, y)| (x - y).abs() < 1.5)
+}
+
+#[test]
+fn qwen3_boxes_on_0_to_1000_are_converted_to_pixels() {
+    let server = Server::start(|_, _| {
+        Response::json(chat_completion(
+            "Qwen/Qwen3-VL-8B-Instruct",
+            "```json\n[{\"bbox_2d\": [344, 188, 656, 813], \"label\": \"mug\"}]\n```",
+            None,
+        ))
+    });
+    let a = agent(settings(
+        "openai",
+        format!("{}/v1", server.url()),
+        "Qwen/Qwen3-VL-8B-Instruct",
+    ));
+    let b = ground(&a).expect("a box");
+    assert!(near(b, [220.0, 90.0, 420.0, 390.0]), "{b:?}");
+    let body = server.requests()[0].json();
+    let text = body["messages"][0]["content"][0]["text"].as_str().unwrap();
+    assert!(text.contains("0-1000"), "{text}");
+}
+
+#[test]
+fn qwen25_boxes_are_in_pixels_of_an_image_sent_in_multiples_of_28() {
+    let server = Server::start(|_, _| {
+        // 644x476 is what the client sends for 640x480.
+        Response::json(chat_completion(
+            "Qwen/Qwen2.5-VL-7B-Instruct",
+            "[{\"bbox_2d\": [221, 89, 423, 387], \"label\": \"mug\"}]",
+            None,
+        ))
+    });
+    let a = agent(settings(
+        "openai",
+        format!("{}/v1", server.url()),
+        "Qwen/Qwen2.5-VL-7B-Instruct",
+    ));
+    let b = ground(&a).expect("a box");
+    assert!(
+        near(
+            b,
+            [
+                221.0 * 640.0 / 644.0,
+                89.0 * 480.0 / 476.0,
+                423.0 * 640.0 / 644.0,
+                387.0 * 480.0 / 476.0
+            ]
+        ),
+        "{b:?}"
+    );
+    let body = server.requests()[0].json();
+    let url = body["messages"][0]["content"][1]["image_url"]["url"]
+        .as_str()
+        .unwrap();
+    let bytes = base64::engine::general_purpose::STANDARD
+        .decode(url.strip_prefix("data:image/jpeg;base64,").unwrap())
+        .unwrap();
+    let img = image::load_from_memory(&bytes).unwrap();
+    assert_eq!(
+        (img.width() % 28, img.height() % 28),
+        (0, 0),
+        "{}x{}",
+        img.width(),
+        img.height()
+    );
+    assert_eq!((img.width(), img.height()), (644, 476));
+}
+
+#[test]
+fn gemini_boxes_are_ymin_xmin_ymax_xmax_on_0_to_1000() {
+    let server = Server::start(|_, _| {
+        Response::json(gemini_reply(
+            "gemini-2.5-pro",
+            None,
+            vec![
+                json!({"text": "```json\n[{\"box_2d\": [188, 344, 813, 656], \"label\": \"mug\"}]\n```"}),
+            ],
+        ))
+    });
+    let a = agent(settings("gemini", server.url(), "gemini-2.5-pro"));
+    let b = ground(&a).expect("a box");
+    assert!(near(b, [220.0, 90.0, 420.0, 390.0]), "{b:?}");
+}
+
+#[test]
+fn grounding_dino_centre_boxes_with_the_papers_thresholds() {
+    let server = Server::start(|_, _| {
+        Response::json(json!({
+            "time": 0.412,
+            "image": {"width": 640, "height": 480},
+            "predictions": [
+                {"x": 100.0, "y": 100.0, "width": 40.0, "height": 40.0, "confidence": 0.31, "class": "mug", "class_id": 0, "detection_id": "a1"},
+                {"x": 320.0, "y": 240.0, "width": 200.0, "height": 300.0, "confidence": 0.62, "class": "mug", "class_id": 0, "detection_id": "b2"}
+            ]
+        }))
+    });
+    let mut s = settings("openai", "http://127.0.0.1:9/v1".into(), "unused");
+    s.detector = Detector::GroundingDino { url: server.url() };
+    let a = agent(s);
+    let f = frame();
+    let mut trace = Trace::default();
+    let b = a.ground(&[(0, &f)], "mug", &mut trace)[0].expect("a box");
+    assert!(near(b, [220.0, 90.0, 420.0, 390.0]), "{b:?}");
+    let r = &server.requests()[0];
+    assert_eq!(r.path, "/grounding_dino/infer");
+    let body = r.json();
+    assert_eq!(body["box_threshold"], 0.35);
+    assert_eq!(body["text_threshold"], 0.25);
+    assert_eq!(body["text"], json!(["mug"]));
+    assert_eq!(body["image"]["type"], "base64");
+    assert_eq!(trace.exchanges[0].backend, "grounding-dino");
+}
+
+#[test]
+fn grounding_calls_run_concurrently_under_the_bound() {
+    use std::sync::atomic::{AtomicUsize, Ordering};
+    use std::sync::Arc;
+    let (now, peak) = (Arc::new(AtomicUsize::new(0)), Arc::new(AtomicUsize::new(0)));
+    let (n2, p2) = (now.clone(), peak.clone());
+    let server = Server::start(move |_, _| {
+        let c = n2.fetch_add(1, Ordering::SeqCst) + 1;
+        p2.fetch_max(c, Ordering::SeqCst);
+        std::thread::sleep(Duration::from_millis(150));
+        n2.fetch_sub(1, Ordering::SeqCst);
+        Response::json(chat_completion(
+            "qwen3-vl",
+            "[{\"bbox_2d\": [344, 188, 656, 813]}]",
+            None,
+        ))
+    });
+    let mut s = settings("openai", format!("{}/v1", server.url()), "qwen3-vl");
+    s.concurrency = 3;
+    let a = agent(s);
+    let f = frame();
+    let views: Vec<(usize, &RgbImage)> = (0..9).map(|i| (i * 30, &f)).collect();
+    let mut trace = Trace::default();
+    let boxes = a.ground(&views, "mug", &mut trace);
+    assert!(boxes.iter().all(Option::is_some));
+    // Results stay in frame order whatever order they finish in.
+    let frames: Vec<Option<usize>> = trace.exchanges.iter().map(|e| e.frame).collect();
+    assert_eq!(frames, (0..9).map(|i| Some(i * 30)).collect::<Vec<_>>());
+    let p = peak.load(Ordering::SeqCst);
+    assert!(p > 1 && p <= 3, "peak concurrency {p}");
+}
+
+#[test]
+fn recorded_answers_match_by_digest_and_say_when_a_request_changed() {
+    use physquant::vlm::recorded::Recorded;
+    use physquant::vlm::Exchange;
+    let asked = Request::new(Stage::Mass, vec![Part::Text("How heavy is it?".into())]);
+    let rec = |req: &Request, reply: &str| Exchange {
+        stage: req.stage,
+        frame: None,
+        backend: "openai".into(),
+        model: Some("m".into()),
+        request_digest: req.digest(),
+        prompt_text: req.prompt_text(),
+        image_digests: Vec::new(),
+        image_labels: Vec::new(),
+        reply_text: Some(reply.into()),
+        reasoning: None,
+        reply_images: Vec::new(),
+        raw_turn: None,
+        latency_ms: 10,
+        attempts: 1,
+        usage: Default::default(),
+        error: None,
+    };
+    let r = Recorded::from_records("run.mcap", vec![rec(&asked, "Answer: 0.2 kg")]);
+    assert_eq!(r.complete(&asked).unwrap().text, "Answer: 0.2 kg");
+    assert!(r.take_mismatches().is_empty());
+    // Used once: nothing left for a second identical call.
+    let err = r.complete(&asked).unwrap_err().to_string();
+    assert!(
+        err.contains("no recorded mass exchange is left in run.mcap"),
+        "{err}"
+    );
+
+    let r = Recorded::from_records("run.mcap", vec![rec(&asked, "Answer: 0.2 kg")]);
+    let changed = Request::new(
+        Stage::Mass,
+        vec![Part::Text("How heavy is the mug?".into())],
+    );
+    assert_eq!(r.complete(&changed).unwrap().text, "Answer: 0.2 kg");
+    let notes = r.take_mismatches();
+    assert_eq!(notes.len(), 1);
+    assert!(
+        notes[0].contains("no longer matches the recording in run.mcap"),
+        "{}",
+        notes[0]
+    );
+}
