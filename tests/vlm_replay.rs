@@ -24,7 +24,12 @@ fn answer(req: &common::server::Captured) -> Response {
     let schema = body["response_format"]["json_schema"]["name"].as_str();
     let text = body["messages"][0]["content"]
         .as_array()
-        .map(|parts| parts.iter().filter_map(|p| p["text"].as_str()).collect::<String>())
+        .map(|parts| {
+            parts
+                .iter()
+                .filter_map(|p| p["text"].as_str())
+                .collect::<String>()
+        })
         .unwrap_or_default();
     let (content, reasoning) = if schema == Some("tool_selection") {
         (
@@ -55,7 +60,9 @@ fn vllm() -> Server {
         if n == 0 {
             return Response::status(
                 429,
-                &format!("{{\"error\": {{\"message\": \"Rate limit for key {KEY}, retry later\"}}}}"),
+                &format!(
+                    "{{\"error\": {{\"message\": \"Rate limit for key {KEY}, retry later\"}}}}"
+                ),
             )
             .with_header("retry-after", "0");
         }
@@ -346,7 +353,9 @@ fn ping_checks_a_profile() {
 }
 
 /// Every byte buffer of every Arrow array in the chunks the viewer received.
-fn viewer_buffers(msgs: Vec<rerun::log::LogMsg>) -> (Vec<Vec<u8>>, std::collections::BTreeSet<String>) {
+fn viewer_buffers(
+    msgs: Vec<rerun::log::LogMsg>,
+) -> (Vec<Vec<u8>>, std::collections::BTreeSet<String>) {
     use rerun::external::arrow::array::{Array as _, ArrayData};
     fn walk(d: &ArrayData, out: &mut Vec<Vec<u8>>) {
         for b in d.buffers() {
@@ -415,25 +424,44 @@ fn the_viewer_gets_every_stages_exchanges_and_never_the_key() {
     let viewer = Viewer::with_recording(rec, "test").unwrap();
     let cap = Capture::open(mug(), &CaptureOptions::default()).unwrap();
     let mut recorders: Vec<Box<dyn Recorder>> = vec![Box::new(ViewerRecorder::new(viewer))];
-    let replay = pipeline::run(&cap, &ReplaySettings::default(), Some(&agent), &mut recorders).unwrap();
+    let replay = pipeline::run(
+        &cap,
+        &ReplaySettings::default(),
+        Some(&agent),
+        &mut recorders,
+    )
+    .unwrap();
     for r in recorders {
         r.finish().unwrap();
     }
     assert_eq!(replay.summary.mass_kg, Some(0.35));
     assert!(
-        replay.summary.warnings.iter().any(|w| w.code == "vlm_failed" && w.message.contains("[redacted]")),
+        replay
+            .summary
+            .warnings
+            .iter()
+            .any(|w| w.code == "vlm_failed" && w.message.contains("[redacted]")),
         "{:?}",
         replay.summary.warnings
     );
     let (buffers, entities) = viewer_buffers(storage.take());
     for stage in ["tool_selection", "grounding", "mass"] {
-        assert!(entities.contains(&format!("/stages/vlm/{stage}")), "{stage}: {entities:?}");
+        assert!(
+            entities.contains(&format!("/stages/vlm/{stage}")),
+            "{stage}: {entities:?}"
+        );
     }
     assert!(entities.contains("/stages/geometry"), "{entities:?}");
     let found = |s: &str| buffers.iter().any(|b| contains(b, s));
     // The search sees the text the viewer shows...
-    assert!(found("Answer: 0.35 kg"), "the scan does not see the markdown");
-    assert!(found("Incorrect API key provided: [redacted]"), "the failure is shown, redacted");
+    assert!(
+        found("Answer: 0.35 kg"),
+        "the scan does not see the markdown"
+    );
+    assert!(
+        found("Incorrect API key provided: [redacted]"),
+        "the failure is shown, redacted"
+    );
     // ...and the key is in none of it.
     assert!(!found(KEY), "the API key reached the viewer");
 }

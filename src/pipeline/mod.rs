@@ -335,7 +335,6 @@ fn rect_on_depth_grid(view: &DepthView<'_>, r: &[f64; 4]) -> Mask {
     m
 }
 
-/// Runs the pipeline with the geometry backend.
 /// Runs the pipeline: with `agent`, the model chooses the tools, grounds the target, draws the
 /// cross-sections (when it has an image model) and gives the mass; without, the geometry
 /// backend does.
