@@ -84,41 +84,40 @@ async fn dino_exchange(
     label: &str,
 ) -> (Option<String>, Exchange) {
     let started = std::time::Instant::now();
+    let digest = req.digest();
     let im = req
         .images()
         .next()
         .cloned()
         .unwrap_or_else(|| Image::jpeg(Vec::new(), "none"));
-    let seed = u64::from_str_radix(&req.digest()[..16], 16).unwrap_or(0);
-    let (reply, error) = match d.detect(&im, label, seed).await {
-        Ok(Some(b)) => (
-            Some(
-                serde_json::json!([{"bbox_2d": b.bbox, "label": label, "confidence": b.confidence}]).to_string(),
-            ),
-            None,
-        ),
-        Ok(None) => (Some("[]".to_owned()), None),
-        Err(e) => (None, Some(d.key.redact(&e.to_string()))),
-    };
-    let ex = Exchange {
-        stage: Stage::Grounding,
-        frame: req.frame,
-        backend: "grounding-dino".into(),
-        model: Some("grounding-dino".into()),
-        request_digest: req.digest(),
-        prompt_text: req.prompt_text(),
-        image_digests: vec![im.digest()],
-        image_labels: vec![im.label.clone()],
-        reply_text: reply.clone(),
-        reasoning: None,
-        reply_images: Vec::new(),
-        raw_turn: None,
-        latency_ms: started.elapsed().as_millis() as u64,
-        attempts: if error.is_none() { 1 } else { 0 },
-        usage: Default::default(),
-        error,
-    };
-    (reply, ex)
+    let result = d
+        .detect(&im, label, crate::vlm::seed_of(&digest))
+        .await
+        .map(|(best, attempts)| {
+            let text = match best {
+                Some(b) => serde_json::json!([{"bbox_2d": b.bbox, "label": label, "confidence": b.confidence}]).to_string(),
+                None => "[]".to_owned(),
+            };
+            let reply = crate::vlm::Reply {
+                text,
+                reasoning: None,
+                images: Vec::new(),
+                usage: Default::default(),
+                model: None,
+                raw_turn: None,
+            };
+            (reply, attempts)
+        });
+    let ex = Exchange::record(
+        req,
+        digest,
+        "grounding-dino",
+        Some("grounding-dino".into()),
+        &result,
+        Some(&d.key),
+        started,
+    );
+    (result.ok().map(|(r, _)| r.text), ex)
 }
 
 /// For Qwen2.5-VL: sides rounded to multiples of 28 (its patch size), so that it does not

@@ -43,15 +43,15 @@ impl GroundingDino {
         b
     }
 
-    /// The most confident box for `label`, if any.
+    /// The most confident box for `label`, if any, and the attempts the call took.
     pub async fn detect(
         &self,
         image: &Image,
         label: &str,
         seed: u64,
-    ) -> Result<Option<DinoBox>, VlmError> {
+    ) -> Result<(Option<DinoBox>, u32), VlmError> {
         let url = self.endpoint();
-        let (v, _) = post_json(
+        let (v, attempts) = post_json(
             &self.http,
             &url,
             &[],
@@ -87,6 +87,6 @@ impl GroundingDino {
                 best = Some(b);
             }
         }
-        Ok(best)
+        Ok((best, attempts))
     }
 }

@@ -497,36 +497,55 @@ impl Client {
     pub async fn exchange(&self, req: &Request) -> (Result<Reply, VlmError>, Exchange) {
         let started = Instant::now();
         let digest = req.digest();
-        let seed = u64::from_str_radix(&digest[..16], 16).unwrap_or(0);
-        let result = self.call(req, seed).await;
-        let redact = |s: &str| match self.key() {
+        let result = self.call(req, seed_of(&digest)).await;
+        let model = req.model.clone().or_else(|| self.model());
+        let ex = Exchange::record(
+            req,
+            digest,
+            self.backend(),
+            model,
+            &result,
+            self.key(),
+            started,
+        );
+        (result.map(|(r, _)| r), ex)
+    }
+}
+
+/// The jitter seed of a call, from its request digest (so retries are reproducible).
+pub fn seed_of(digest: &str) -> u64 {
+    u64::from_str_radix(&digest[..16.min(digest.len())], 16).unwrap_or(0)
+}
+
+impl Exchange {
+    /// The record of one call: what `req` asked (its `digest`), what came back or went wrong,
+    /// with `key` redacted from every text.
+    pub fn record(
+        req: &Request,
+        digest: String,
+        backend: &str,
+        model: Option<String>,
+        result: &Result<(Reply, u32), VlmError>,
+        key: Option<&ApiKey>,
+        started: Instant,
+    ) -> Self {
+        let redact = |s: &str| match key {
             Some(k) => k.redact(s),
             None => s.to_owned(),
         };
-        let model = req.model.clone().or_else(|| self.model());
-        let (reply, attempts, error) = match result {
-            Ok((r, a)) => (Ok(r), a, None),
-            Err(e) => {
-                let msg = redact(&e.to_string());
-                (Err(e), 0, Some(msg))
-            }
-        };
-        let ex = Exchange {
+        let reply = result.as_ref().ok().map(|(r, _)| r);
+        Exchange {
             stage: req.stage,
             frame: req.frame,
-            backend: self.backend().into(),
-            model: reply.as_ref().ok().and_then(|r| r.model.clone()).or(model),
+            backend: backend.into(),
+            model: reply.and_then(|r| r.model.clone()).or(model),
             request_digest: digest,
             prompt_text: redact(&req.prompt_text()),
             image_digests: req.images().map(Image::digest).collect(),
             image_labels: req.images().map(|i| i.label.clone()).collect(),
-            reply_text: reply.as_ref().ok().map(|r| redact(&r.text)),
-            reasoning: reply
-                .as_ref()
-                .ok()
-                .and_then(|r| r.reasoning.as_deref().map(redact)),
+            reply_text: reply.map(|r| redact(&r.text)),
+            reasoning: reply.and_then(|r| r.reasoning.as_deref().map(redact)),
             reply_images: reply
-                .as_ref()
                 .map(|r| {
                     r.images
                         .iter()
@@ -537,13 +556,12 @@ impl Client {
                         .collect()
                 })
                 .unwrap_or_default(),
-            raw_turn: reply.as_ref().ok().and_then(|r| r.raw_turn.clone()),
+            raw_turn: reply.and_then(|r| r.raw_turn.clone()),
             latency_ms: started.elapsed().as_millis() as u64,
-            attempts,
-            usage: reply.as_ref().map(|r| r.usage.clone()).unwrap_or_default(),
-            error,
-        };
-        (reply, ex)
+            attempts: result.as_ref().map(|(_, a)| *a).unwrap_or(0),
+            usage: reply.map(|r| r.usage.clone()).unwrap_or_default(),
+            error: result.as_ref().err().map(|e| redact(&e.to_string())),
+        }
     }
 }
 
