@@ -180,9 +180,8 @@ impl Agent {
         }
     }
 
-    fn call(&self, req: Request, trace: &mut Trace) -> Option<crate::vlm::Reply> {
-        let client = self.client.clone();
-        let (reply, ex) = self.rt.block_on(async move { client.exchange(&req).await });
+    fn call(&self, req: &Request, trace: &mut Trace) -> Option<crate::vlm::Reply> {
+        let (reply, ex) = self.rt.block_on(self.client.exchange(req));
         trace.push(ex);
         self.recorded_notes(trace);
         reply.ok()
@@ -190,11 +189,8 @@ impl Agent {
 
     /// One tiny request, to check that the backend answers (`physquant vlm ping`).
     pub fn ping(&self) -> Exchange {
-        let client = self.client.clone();
         let req = Request::new(Stage::Ping, vec![Part::Text(prompts::PING.into())]);
-        self.rt
-            .block_on(async move { client.exchange(&req).await })
-            .1
+        self.rt.block_on(self.client.exchange(&req)).1
     }
 
     /// Stage 1: which tools, from a few frames at half size (the reference uses frames 0, 3
@@ -231,7 +227,7 @@ impl Agent {
         let mut req = Request::new(Stage::ToolSelection, parts);
         req.schema = Some(("tool_selection".into(), prompts::tool_selection_schema()));
         let fallback = (vec![Tool::ScaleEstimation], String::new());
-        let Some(reply) = self.call(req, trace) else {
+        let Some(reply) = self.call(&req, trace) else {
             trace.warnings.push(Warning::new(
                 "vlm",
                 "tool_selection_unparsed",
@@ -408,7 +404,7 @@ impl Agent {
         );
         req.want_image = true;
         req.model = (model != "recorded").then_some(model);
-        let reply = self.call(req, trace)?;
+        let reply = self.call(&req, trace)?;
         let img = reply.images.into_iter().next_back();
         if img.is_none() {
             trace.warnings.push(Warning::new(
@@ -438,8 +434,8 @@ impl Agent {
             parts.push(Part::Text(prompts::TOOL_CAVEAT.into()));
             parts.extend(tools.iter().cloned().map(Part::Image));
         }
-        let req = Request::new(Stage::Mass, parts.clone());
-        let Some(reply) = self.call(req, trace) else {
+        let req = Request::new(Stage::Mass, parts);
+        let Some(reply) = self.call(&req, trace) else {
             return MassAnswer {
                 parsed: None,
                 text: None,
@@ -461,13 +457,13 @@ impl Agent {
             vec![Part::Text(prompts::MASS_REASK.into())],
         );
         again.history = vec![
-            Turn::User(parts),
+            Turn::User(req.parts),
             Turn::Model {
                 text: reply.text.clone(),
                 raw: reply.raw_turn.clone(),
             },
         ];
-        let second = self.call(again, trace);
+        let second = self.call(&again, trace);
         let parsed = second.as_ref().and_then(|r| parse::parse_mass(&r.text));
         if parsed.is_none() {
             trace.warnings.push(Warning::new(

@@ -916,18 +916,16 @@ pub fn run(
     timings.insert("prompt".into(), ms(t));
 
     // Stage 2 (with a model): the mass from the frames and the tools' images.
-    let mut frame_images: Vec<(u64, crate::vlm::Image)> = Vec::new();
+    // One per decoded frame, in the same order.
+    let mut frame_images: Vec<crate::vlm::Image> = Vec::new();
     let answer = match agent {
         Some(a) => {
             for f in &frames {
-                frame_images.push((
-                    f.log_time_ns,
-                    agent::frame_image(
-                        &f.color,
-                        a.settings.max_image_side,
-                        format!("frame {}", f.index),
-                    )?,
-                ));
+                frame_images.push(agent::frame_image(
+                    &f.color,
+                    a.settings.max_image_side,
+                    format!("frame {}", f.index),
+                )?);
             }
             let tool_images: Vec<crate::vlm::Image> = prompt_images
                 .iter()
@@ -937,9 +935,7 @@ pub fn run(
                     label: t.name().to_owned(),
                 })
                 .collect();
-            let frames_only: Vec<crate::vlm::Image> =
-                frame_images.iter().map(|(_, i)| i.clone()).collect();
-            Some(a.mass(&frames_only, &tool_images, label.as_deref(), &mut trace))
+            Some(a.mass(&frame_images, &tool_images, label.as_deref(), &mut trace))
         }
         None => None,
     };
@@ -1047,13 +1043,13 @@ pub fn run(
         for (tool, format, bytes) in &prompt_images {
             r.prompt_image(tool.name(), ref_t, format, bytes)?;
         }
-        for (i, (t, img)) in frame_images.iter().enumerate() {
+        for (i, (f, img)) in frames.iter().zip(&frame_images).enumerate() {
             let format = if img.mime == "image/png" {
                 "png"
             } else {
                 "jpeg"
             };
-            r.prompt_image(&format!("frame/{i}"), *t, format, &img.bytes)?;
+            r.prompt_image(&format!("frame/{i}"), f.log_time_ns, format, &img.bytes)?;
         }
         for ex in &trace.exchanges {
             let t = ex
