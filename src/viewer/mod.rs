@@ -115,20 +115,23 @@ pub fn write_layouts(dir: &Path) -> anyhow::Result<Vec<std::path::PathBuf>> {
     Ok(vec![path])
 }
 
+/// Sends the layout to a recording as its active and default blueprint.
+fn send_layout(rec: &RecordingStream) -> Result<(), rerun::RecordingStreamError> {
+    blueprint().send(
+        rec,
+        BlueprintActivation {
+            make_active: true,
+            make_default: true,
+        },
+    )
+}
+
 /// Writes the layout as a `.rbl` file (a blueprint-only Rerun file).
 pub fn write_layout(path: &Path) -> anyhow::Result<()> {
     let (rec, storage) = rerun::RecordingStreamBuilder::new(APP_ID)
         .memory()
         .context("cannot start an in-memory recording")?;
-    blueprint()
-        .send(
-            &rec,
-            BlueprintActivation {
-                make_active: true,
-                make_default: true,
-            },
-        )
-        .context("cannot build the layout")?;
+    send_layout(&rec).context("cannot build the layout")?;
     rec.flush_blocking().ok();
     let msgs: Vec<_> = storage
         .take()
@@ -177,15 +180,7 @@ impl Viewer {
         rec.set_log_time_enabled(false);
         rec.set_log_tick_enabled(false);
         rec.send_recording_name(recording_name).map_err(err)?;
-        blueprint()
-            .send(
-                &rec,
-                BlueprintActivation {
-                    make_active: true,
-                    make_default: true,
-                },
-            )
-            .map_err(err)?;
+        send_layout(&rec).map_err(err)?;
         rec.log_static(
             paths::MASK,
             &rerun::AnnotationContext::new([
