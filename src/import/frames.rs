@@ -205,38 +205,42 @@ fn is_image(name: &str) -> bool {
     n.ends_with(".png") || n.ends_with(".jpg") || n.ends_with(".jpeg")
 }
 
-/// TUM list file: `timestamp path` lines, `#` comments.
-fn tum_list(path: &Path, dir: &Path) -> anyhow::Result<Vec<(f64, PathBuf)>> {
+/// The data lines of a TUM text file, with their 1-based numbers: `#` comments and blank
+/// lines left out.
+fn tum_lines(path: &Path) -> anyhow::Result<Vec<(usize, String)>> {
     let text =
         std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
+    Ok(text
+        .lines()
+        .enumerate()
+        .map(|(n, l)| (n + 1, l.trim()))
+        .filter(|(_, l)| !l.is_empty() && !l.starts_with('#'))
+        .map(|(n, l)| (n, l.to_owned()))
+        .collect())
+}
+
+/// TUM list file: `timestamp path` lines, `#` comments.
+fn tum_list(path: &Path, dir: &Path) -> anyhow::Result<Vec<(f64, PathBuf)>> {
     let mut out = Vec::new();
-    for (n, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
+    for (n, line) in tum_lines(path)? {
         let mut it = line.split_whitespace();
         let (Some(t), Some(f)) = (it.next(), it.next()) else {
             bail!(
                 "{} line {}: expected `timestamp filename`",
                 path.display(),
-                n + 1
+                n
             );
         };
-        let t: f64 = t.parse().with_context(|| {
-            format!(
-                "{} line {}: {t:?} is not a timestamp",
-                path.display(),
-                n + 1
-            )
-        })?;
+        let t: f64 = t
+            .parse()
+            .with_context(|| format!("{} line {}: {t:?} is not a timestamp", path.display(), n))?;
         let rel = Path::new(f);
         if rel.is_absolute()
             || rel
                 .components()
                 .any(|c| matches!(c, std::path::Component::ParentDir))
         {
-            bail!("{} line {}: {f:?} leaves the folder", path.display(), n + 1);
+            bail!("{} line {}: {f:?} leaves the folder", path.display(), n);
         }
         out.push((t, dir.join(rel)));
     }
@@ -245,14 +249,8 @@ fn tum_list(path: &Path, dir: &Path) -> anyhow::Result<Vec<(f64, PathBuf)>> {
 
 /// TUM ground truth: `t tx ty tz qx qy qz qw`.
 fn tum_poses(path: &Path) -> anyhow::Result<Vec<(f64, nalgebra::Isometry3<f64>)>> {
-    let text =
-        std::fs::read_to_string(path).with_context(|| format!("cannot read {}", path.display()))?;
     let mut out = Vec::new();
-    for (n, line) in text.lines().enumerate() {
-        let line = line.trim();
-        if line.is_empty() || line.starts_with('#') {
-            continue;
-        }
+    for (n, line) in tum_lines(path)? {
         let v: Vec<f64> = line
             .split_whitespace()
             .filter_map(|x| x.parse().ok())
@@ -261,7 +259,7 @@ fn tum_poses(path: &Path) -> anyhow::Result<Vec<(f64, nalgebra::Isometry3<f64>)>
             bail!(
                 "{} line {}: expected 8 numbers (t tx ty tz qx qy qz qw)",
                 path.display(),
-                n + 1
+                n
             );
         }
         out.push((v[0], isometry([v[1], v[2], v[3]], [v[4], v[5], v[6], v[7]])));
