@@ -12,6 +12,19 @@ use physquant::geometry::isometry;
 use physquant::import::{frames, r3d};
 use physquant::warnings::Warnings;
 
+/// Imports a folder with the command line's defaults (30 fps for folders without timestamps).
+fn import_folder(
+    dir: &Path,
+    out: &Path,
+    warnings: &mut Warnings,
+) -> anyhow::Result<frames::ImportReport> {
+    let opts = frames::FramesOptions {
+        fps: 30.0,
+        ..Default::default()
+    };
+    frames::import(Some(dir), out, &opts, warnings)
+}
+
 fn jpeg(w: u32, h: u32, seed: u8) -> Vec<u8> {
     let img = image::RgbImage::from_fn(w, h, |x, y| {
         image::Rgb([(x * 4) as u8 ^ seed, (y * 4) as u8, seed.wrapping_mul(3)])
@@ -278,16 +291,7 @@ fn the_tabletop_folder_imports_nine_pairs_with_its_intrinsics() {
     let out = tmp.join("tabletop.mcap");
     let mut w = Warnings::new();
     let dir = common::fixtures().join("rgbd_frames/uoc_tabletop");
-    let r = frames::import(
-        Some(&dir),
-        &out,
-        &frames::FramesOptions {
-            fps: 30.0,
-            ..Default::default()
-        },
-        &mut w,
-    )
-    .unwrap();
+    let r = import_folder(&dir, &out, &mut w).unwrap();
     assert_eq!(r.frames, 9);
     assert_eq!(r.layout, frames::Layout::Pairs);
     assert!(w.is_empty());
@@ -306,8 +310,9 @@ fn the_tabletop_folder_imports_nine_pairs_with_its_intrinsics() {
     let (x, y) = (320, 300);
     assert!((f.depth.get(x, y) - png.get_pixel(x, y).0[0] as f32 / 1000.0).abs() < 1e-6);
     // The replay runs on it.
-    let o = Command::new(common::bin())
-        .args([
+    let o = common::run_in(
+        tmp.path(),
+        &[
             "replay",
             out.to_str().unwrap(),
             "--roi",
@@ -315,10 +320,8 @@ fn the_tabletop_folder_imports_nine_pairs_with_its_intrinsics() {
             "--object",
             "box of crackers",
             "--json",
-        ])
-        .current_dir(tmp.path())
-        .output()
-        .unwrap();
+        ],
+    );
     assert!(
         matches!(o.status.code(), Some(0 | 3)),
         "{}",
@@ -364,17 +367,16 @@ fn the_tum_pair_imports_with_depth_in_metres() {
     let mean = valid.iter().sum::<f32>() / valid.len() as f32;
     assert!((0.3..5.0).contains(&mean), "mean depth {mean} m");
     // The replay runs on it too (a desk scene: no label, so warnings and exit 3).
-    let o = Command::new(common::bin())
-        .args([
+    let o = common::run_in(
+        tmp.path(),
+        &[
             "replay",
             out.to_str().unwrap(),
             "--roi",
             "250,150,450,400",
             "--json",
-        ])
-        .current_dir(tmp.path())
-        .output()
-        .unwrap();
+        ],
+    );
     assert!(
         matches!(o.status.code(), Some(0 | 3)),
         "{}",
@@ -390,14 +392,13 @@ fn folder_layouts_tum_and_physquantagent_and_bad_folders() {
     let tum = tmp.join("tum");
     std::fs::create_dir_all(tum.join("rgb")).unwrap();
     std::fs::create_dir_all(tum.join("depth")).unwrap();
-    for (i, t) in [(0, 1.0), (1, 1.5)] {
+    for i in 0..2 {
         std::fs::copy(src.join("TUM_color.png"), tum.join(format!("rgb/{i}.png"))).unwrap();
         std::fs::copy(
             src.join("TUM_depth.png"),
             tum.join(format!("depth/{i}.png")),
         )
         .unwrap();
-        let _ = t;
     }
     std::fs::write(
         tum.join("rgb.txt"),
@@ -416,16 +417,7 @@ fn folder_layouts_tum_and_physquantagent_and_bad_folders() {
     .unwrap();
     let out = tmp.join("tum.mcap");
     let mut w = Warnings::new();
-    let r = frames::import(
-        Some(&tum),
-        &out,
-        &frames::FramesOptions {
-            fps: 30.0,
-            ..Default::default()
-        },
-        &mut w,
-    )
-    .unwrap();
+    let r = import_folder(&tum, &out, &mut w).unwrap();
     assert_eq!(
         (r.layout, r.frames, r.poses),
         (frames::Layout::Tum, 2, true)
@@ -455,16 +447,7 @@ fn folder_layouts_tum_and_physquantagent_and_bad_folders() {
         r#"{"K": [[520.0, 0, 318.0], [0, 521.0, 241.0], [0, 0, 1]]}"#,
     )
     .unwrap();
-    let r = frames::import(
-        Some(&pqa),
-        &tmp.join("pqa.mcap"),
-        &frames::FramesOptions {
-            fps: 30.0,
-            ..Default::default()
-        },
-        &mut Warnings::new(),
-    )
-    .unwrap();
+    let r = import_folder(&pqa, &tmp.join("pqa.mcap"), &mut Warnings::new()).unwrap();
     assert_eq!((r.layout, r.frames), (frames::Layout::PhysQuantAgent, 1));
     assert_eq!(
         [
@@ -489,16 +472,7 @@ fn folder_layouts_tum_and_physquantagent_and_bad_folders() {
     small.save(bad.join("000002-color.png")).unwrap();
     std::fs::copy(t.join("000002-depth.png"), bad.join("000002-depth.png")).unwrap();
     let mut w = Warnings::new();
-    let r = frames::import(
-        Some(&bad),
-        &tmp.join("bad.mcap"),
-        &frames::FramesOptions {
-            fps: 30.0,
-            ..Default::default()
-        },
-        &mut w,
-    )
-    .unwrap();
+    let r = import_folder(&bad, &tmp.join("bad.mcap"), &mut w).unwrap();
     assert_eq!(r.frames, 1);
     let codes: Vec<&str> = w.as_slice().iter().map(|w| w.code.as_str()).collect();
     assert_eq!(
@@ -508,16 +482,7 @@ fn folder_layouts_tum_and_physquantagent_and_bad_folders() {
         w.as_slice()
     );
     // Not a known layout: a clear error.
-    let err = frames::import(
-        Some(tmp.path()),
-        &tmp.join("x.mcap"),
-        &frames::FramesOptions {
-            fps: 30.0,
-            ..Default::default()
-        },
-        &mut Warnings::new(),
-    )
-    .unwrap_err();
+    let err = import_folder(tmp.path(), &tmp.join("x.mcap"), &mut Warnings::new()).unwrap_err();
     assert!(
         format!("{err:#}").contains("none of the known layouts"),
         "{err:#}"

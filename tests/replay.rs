@@ -128,11 +128,7 @@ fn a_run_file_replays_alone_to_the_same_summary() {
     let mug = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/mug.mcap");
     let run = tmp.join("run.mcap");
     let json = |args: &[&str]| -> serde_json::Value {
-        let out = Command::new(common::bin())
-            .args(args)
-            .current_dir(tmp.path())
-            .output()
-            .unwrap();
+        let out = common::run_in(tmp.path(), args);
         assert!(
             out.status.success(),
             "{}",
@@ -188,11 +184,7 @@ fn a_run_file_replays_alone_to_the_same_summary() {
 fn the_json_summary_has_every_contract_key() {
     let tmp = common::TempDir::new("json");
     let box_ = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/box.mcap");
-    let out = Command::new(common::bin())
-        .args(["replay", box_.to_str().unwrap(), "--json"])
-        .current_dir(tmp.path())
-        .output()
-        .unwrap();
+    let out = common::run_in(tmp.path(), &["replay", box_.to_str().unwrap(), "--json"]);
     // A recording with a known label and nothing wrong: exit 0, and the default .rrd beside.
     assert_eq!(
         out.status.code(),

@@ -46,3 +46,12 @@ impl Drop for TempDir {
 pub fn bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_physquant"))
 }
+
+/// Runs the binary with `args` in the folder `dir` (where its default outputs land).
+pub fn run_in(dir: &Path, args: &[&str]) -> std::process::Output {
+    std::process::Command::new(bin())
+        .args(args)
+        .current_dir(dir)
+        .output()
+        .expect("run physquant")
+}
