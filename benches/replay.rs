@@ -14,7 +14,7 @@ fn main() {
     let out = common::data_dir();
     let exe = env!("CARGO_BIN_EXE_physquant");
     let mut runs = Vec::new();
-    for i in 0..3 {
+    for i in 0..7 {
         let rrd = out.join(format!("replay_{i}.rrd"));
         let run = out.join(format!("replay_{i}.mcap"));
         let (res, wall, peak) = common::run_measured(
@@ -42,7 +42,7 @@ fn main() {
     }
     runs.sort_by(|a, b| a.0.total_cmp(&b.0));
     let peak = runs.iter().map(|r| r.4).fold(0.0, f64::max);
-    let (wall, summary, rrd_mb, run_mb, _) = &runs[1];
+    let (wall, summary, rrd_mb, run_mb, _) = &runs[runs.len() / 2];
     println!(
         "replay benchmark: {} (450 frames, 1920x1440 JPEG + 256x192 depth)",
         base.display()
@@ -57,14 +57,14 @@ fn main() {
         summary["true_mass_kg"].as_f64().unwrap_or(f64::NAN)
     );
     println!(
-        "  wall time (median of 3): {wall:.3} s   [all: {}]",
+        "  wall time (median of 7): {wall:.3} s   [all: {}]",
         runs.iter()
             .map(|r| format!("{:.3}", r.0))
             .collect::<Vec<_>>()
             .join(", ")
     );
     println!("  per stage (ms): {}", summary["timings_ms"]);
-    println!("  peak RSS (largest of the 3 runs): {peak:.1} MB");
+    println!("  peak RSS (largest of the 7 runs): {peak:.1} MB");
     println!("  outputs: .rrd {rrd_mb:.1} MB, run file {run_mb:.1} MB");
     println!("goals: under 2 s wall, peak RSS under 500 MB");
 }
