@@ -13,8 +13,8 @@ use foxglove::schemas::{
 use serde::Serialize;
 
 use crate::capture::Capture;
+use crate::geometry::Mask;
 use crate::mcapio::{McapOut, MsgLoc};
-use crate::pipeline::detect::Mask;
 
 pub mod topics {
     pub const DETECTION: &str = "/physquant/detection";
@@ -196,7 +196,7 @@ impl crate::pipeline::Recorder for RunRecorder {
         &mut self,
         capture: &Capture,
         frame: &crate::capture::RgbdFrame,
-        _depth_in_color: &crate::capture::decode::DepthMap,
+        _depth_in_color: &crate::geometry::DepthMap,
     ) -> anyhow::Result<()> {
         for loc in capture.frame_messages(frame.pair) {
             self.writer.copy(capture, &loc)?;

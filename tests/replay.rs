@@ -235,7 +235,7 @@ fn nothing_on_the_table_is_a_clear_error() {
     let tmp = common::TempDir::new("empty");
     let path = tmp.join("empty.mcap");
     let k = synth::color_intrinsics(160, 120, 60.0);
-    let mut depth = physquant::capture::decode::DepthMap::new(160, 120);
+    let mut depth = physquant::geometry::DepthMap::new(160, 120);
     for v in 0..120 {
         for u in 0..160 {
             depth.set(u, v, 0.8 + 0.002 * v as f32);

@@ -6,6 +6,7 @@
 //! Foxglove `RawImage`, `CompressedImage`, `CameraCalibration`, `FrameTransform(s)` and
 //! `PoseInFrame` in protobuf and in JSON encoding.
 
+use crate::geometry::DepthMap;
 use base64::Engine as _;
 use bytes::Bytes;
 use image::RgbImage;
@@ -101,43 +102,6 @@ impl MessageKind {
                 | Self::FoxgloveFrameTransforms { .. }
                 | Self::FoxglovePoseInFrame { .. }
         )
-    }
-}
-
-/// A depth image in metres; 0 marks "no depth".
-#[derive(Debug, Clone, PartialEq)]
-pub struct DepthMap {
-    pub width: u32,
-    pub height: u32,
-    pub data: Vec<f32>,
-}
-
-impl DepthMap {
-    pub fn new(width: u32, height: u32) -> Self {
-        Self {
-            width,
-            height,
-            data: vec![0.0; width as usize * height as usize],
-        }
-    }
-
-    #[inline]
-    pub fn get(&self, x: u32, y: u32) -> f32 {
-        self.data[y as usize * self.width as usize + x as usize]
-    }
-
-    #[inline]
-    pub fn set(&mut self, x: u32, y: u32, v: f32) {
-        let w = self.width as usize;
-        self.data[y as usize * w + x as usize] = v;
-    }
-
-    /// Share of pixels with depth.
-    pub fn valid_fraction(&self) -> f64 {
-        if self.data.is_empty() {
-            return 0.0;
-        }
-        self.data.iter().filter(|d| **d > 0.0).count() as f64 / self.data.len() as f64
     }
 }
 

@@ -19,10 +19,11 @@ use std::sync::Mutex;
 use image::RgbImage;
 use nalgebra::Isometry3;
 
-use crate::geometry::{transform_isometry, Intrinsics};
+use crate::geometry::DepthMap;
+use crate::geometry::Intrinsics;
 use crate::mcapio::read::{McapSource, MsgLoc, ReadError};
 use crate::warnings::Warning;
-use decode::{CameraModel, DepthMap, ImageData, MessageKind, TransformMsg};
+use decode::{CameraModel, ImageData, MessageKind, TransformMsg};
 pub use meta::{CaptureMeta, CAPTURE_METADATA};
 pub use roles::{Roles, TopicInfo, TopicOverrides};
 
@@ -694,4 +695,9 @@ impl TfTree {
     fn pose_without_child(&self, _t: u64) -> Option<Isometry3<f64>> {
         self.poses.first().map(|(_, iso)| *iso)
     }
+}
+
+/// `parent_from_child` of a transform message.
+pub fn transform_isometry(t: &TransformMsg) -> Isometry3<f64> {
+    crate::geometry::isometry(t.translation, t.rotation_xyzw)
 }

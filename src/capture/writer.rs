@@ -7,8 +7,8 @@ use std::path::{Path, PathBuf};
 use foxglove::schemas::{CameraCalibration, CompressedImage, FrameTransform, RawImage, Timestamp};
 use nalgebra::Isometry3;
 
-use super::decode::DepthMap;
 use super::meta::{CaptureMeta, CAPTURE_METADATA};
+use crate::geometry::DepthMap;
 use crate::geometry::{isometry_parts, Intrinsics};
 use crate::mcapio::McapOut;
 

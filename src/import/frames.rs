@@ -18,9 +18,9 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context as _};
 use serde_json::Value;
 
-use crate::capture::decode::DepthMap;
 use crate::capture::meta::CaptureMeta;
 use crate::capture::writer::{CaptureWriter, DepthEncoding, FrameOut};
+use crate::geometry::DepthMap;
 use crate::geometry::{isometry, Intrinsics};
 use crate::warnings::Warnings;
 

@@ -15,9 +15,9 @@ use anyhow::{bail, Context as _};
 use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion};
 use serde::Deserialize;
 
-use crate::capture::decode::DepthMap;
 use crate::capture::meta::CaptureMeta;
 use crate::capture::writer::{CaptureWriter, DepthEncoding, FrameOut};
+use crate::geometry::DepthMap;
 use crate::geometry::{isometry, Intrinsics};
 use crate::warnings::Warnings;
 

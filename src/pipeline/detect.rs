@@ -9,8 +9,9 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::capture::decode::DepthMap;
+use crate::geometry::raster::{components, dilate1};
 use crate::geometry::{fit_plane_ransac, median, Intrinsics, Plane};
+use crate::geometry::{DepthMap, Mask};
 
 /// What the user said about the target.
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
@@ -43,97 +44,6 @@ impl DepthView<'_> {
             * Point3::from(self.depth_k.back_project(u as f64, v as f64, z as f64));
         let px = self.color_k.project(&p.coords)?;
         Some((p.coords, px))
-    }
-}
-
-/// A mask on some pixel grid, row-major.
-#[derive(Debug, Clone, PartialEq, Eq, Default)]
-pub struct Mask {
-    pub width: u32,
-    pub height: u32,
-    pub data: Vec<bool>,
-}
-
-impl Mask {
-    pub fn new(width: u32, height: u32) -> Self {
-        Self {
-            width,
-            height,
-            data: vec![false; width as usize * height as usize],
-        }
-    }
-
-    #[inline]
-    pub fn get(&self, x: u32, y: u32) -> bool {
-        self.data[y as usize * self.width as usize + x as usize]
-    }
-
-    pub fn count(&self) -> usize {
-        self.data.iter().filter(|b| **b).count()
-    }
-
-    /// Bounding box [x0, y0, x1, y1] in pixel edges (x1, y1 exclusive), if any pixel is set.
-    pub fn bbox(&self) -> Option<[u32; 4]> {
-        let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
-        for y in 0..self.height {
-            for x in 0..self.width {
-                if self.get(x, y) {
-                    x0 = x0.min(x);
-                    y0 = y0.min(y);
-                    x1 = x1.max(x + 1);
-                    y1 = y1.max(y + 1);
-                }
-            }
-        }
-        (x0 != u32::MAX).then_some([x0, y0, x1, y1])
-    }
-
-    /// Erosion by a square of radius `r` (Chebyshev distance), separable.
-    pub fn erode(&self, r: u32) -> Mask {
-        if r == 0 {
-            return self.clone();
-        }
-        let (w, h) = (self.width as usize, self.height as usize);
-        let r = r as usize;
-        // Horizontal pass: a pixel survives if all within r along x are set.
-        let mut tmp = vec![false; w * h];
-        for y in 0..h {
-            let row = &self.data[y * w..(y + 1) * w];
-            let mut run = 0usize; // length of the run of set pixels ending at x
-            let mut runs = vec![0usize; w];
-            for x in 0..w {
-                run = if row[x] { run + 1 } else { 0 };
-                runs[x] = run;
-            }
-            for x in 0..w {
-                let hi = x + r;
-                tmp[y * w + x] = hi < w && runs[hi] > 2 * r;
-            }
-        }
-        let mut out = vec![false; w * h];
-        for x in 0..w {
-            let mut run = 0usize;
-            let mut runs = vec![0usize; h];
-            for y in 0..h {
-                run = if tmp[y * w + x] { run + 1 } else { 0 };
-                runs[y] = run;
-            }
-            for y in 0..h {
-                let hi = y + r;
-                out[y * w + x] = hi < h && runs[hi] > 2 * r;
-            }
-        }
-        Mask {
-            width: self.width,
-            height: self.height,
-            data: out,
-        }
-    }
-
-    pub fn touches_border(&self) -> bool {
-        let (w, h) = (self.width, self.height);
-        (0..w).any(|x| self.get(x, 0) || self.get(x, h - 1))
-            || (0..h).any(|y| self.get(0, y) || self.get(w - 1, y))
     }
 }
 
@@ -641,76 +551,12 @@ pub fn parallax_mask(
     }
     for y in 0..h {
         for x in 0..w {
-            if inside_convex(&hull, x as f64, y as f64) {
+            if crate::geometry::inside_convex(&hull, x as f64, y as f64) {
                 mask.data[(y * w + x) as usize] = true;
             }
         }
     }
     Some(mask)
-}
-
-/// Point in a counter-clockwise convex polygon (boundary included).
-fn inside_convex(poly: &[[f64; 2]], x: f64, y: f64) -> bool {
-    if poly.len() < 3 {
-        return false;
-    }
-    (0..poly.len()).all(|i| {
-        let (a, b) = (poly[i], poly[(i + 1) % poly.len()]);
-        (b[0] - a[0]) * (y - a[1]) - (b[1] - a[1]) * (x - a[0]) >= -1e-9
-    })
-}
-
-fn dilate1(m: &Mask) -> Mask {
-    let (w, h) = (m.width as i64, m.height as i64);
-    let mut out = m.clone();
-    for y in 0..h {
-        for x in 0..w {
-            if m.get(x as u32, y as u32) {
-                continue;
-            }
-            out.data[(y * w + x) as usize] = (-1..=1).any(|dy| {
-                (-1..=1).any(|dx| {
-                    let (nx, ny) = (x + dx, y + dy);
-                    nx >= 0 && ny >= 0 && nx < w && ny < h && m.get(nx as u32, ny as u32)
-                })
-            });
-        }
-    }
-    out
-}
-
-/// 8-connected components of a mask, as pixel index lists.
-fn components(m: &Mask) -> Vec<Vec<usize>> {
-    let (w, h) = (m.width as usize, m.height as usize);
-    let mut seen = vec![false; w * h];
-    let mut out = Vec::new();
-    let mut stack = Vec::new();
-    for s in 0..w * h {
-        if !m.data[s] || seen[s] {
-            continue;
-        }
-        seen[s] = true;
-        stack.push(s);
-        let mut comp = Vec::new();
-        while let Some(i) = stack.pop() {
-            comp.push(i);
-            let (x, y) = ((i % w) as i64, (i / w) as i64);
-            for dy in -1..=1 {
-                for dx in -1..=1 {
-                    let (nx, ny) = (x + dx, y + dy);
-                    if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
-                        let j = ny as usize * w + nx as usize;
-                        if m.data[j] && !seen[j] {
-                            seen[j] = true;
-                            stack.push(j);
-                        }
-                    }
-                }
-            }
-        }
-        out.push(comp);
-    }
-    out
 }
 
 fn touches_border_px(c: &[usize], w: u32, h: u32) -> bool {
@@ -766,38 +612,9 @@ pub fn mask_bbox_px(mask: &Mask, view: &DepthView<'_>) -> Option<[f64; 4]> {
     b[0].is_finite().then_some(b)
 }
 
-/// A rectangle mask in color pixels (the ROI fallback).
-pub fn rect_mask(width: u32, height: u32, r: &[f64; 4]) -> Mask {
-    let mut m = Mask::new(width, height);
-    let (x0, y0) = (r[0].max(0.0) as u32, r[1].max(0.0) as u32);
-    let (x1, y1) = (
-        (r[2].max(0.0) as u32).min(width),
-        (r[3].max(0.0) as u32).min(height),
-    );
-    for y in y0..y1 {
-        for x in x0..x1 {
-            m.data[y as usize * width as usize + x as usize] = true;
-        }
-    }
-    m
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
-
-    #[test]
-    fn erosion_removes_r_pixels_per_side() {
-        let mut m = Mask::new(20, 20);
-        for y in 5..15 {
-            for x in 2..18 {
-                m.data[y * 20 + x] = true;
-            }
-        }
-        let e = m.erode(2);
-        assert_eq!(e.bbox(), Some([4, 7, 16, 13]));
-        assert_eq!(m.erode(6).count(), 0);
-    }
 
     #[test]
     fn a_box_on_a_table_is_one_component_nearest_the_centre() {

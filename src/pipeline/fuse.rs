@@ -14,8 +14,9 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use super::detect::{DepthView, Mask};
+use super::detect::DepthView;
 use crate::geometry::{convex_hull, median, min_area_rect, polygon_area, OrientedRect, Plane};
+use crate::geometry::{Mask, VoxelGrid};
 
 /// One frame's contribution.
 pub struct FuseFrame<'a> {
@@ -28,118 +29,6 @@ pub struct FuseFrame<'a> {
     pub world_from_camera: Option<Isometry3<f64>>,
     /// Depth inside the mask reads the table behind the object.
     pub through_object: bool,
-}
-
-/// A voxel grid aligned with the object: axis 0 along the footprint's length, axis 1 along
-/// its width, axis 2 up from the support plane.
-#[derive(Debug, Clone, PartialEq)]
-pub struct VoxelGrid {
-    /// World position of voxel (0, 0, 0)'s corner.
-    pub origin: [f64; 3],
-    pub axes: [[f64; 3]; 3],
-    pub voxel_m: f64,
-    pub dims: [usize; 3],
-    pub occupied: Vec<bool>,
-}
-
-impl VoxelGrid {
-    #[inline]
-    pub fn index(&self, i: usize, j: usize, k: usize) -> usize {
-        (k * self.dims[1] + j) * self.dims[0] + i
-    }
-
-    #[inline]
-    pub fn get(&self, i: usize, j: usize, k: usize) -> bool {
-        self.occupied[self.index(i, j, k)]
-    }
-
-    pub fn centre(&self, i: usize, j: usize, k: usize) -> Vector3<f64> {
-        let o = Vector3::from(self.origin);
-        let s = self.voxel_m;
-        o + Vector3::from(self.axes[0]) * ((i as f64 + 0.5) * s)
-            + Vector3::from(self.axes[1]) * ((j as f64 + 0.5) * s)
-            + Vector3::from(self.axes[2]) * ((k as f64 + 0.5) * s)
-    }
-
-    pub fn count(&self) -> usize {
-        self.occupied.iter().filter(|b| **b).count()
-    }
-
-    /// Occupied voxels with an empty face neighbour (what a point view should show).
-    pub fn surface(&self) -> Vec<[f32; 3]> {
-        let [nx, ny, nz] = self.dims;
-        let mut out = Vec::new();
-        for k in 0..nz {
-            for j in 0..ny {
-                for i in 0..nx {
-                    if !self.get(i, j, k) {
-                        continue;
-                    }
-                    let edge =
-                        i == 0 || j == 0 || k == 0 || i + 1 == nx || j + 1 == ny || k + 1 == nz;
-                    let open = edge
-                        || !self.get(i - 1, j, k)
-                        || !self.get(i + 1, j, k)
-                        || !self.get(i, j - 1, k)
-                        || !self.get(i, j + 1, k)
-                        || !self.get(i, j, k - 1)
-                        || !self.get(i, j, k + 1);
-                    if open {
-                        let c = self.centre(i, j, k);
-                        out.push([c.x as f32, c.y as f32, c.z as f32]);
-                    }
-                }
-            }
-        }
-        out
-    }
-
-    /// Fills the holes of every horizontal slice (cells not reachable from the slice border).
-    pub fn fill_slices(&mut self) {
-        let [nx, ny, nz] = self.dims;
-        let mut outside = vec![false; nx * ny];
-        let mut stack = Vec::new();
-        for k in 0..nz {
-            outside.iter_mut().for_each(|o| *o = false);
-            for j in 0..ny {
-                for i in 0..nx {
-                    let border = i == 0 || j == 0 || i + 1 == nx || j + 1 == ny;
-                    if border && !self.get(i, j, k) && !outside[j * nx + i] {
-                        outside[j * nx + i] = true;
-                        stack.push((i, j));
-                    }
-                }
-            }
-            while let Some((i, j)) = stack.pop() {
-                let mut visit = |a: usize, b: usize| {
-                    if !self.occupied[self.index(a, b, k)] && !outside[b * nx + a] {
-                        outside[b * nx + a] = true;
-                        stack.push((a, b));
-                    }
-                };
-                if i > 0 {
-                    visit(i - 1, j);
-                }
-                if i + 1 < nx {
-                    visit(i + 1, j);
-                }
-                if j > 0 {
-                    visit(i, j - 1);
-                }
-                if j + 1 < ny {
-                    visit(i, j + 1);
-                }
-            }
-            for j in 0..ny {
-                for i in 0..nx {
-                    if !outside[j * nx + i] {
-                        let idx = self.index(i, j, k);
-                        self.occupied[idx] = true;
-                    }
-                }
-            }
-        }
-    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -212,7 +101,7 @@ fn combine_planes(planes: &[Plane]) -> Option<Plane> {
 /// The mask grown by one pixel into depth holes only: depth sensors drop the pixels at a
 /// silhouette (mixed returns), and those belong to the object; pixels that measured the
 /// background stay outside.
-fn grow_into_holes(mask: &Mask, depth: &crate::capture::decode::DepthMap) -> Mask {
+fn grow_into_holes(mask: &Mask, depth: &crate::geometry::DepthMap) -> Mask {
     let (w, h) = (mask.width as i64, mask.height as i64);
     let mut out = mask.clone();
     for y in 0..h {

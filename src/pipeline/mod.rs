@@ -18,11 +18,12 @@ use anyhow::bail;
 use nalgebra::{Isometry3, Point3, Vector3};
 use serde::{Deserialize, Serialize};
 
-use crate::capture::decode::{DepthMap, MessageKind};
+use crate::capture::decode::MessageKind;
 use crate::capture::{Capture, RgbdFrame};
 use crate::geometry::Plane;
+use crate::geometry::{DepthMap, Mask};
 use crate::warnings::{Warning, Warnings};
-use detect::{DepthView, Mask, TargetHint};
+use detect::{DepthView, TargetHint};
 use fuse::{FuseFrame, Fused};
 use mass::MassEstimate;
 use scale::ScaleResult;
@@ -671,7 +672,7 @@ pub fn run(
         };
         let mask_color = det.as_ref().map(|d| {
             if d.source == "roi" {
-                detect::rect_mask(f.color_k.width, f.color_k.height, &d.bbox_px)
+                crate::geometry::raster::rect_mask(f.color_k.width, f.color_k.height, &d.bbox_px)
             } else {
                 detect::mask_to_color(&d.mask, &view)
             }

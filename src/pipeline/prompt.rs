@@ -6,8 +6,8 @@
 
 use image::{Rgb, RgbImage};
 
-use super::detect::Mask;
-use super::fuse::{Fused, VoxelGrid};
+use super::fuse::Fused;
+use crate::geometry::{Mask, VoxelGrid};
 
 use super::scale::ScaleResult;
 use crate::draw::{self, BLUE, GREEN, WHITE, YELLOW};

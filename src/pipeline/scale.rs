@@ -20,9 +20,9 @@
 use nalgebra::Vector3;
 use serde::{Deserialize, Serialize};
 
-use super::detect::{min_height, Mask};
-use crate::capture::decode::DepthMap;
+use super::detect::min_height;
 use crate::geometry::{median, Intrinsics, Plane};
+use crate::geometry::{DepthMap, Mask};
 
 pub const EROSION_PX: u32 = 5;
 /// Half-size of the depth patch (5x5).

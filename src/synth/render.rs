@@ -9,7 +9,7 @@ use nalgebra::{Isometry3, Rotation3, Vector3};
 
 use super::materials::{Look, Material};
 use super::shapes::{Hit, Object, Part, ShapeKind};
-use crate::capture::decode::DepthMap;
+use crate::geometry::DepthMap;
 use crate::geometry::{Intrinsics, Rng};
 
 /// Half extents of the table top (metres); the floor lies 0.75 m below it.

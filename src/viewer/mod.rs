@@ -15,7 +15,7 @@ use rerun::RecordingStream;
 
 use crate::capture::RgbdFrame;
 use crate::geometry::isometry_parts;
-use crate::pipeline::detect::Mask;
+use crate::geometry::Mask;
 use crate::pipeline::scale::ScaleResult;
 use crate::warnings::Warning;
 
@@ -207,7 +207,7 @@ impl Viewer {
         &self,
         frame: &RgbdFrame,
         color_encoded: Option<&[u8]>,
-        depth_in_color: &crate::capture::decode::DepthMap,
+        depth_in_color: &crate::geometry::DepthMap,
     ) -> anyhow::Result<()> {
         self.at(frame.index, frame.log_time_ns);
         let k = &frame.color_k;
@@ -352,7 +352,7 @@ impl Viewer {
     /// The estimated size as an oriented box on the support plane.
     pub fn object_box(
         &self,
-        grid: &crate::pipeline::fuse::VoxelGrid,
+        grid: &crate::geometry::VoxelGrid,
         size: [f64; 3],
         label: &str,
     ) -> anyhow::Result<()> {
@@ -536,7 +536,7 @@ impl crate::pipeline::Recorder for ViewerRecorder {
         &mut self,
         capture: &crate::capture::Capture,
         frame: &RgbdFrame,
-        depth_in_color: &crate::capture::decode::DepthMap,
+        depth_in_color: &crate::geometry::DepthMap,
     ) -> anyhow::Result<()> {
         // JPEG and PNG frames go in as they are; raw frames as pixels.
         let encoded = capture

@@ -1,0 +1,153 @@
+//! Planes: the support plane of a scene, fitted by RANSAC and refined by least squares.
+
+use nalgebra::{Matrix3, Vector3};
+use serde::{Deserialize, Serialize};
+
+use super::Rng;
+
+/// A plane n·p + d = 0 with unit normal, oriented so that the camera origin is on the positive
+/// side (for a table seen from above: positive is "above the table").
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Plane {
+    pub normal: [f64; 3],
+    pub d: f64,
+}
+
+impl Plane {
+    pub fn from_normal_point(normal: Vector3<f64>, point: Vector3<f64>) -> Option<Plane> {
+        let n = normal.try_normalize(1e-12)?;
+        let mut d = -n.dot(&point);
+        let mut n = n;
+        if d < 0.0 {
+            n = -n;
+            d = -d;
+        }
+        Some(Plane {
+            normal: [n.x, n.y, n.z],
+            d,
+        })
+    }
+
+    pub fn n(&self) -> Vector3<f64> {
+        Vector3::new(self.normal[0], self.normal[1], self.normal[2])
+    }
+
+    /// Signed distance, positive on the camera's side.
+    #[inline]
+    pub fn distance(&self, p: &Vector3<f64>) -> f64 {
+        self.normal[0] * p.x + self.normal[1] * p.y + self.normal[2] * p.z + self.d
+    }
+
+    /// Orthogonal projection of a point onto the plane.
+    pub fn project(&self, p: &Vector3<f64>) -> Vector3<f64> {
+        p - self.n() * self.distance(p)
+    }
+
+    /// Where a camera ray through `dir` meets the plane.
+    pub fn intersect_ray(&self, dir: &Vector3<f64>) -> Option<Vector3<f64>> {
+        let denom = self.n().dot(dir);
+        if denom.abs() < 1e-9 {
+            return None;
+        }
+        let t = -self.d / denom;
+        (t > 0.0).then(|| dir * t)
+    }
+
+    /// A right-handed frame on the plane: (u, v) in-plane axes, n the normal.
+    pub fn basis(&self) -> (Vector3<f64>, Vector3<f64>, Vector3<f64>) {
+        let n = self.n();
+        let helper = if n.x.abs() < 0.9 {
+            Vector3::x()
+        } else {
+            Vector3::y()
+        };
+        let u = n.cross(&helper).normalize();
+        let v = n.cross(&u);
+        (u, v, n)
+    }
+}
+
+/// Least-squares plane through points (smallest eigenvector of the covariance).
+pub fn fit_plane_lsq(points: &[Vector3<f64>]) -> Option<Plane> {
+    if points.len() < 3 {
+        return None;
+    }
+    let mean = points.iter().sum::<Vector3<f64>>() / points.len() as f64;
+    let mut cov = Matrix3::zeros();
+    for p in points {
+        let d = p - mean;
+        cov += d * d.transpose();
+    }
+    let eig = cov.symmetric_eigen();
+    let (i, _) = eig
+        .eigenvalues
+        .iter()
+        .enumerate()
+        .min_by(|a, b| a.1.total_cmp(b.1))?;
+    Plane::from_normal_point(eig.eigenvectors.column(i).into_owned(), mean)
+}
+
+/// RANSAC plane fit: the plane with the most points within `threshold_m`, refined by least
+/// squares on its inliers. Deterministic for a given seed.
+pub fn fit_plane_ransac(
+    points: &[Vector3<f64>],
+    iterations: usize,
+    threshold_m: f64,
+    seed: u64,
+) -> Option<(Plane, usize)> {
+    if points.len() < 3 {
+        return None;
+    }
+    let mut rng = Rng::new(seed);
+    let mut best: Option<(Plane, usize)> = None;
+    for _ in 0..iterations {
+        let a = points[rng.below(points.len())];
+        let b = points[rng.below(points.len())];
+        let c = points[rng.below(points.len())];
+        let Some(plane) = Plane::from_normal_point((b - a).cross(&(c - a)), a) else {
+            continue;
+        };
+        let count = points
+            .iter()
+            .filter(|p| plane.distance(p).abs() < threshold_m)
+            .count();
+        if best.as_ref().is_none_or(|(_, n)| count > *n) {
+            best = Some((plane, count));
+        }
+    }
+    let (plane, _) = best?;
+    let inliers: Vec<Vector3<f64>> = points
+        .iter()
+        .filter(|p| plane.distance(p).abs() < threshold_m)
+        .copied()
+        .collect();
+    let refined = fit_plane_lsq(&inliers).unwrap_or(plane);
+    let count = points
+        .iter()
+        .filter(|p| refined.distance(p).abs() < threshold_m)
+        .count();
+    Some((refined, count))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn ransac_finds_the_table_despite_an_object() {
+        let mut rng = Rng::new(1);
+        let mut pts = Vec::new();
+        for _ in 0..2000 {
+            let (x, y) = (rng.f64() - 0.5, rng.f64() - 0.5);
+            pts.push(Vector3::new(x, 0.3 + 0.001 * rng.normal(), 0.8 + y));
+        }
+        for _ in 0..500 {
+            pts.push(Vector3::new(0.05 * rng.f64(), 0.3 - 0.1 * rng.f64(), 0.8));
+        }
+        let (plane, inliers) = fit_plane_ransac(&pts, 200, 0.005, 7).unwrap();
+        assert!(inliers >= 1900);
+        assert!(plane.n().y.abs() > 0.999);
+        // The camera is above the table: a point above it has positive distance.
+        assert!(plane.distance(&Vector3::new(0.0, 0.2, 0.8)) > 0.09);
+    }
+}

@@ -1,0 +1,332 @@
+//! Pixel grids: depth maps in metres, boolean masks, and the registration of depth into the
+//! color camera's pixels.
+
+use nalgebra::{Isometry3, Point3};
+
+use super::Intrinsics;
+
+/// A depth image in metres; 0 marks "no depth".
+#[derive(Debug, Clone, PartialEq)]
+pub struct DepthMap {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<f32>,
+}
+
+impl DepthMap {
+    pub fn new(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            data: vec![0.0; width as usize * height as usize],
+        }
+    }
+
+    #[inline]
+    pub fn get(&self, x: u32, y: u32) -> f32 {
+        self.data[y as usize * self.width as usize + x as usize]
+    }
+
+    #[inline]
+    pub fn set(&mut self, x: u32, y: u32, v: f32) {
+        let w = self.width as usize;
+        self.data[y as usize * w + x as usize] = v;
+    }
+
+    /// Share of pixels with depth.
+    pub fn valid_fraction(&self) -> f64 {
+        if self.data.is_empty() {
+            return 0.0;
+        }
+        self.data.iter().filter(|d| **d > 0.0).count() as f64 / self.data.len() as f64
+    }
+}
+
+/// A mask on some pixel grid, row-major.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct Mask {
+    pub width: u32,
+    pub height: u32,
+    pub data: Vec<bool>,
+}
+
+impl Mask {
+    pub fn new(width: u32, height: u32) -> Self {
+        Self {
+            width,
+            height,
+            data: vec![false; width as usize * height as usize],
+        }
+    }
+
+    #[inline]
+    pub fn get(&self, x: u32, y: u32) -> bool {
+        self.data[y as usize * self.width as usize + x as usize]
+    }
+
+    pub fn count(&self) -> usize {
+        self.data.iter().filter(|b| **b).count()
+    }
+
+    /// Bounding box [x0, y0, x1, y1] in pixel edges (x1, y1 exclusive), if any pixel is set.
+    pub fn bbox(&self) -> Option<[u32; 4]> {
+        let (mut x0, mut y0, mut x1, mut y1) = (u32::MAX, u32::MAX, 0, 0);
+        for y in 0..self.height {
+            for x in 0..self.width {
+                if self.get(x, y) {
+                    x0 = x0.min(x);
+                    y0 = y0.min(y);
+                    x1 = x1.max(x + 1);
+                    y1 = y1.max(y + 1);
+                }
+            }
+        }
+        (x0 != u32::MAX).then_some([x0, y0, x1, y1])
+    }
+
+    /// Erosion by a square of radius `r` (Chebyshev distance), separable.
+    pub fn erode(&self, r: u32) -> Mask {
+        if r == 0 {
+            return self.clone();
+        }
+        let (w, h) = (self.width as usize, self.height as usize);
+        let r = r as usize;
+        // Horizontal pass: a pixel survives if all within r along x are set.
+        let mut tmp = vec![false; w * h];
+        for y in 0..h {
+            let row = &self.data[y * w..(y + 1) * w];
+            let mut run = 0usize; // length of the run of set pixels ending at x
+            let mut runs = vec![0usize; w];
+            for x in 0..w {
+                run = if row[x] { run + 1 } else { 0 };
+                runs[x] = run;
+            }
+            for x in 0..w {
+                let hi = x + r;
+                tmp[y * w + x] = hi < w && runs[hi] > 2 * r;
+            }
+        }
+        let mut out = vec![false; w * h];
+        for x in 0..w {
+            let mut run = 0usize;
+            let mut runs = vec![0usize; h];
+            for y in 0..h {
+                run = if tmp[y * w + x] { run + 1 } else { 0 };
+                runs[y] = run;
+            }
+            for y in 0..h {
+                let hi = y + r;
+                out[y * w + x] = hi < h && runs[hi] > 2 * r;
+            }
+        }
+        Mask {
+            width: self.width,
+            height: self.height,
+            data: out,
+        }
+    }
+
+    pub fn touches_border(&self) -> bool {
+        let (w, h) = (self.width, self.height);
+        (0..w).any(|x| self.get(x, 0) || self.get(x, h - 1))
+            || (0..h).any(|y| self.get(0, y) || self.get(w - 1, y))
+    }
+}
+
+pub fn dilate1(m: &Mask) -> Mask {
+    let (w, h) = (m.width as i64, m.height as i64);
+    let mut out = m.clone();
+    for y in 0..h {
+        for x in 0..w {
+            if m.get(x as u32, y as u32) {
+                continue;
+            }
+            out.data[(y * w + x) as usize] = (-1..=1).any(|dy| {
+                (-1..=1).any(|dx| {
+                    let (nx, ny) = (x + dx, y + dy);
+                    nx >= 0 && ny >= 0 && nx < w && ny < h && m.get(nx as u32, ny as u32)
+                })
+            });
+        }
+    }
+    out
+}
+
+/// 8-connected components of a mask, as pixel index lists.
+pub fn components(m: &Mask) -> Vec<Vec<usize>> {
+    let (w, h) = (m.width as usize, m.height as usize);
+    let mut seen = vec![false; w * h];
+    let mut out = Vec::new();
+    let mut stack = Vec::new();
+    for s in 0..w * h {
+        if !m.data[s] || seen[s] {
+            continue;
+        }
+        seen[s] = true;
+        stack.push(s);
+        let mut comp = Vec::new();
+        while let Some(i) = stack.pop() {
+            comp.push(i);
+            let (x, y) = ((i % w) as i64, (i / w) as i64);
+            for dy in -1..=1 {
+                for dx in -1..=1 {
+                    let (nx, ny) = (x + dx, y + dy);
+                    if nx >= 0 && ny >= 0 && (nx as usize) < w && (ny as usize) < h {
+                        let j = ny as usize * w + nx as usize;
+                        if m.data[j] && !seen[j] {
+                            seen[j] = true;
+                            stack.push(j);
+                        }
+                    }
+                }
+            }
+        }
+        out.push(comp);
+    }
+    out
+}
+
+/// A rectangle mask in color pixels (the ROI fallback).
+pub fn rect_mask(width: u32, height: u32, r: &[f64; 4]) -> Mask {
+    let mut m = Mask::new(width, height);
+    let (x0, y0) = (r[0].max(0.0) as u32, r[1].max(0.0) as u32);
+    let (x1, y1) = (
+        (r[2].max(0.0) as u32).min(width),
+        (r[3].max(0.0) as u32).min(height),
+    );
+    for y in y0..y1 {
+        for x in x0..x1 {
+            m.data[y as usize * width as usize + x as usize] = true;
+        }
+    }
+    m
+}
+
+/// Depth re-sampled onto the color camera's pixel grid.
+///
+/// Without an extrinsic the two cameras are taken to share their optical centre and
+/// orientation (Record3D; depth registered to color), so each color pixel looks up the depth
+/// pixel on the same ray. With `color_from_depth` every depth pixel is back-projected, moved
+/// into the color frame and splatted with a z-buffer; the result holds the depth along the
+/// color camera's z axis.
+pub fn register_depth(
+    depth: &DepthMap,
+    depth_k: &Intrinsics,
+    color_k: &Intrinsics,
+    color_from_depth: Option<&Isometry3<f64>>,
+) -> DepthMap {
+    let (w, h) = (color_k.width, color_k.height);
+    let mut out = DepthMap::new(w, h);
+    match color_from_depth {
+        None => {
+            let col: Vec<Option<u32>> = (0..w)
+                .map(|u| {
+                    let x = (u as f64 - color_k.cx) / color_k.fx;
+                    let du = (depth_k.fx * x + depth_k.cx).round();
+                    (du >= 0.0 && du < depth.width as f64).then_some(du as u32)
+                })
+                .collect();
+            let row: Vec<Option<u32>> = (0..h)
+                .map(|v| {
+                    let y = (v as f64 - color_k.cy) / color_k.fy;
+                    let dv = (depth_k.fy * y + depth_k.cy).round();
+                    (dv >= 0.0 && dv < depth.height as f64).then_some(dv as u32)
+                })
+                .collect();
+            let dw = depth.width as usize;
+            for (v, dv) in row.iter().enumerate() {
+                let Some(dv) = dv else { continue };
+                let src = &depth.data[*dv as usize * dw..(*dv as usize + 1) * dw];
+                let dst = &mut out.data[v * w as usize..(v + 1) * w as usize];
+                for (d, du) in dst.iter_mut().zip(&col) {
+                    if let Some(du) = du {
+                        *d = src[*du as usize];
+                    }
+                }
+            }
+        }
+        Some(t) => {
+            let footprint = ((color_k.fx / depth_k.fx).max(color_k.fy / depth_k.fy))
+                .ceil()
+                .clamp(1.0, 16.0) as i64;
+            let half = footprint / 2;
+            for dv in 0..depth.height {
+                for du in 0..depth.width {
+                    let z = depth.get(du, dv);
+                    if z <= 0.0 {
+                        continue;
+                    }
+                    let p = t * Point3::from(depth_k.back_project(du as f64, dv as f64, z as f64));
+                    let Some((u, v)) = color_k.project(&p.coords) else {
+                        continue;
+                    };
+                    let (u0, v0) = (u.round() as i64 - half, v.round() as i64 - half);
+                    let zc = p.z as f32;
+                    for y in v0..v0 + footprint {
+                        for x in u0..u0 + footprint {
+                            if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+                                continue;
+                            }
+                            let cur = out.get(x as u32, y as u32);
+                            if cur == 0.0 || zc < cur {
+                                out.set(x as u32, y as u32, zc);
+                            }
+                        }
+                    }
+                }
+            }
+        }
+    }
+    out
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use nalgebra::Isometry3;
+
+    fn k() -> Intrinsics {
+        Intrinsics {
+            width: 640,
+            height: 480,
+            fx: 500.0,
+            fy: 500.0,
+            cx: 319.5,
+            cy: 239.5,
+        }
+    }
+
+    #[test]
+    fn registration_without_extrinsic_upsamples() {
+        let depth_k = k().scaled_to(64, 48);
+        let mut depth = DepthMap::new(64, 48);
+        depth.set(32, 24, 1.5);
+        let reg = register_depth(&depth, &depth_k, &k(), None);
+        assert_eq!(reg.get(325, 245), 1.5);
+        assert_eq!(reg.get(0, 0), 0.0);
+    }
+
+    #[test]
+    fn registration_with_extrinsic_shifts_by_parallax() {
+        // Depth camera 5 cm to the left of the color camera: a point at 1 m appears 25 px
+        // further left in color than in depth.
+        let mut depth = DepthMap::new(640, 480);
+        depth.set(320, 240, 1.0);
+        let t = Isometry3::translation(-0.05, 0.0, 0.0);
+        let reg = register_depth(&depth, &k(), &k(), Some(&t));
+        assert!((reg.get(295, 240) - 1.0).abs() < 1e-6);
+    }
+
+    #[test]
+    fn erosion_removes_r_pixels_per_side() {
+        let mut m = Mask::new(20, 20);
+        for y in 5..15 {
+            for x in 2..18 {
+                m.data[y * 20 + x] = true;
+            }
+        }
+        let e = m.erode(2);
+        assert_eq!(e.bbox(), Some([4, 7, 16, 13]));
+        assert_eq!(m.erode(6).count(), 0);
+    }
+}
