@@ -12,10 +12,12 @@ mod server;
 use std::time::{Duration, Instant};
 
 use physquant::capture::{Capture, CaptureOptions};
-use physquant::pipeline::agent::{self, Agent};
+use physquant::contracts::model::{Image, Part, Request, Stage};
+use physquant::contracts::Backend;
+use physquant::pipeline::agent::{self, answers, prompts};
 use physquant::synth::{self, ShapeKind, SynthSpec};
-use physquant::vlm::config::{Detector, ModelSettings};
-use physquant::vlm::{ApiKey, Client, HttpSettings, Image, Part, Request, Stage};
+use physquant::vlm::openai::OpenAi;
+use physquant::vlm::{ApiKey, Connection, HttpSettings, ModelConfig};
 
 fn capture() -> std::path::PathBuf {
     let path = common::data_dir().join("orbit_12_1920x1440.mcap");
@@ -96,9 +98,9 @@ fn main() {
     );
 
     // A Stage 2 request: 12 frames and two tool images.
-    let mut parts = vec![Part::Text(physquant::vlm::prompts::MASS.into())];
+    let mut parts = vec![Part::Text(prompts::MASS.into())];
     parts.extend(images.iter().cloned().map(Part::Image));
-    parts.push(Part::Text(physquant::vlm::prompts::TOOL_CAVEAT.into()));
+    parts.push(Part::Text(prompts::TOOL_CAVEAT.into()));
     parts.extend(images.iter().take(2).cloned().map(|i| {
         Part::Image(Image {
             label: "tool".into(),
@@ -113,38 +115,53 @@ fn main() {
     );
     let reply = reply_json.clone();
     let srv = server::Server::start(move |_, _| server::Response::json(reply.clone()));
-    let settings = ModelSettings {
-        backend: "openai".into(),
+    let key = ApiKey::new("sk-bench-0123456789".into());
+    let config = ModelConfig {
+        backend: Backend::Openai,
         model: Some("Qwen/Qwen3-VL-8B-Instruct".into()),
-        base_url: format!("{}/v1", srv.url()),
-        key: ApiKey::new("sk-bench".into()),
-        key_source: None,
+        base_url: Some(format!("{}/v1", srv.url())),
+        api_key_env: None,
         image_model: None,
-        detector: Detector::Auto,
-        box_format: None,
+        grounding_dino_url: None,
         http: HttpSettings::default(),
-        max_image_side: 1024,
         concurrency: 4,
         recorded_from: None,
     };
-    let a = Agent::new(settings).expect("agent");
-    let Client::OpenAi(openai) = &*a.client else {
-        unreachable!()
+    let connection = Connection::with_key(&config, key.clone()).expect("a connection");
+    let openai = OpenAi {
+        base_url: format!("{}/v1", srv.url()),
+        model: "Qwen/Qwen3-VL-8B-Instruct".into(),
+        key: key.clone(),
+        http: physquant::vlm::http_client().unwrap(),
+        settings: HttpSettings::default(),
     };
 
-    // The client's own work per call, no I/O: the body with its base64 images, the bytes, the
-    // request digest, and reading the reply.
+    // The client's own work per call, no I/O: the body with its base64 images and its bytes,
+    // the request digest (twice: the jitter seed and the record), reading the reply, the
+    // record of the exchange (image digests, redaction) and parsing the answer.
     let mut cpu = Vec::new();
     let mut body_mb = 0.0;
     for _ in 0..20 {
         let t = Instant::now();
+        let started = Instant::now();
         let body = openai.body(&req);
         let bytes = serde_json::to_vec(&body).unwrap();
         let digest = req.digest();
+        let seed = physquant::vlm::seed_of(&req.digest());
         let parsed = physquant::vlm::openai::parse_reply(&reply_json).unwrap();
+        let answer = answers::parse_mass(&parsed.text);
+        let record = physquant::vlm::record(
+            &req,
+            digest,
+            "openai",
+            Some("Qwen/Qwen3-VL-8B-Instruct".into()),
+            &Ok((parsed, 1)),
+            Some(&key),
+            started,
+        );
         cpu.push(t.elapsed());
         body_mb = bytes.len() as f64 / 1e6;
-        std::hint::black_box((digest, parsed));
+        std::hint::black_box((seed, answer, record));
     }
     println!(
         "client overhead per Stage 2 call (14 images, {body_mb:.2} MB body), excluding the network: median {:.2} ms",
@@ -153,13 +170,10 @@ fn main() {
 
     // The whole exchange over loopback, for reference (includes the loopback transfer and the
     // test server reading the body).
-    let rt = physquant::vlm::runtime().unwrap();
     let mut wall = Vec::new();
     for _ in 0..20 {
-        let client = a.client.clone();
-        let r = req.clone();
         let t = Instant::now();
-        let (reply, _) = rt.block_on(async move { client.exchange(&r).await });
+        let (reply, _) = connection.exchange(&req);
         wall.push(t.elapsed());
         assert!(reply.is_ok());
     }
@@ -173,10 +187,8 @@ fn main() {
     );
     let mut tiny = Vec::new();
     for _ in 0..50 {
-        let client = a.client.clone();
-        let r = small.clone();
         let t = Instant::now();
-        let _ = rt.block_on(async move { client.exchange(&r).await });
+        let _ = connection.exchange(&small);
         tiny.push(t.elapsed());
     }
     println!(

@@ -7,9 +7,9 @@ use std::path::Path;
 use serde::Serialize;
 
 use crate::capture::roles::{self, Roles, TopicInfo, TopicOverrides};
-use crate::capture::{self, CaptureMeta};
+use crate::contracts::CaptureMeta;
+use crate::contracts::{Warning, WarningCode, WarningStage};
 use crate::mcapio::read::{McapSource, ReadError, ScanStats};
-use crate::warnings::Warning;
 
 #[derive(Debug, Serialize)]
 pub struct InspectReport {
@@ -104,8 +104,8 @@ pub fn check_messages(src: &McapSource, topics: &[TopicInfo]) -> (Vec<TopicCheck
                 Err(e) => {
                     c.failed += 1;
                     warnings.push(Warning::new(
-                        "decode",
-                        "bad_message",
+                        WarningStage::Decode,
+                        WarningCode::BadMessage,
                         format!("{} ({}): {e}", t.topic, t.schema),
                     ));
                 }
@@ -121,7 +121,7 @@ pub fn report(src: &McapSource, overrides: &TopicOverrides) -> InspectReport {
     let roles = roles::assign_roles(&topics, overrides);
     let mut warnings = src.warnings().to_vec();
     let capture = src
-        .metadata_named(capture::CAPTURE_METADATA)
+        .metadata_named(crate::contracts::capture::CAPTURE_METADATA)
         .map(|m| CaptureMeta::from_map(&m.metadata, &mut warnings));
     let span = src.time_span();
     InspectReport {

@@ -1,22 +1,28 @@
 //! physquant: replay RGB-D captures stored as MCAP through the PhysQuantAgent mass-estimation
 //! pipeline and inspect every stage.
 //!
-//! Data flow: [`capture`] reads an MCAP file into RGB-D frames; `pipeline` runs the stages
-//! (sample, detect, scale, fuse, mass, prompt images, VLM) as plain functions; `viewer` and
-//! `results` record each stage's output to Rerun and to a run MCAP. See ARCHITECTURE.md.
+//! The house, bottom to top (dependencies point down only):
+//! - [`geometry`] and [`contracts`]: math on pixels and points; the typed records every stage
+//!   takes and gives, and what is written of them. [`draw`] rasterises.
+//! - [`pipeline`]: the method as an ordered list of stages; it sees frames through
+//!   [`pipeline::FrameSource`], models through [`pipeline::agent::Model`], and hands every
+//!   output to [`pipeline::Recorder`]s.
+//! - Adapters at the edges: [`mcapio`] and [`capture`] (MCAP in), [`viewer`] (Rerun),
+//!   [`results`] (the run file), [`vlm`] (model HTTP), [`import`], [`synth`], [`inspect`].
+//! - [`cli`] on top: arguments, settings resolved once, one module per command.
+//!
+//! ARCHITECTURE.md has the codemap and the invariants.
 
 pub mod capture;
 pub mod cli;
+pub mod contracts;
 pub mod draw;
 pub mod geometry;
 pub mod import;
 pub mod inspect;
 pub mod mcapio;
 pub mod pipeline;
-pub mod progress;
-pub mod replay;
 pub mod results;
 pub mod synth;
 pub mod viewer;
 pub mod vlm;
-pub mod warnings;

@@ -5,30 +5,22 @@
 use std::collections::BTreeMap;
 use std::path::Path;
 
-use anyhow::Context as _;
 use foxglove::schemas::{
     Color, CompressedImage, ImageAnnotations, Point2, PointsAnnotation, RawImage, TextAnnotation,
     Timestamp,
 };
 use serde::Serialize;
 
-use crate::capture::Capture;
+use crate::contracts::model::Exchange;
+use crate::contracts::run::{topics, RunRecord, RunSettings, RUN_METADATA};
+use crate::contracts::stages::{PromptImage, PromptKind};
+use crate::contracts::{
+    Detection, FrameOutput, Fused, MassEstimate, RgbdFrame, ScaleResult, SourceMessage, Summary,
+    Tool, Warning,
+};
 use crate::geometry::Mask;
-use crate::mcapio::{McapOut, MsgLoc};
-
-pub mod topics {
-    pub const DETECTION: &str = "/physquant/detection";
-    pub const MASK: &str = "/physquant/mask";
-    pub const SCALE: &str = "/physquant/scale";
-    pub const PROMPT_IMAGE: &str = "/physquant/prompt_image";
-    pub const CROSS_SECTION: &str = "/physquant/cross_section";
-    pub const VLM: &str = "/physquant/vlm";
-    pub const ESTIMATE: &str = "/physquant/estimate";
-    pub const WARNINGS: &str = "/physquant/warnings";
-}
-
-/// Metadata record describing the run (settings, frame indices of the copied frames).
-pub const RUN_METADATA: &str = "physquant.run";
+use crate::mcapio::McapOut;
+use crate::pipeline::{Recorder, Replay};
 
 /// A permissive JSON schema naming the type (Foxglove shows the fields either way).
 fn json_schema(title: &str) -> String {
@@ -59,31 +51,28 @@ impl RunWriter {
     }
 
     /// Copies one message of the capture onto the same topic and schema (once).
-    pub fn copy(&mut self, capture: &Capture, loc: &MsgLoc) -> anyhow::Result<()> {
-        let key = (loc.channel_id, loc.log_time, loc.record_end);
+    pub fn copy(&mut self, msg: &SourceMessage) -> anyhow::Result<()> {
+        let key = (msg.channel.id, msg.log_time_ns, msg.position);
         if !self.copied_locs.insert(key) {
             return Ok(());
         }
-        let src = &capture.source;
-        let msg = src
-            .read(loc)
-            .with_context(|| format!("cannot copy a message from {}", src.path().display()))?;
-        let id = match self.copied.get(&loc.channel_id) {
+        let id = match self.copied.get(&msg.channel.id) {
             Some(id) => *id,
             None => {
                 let ch = &msg.channel;
-                let schema = src.schema(ch.schema_id);
                 let id = self.out.raw_channel(
                     &ch.topic,
-                    schema.map(|s| (s.name.as_str(), s.encoding.as_str(), s.data.as_slice())),
+                    ch.schema.as_ref().map(|(name, encoding, data)| {
+                        (name.as_str(), encoding.as_str(), &data[..])
+                    }),
                     &ch.message_encoding,
                     &ch.metadata,
                 )?;
-                self.copied.insert(loc.channel_id, id);
+                self.copied.insert(ch.id, id);
                 id
             }
         };
-        self.out.write_raw(id, msg.log_time, &msg.data)
+        self.out.write_raw(id, msg.log_time_ns, &msg.data)
     }
 
     pub fn detection(&mut self, t: u64, bbox: [f64; 4], label: &str) -> anyhow::Result<()> {
@@ -176,53 +165,51 @@ impl RunWriter {
 /// The run file as a pipeline recorder.
 pub struct RunRecorder {
     writer: RunWriter,
-    settings: crate::replay::RunSettings,
+    settings: RunSettings,
     /// (log time, frame number) of every copied frame.
     frames: Vec<(u64, usize)>,
 }
 
 impl RunRecorder {
-    pub fn new(writer: RunWriter, settings: &crate::replay::RunSettings) -> anyhow::Result<Self> {
-        Ok(Self {
+    pub fn new(writer: RunWriter, settings: &RunSettings) -> Self {
+        Self {
             writer,
             settings: settings.clone(),
             frames: Vec::new(),
-        })
+        }
     }
 }
 
-impl crate::pipeline::Recorder for RunRecorder {
-    fn frame(
-        &mut self,
-        capture: &Capture,
-        frame: &crate::capture::RgbdFrame,
-        _depth_in_color: &crate::geometry::DepthMap,
-    ) -> anyhow::Result<()> {
-        for loc in capture.frame_messages(frame.pair) {
-            self.writer.copy(capture, &loc)?;
+/// How the mass of the estimate record was found.
+fn estimate_method(_summary: &Summary, fused: Option<&Fused>) -> String {
+    match fused {
+        Some(f) => format!("geometry: {} volume x density prior", f.method),
+        None => "geometry: no volume".to_owned(),
+    }
+}
+
+impl Recorder for RunRecorder {
+    fn frame(&mut self, frame: &RgbdFrame) -> anyhow::Result<()> {
+        for msg in &frame.source {
+            self.writer.copy(msg)?;
         }
         self.frames.push((frame.log_time_ns, frame.index));
         Ok(())
     }
 
-    fn detection(
-        &mut self,
-        frame: &crate::capture::RgbdFrame,
-        det: &crate::pipeline::Detection,
-        mask_color: &Mask,
-        label: &str,
-    ) -> anyhow::Result<()> {
+    fn detection(&mut self, frame: &RgbdFrame, det: &Detection, label: &str) -> anyhow::Result<()> {
         let t = frame.log_time_ns;
         self.writer.detection(t, det.bbox_px, label)?;
-        self.writer.mask(t, &frame.color_frame_id, mask_color)?;
+        self.writer
+            .mask(t, &frame.color_frame_id, &det.mask_color)?;
         #[derive(Serialize)]
         struct DetectionRecord<'a> {
             frame: usize,
             label: &'a str,
-            detection: &'a crate::pipeline::Detection,
+            detection: &'a Detection,
         }
         self.writer.json(
-            &format!("{}/info", topics::DETECTION),
+            topics::DETECTION_INFO,
             "physquant.Detection",
             t,
             &DetectionRecord {
@@ -233,74 +220,48 @@ impl crate::pipeline::Recorder for RunRecorder {
         )
     }
 
-    fn scale(
-        &mut self,
-        frame: &crate::capture::RgbdFrame,
-        s: &crate::pipeline::scale::ScaleResult,
-    ) -> anyhow::Result<()> {
+    fn scale(&mut self, frame: &RgbdFrame, s: &ScaleResult) -> anyhow::Result<()> {
         self.writer
             .json(topics::SCALE, "physquant.Scale", frame.log_time_ns, s)
     }
 
-    fn single_view_mass(&mut self, _frame: usize, _t: u64, _kg: f64) -> anyhow::Result<()> {
-        // Part of the per-frame records written with the estimate.
-        Ok(())
-    }
-
-    fn fused(&mut self, _fused: &crate::pipeline::fuse::Fused) -> anyhow::Result<()> {
-        // Written with the estimate (one record).
-        Ok(())
-    }
-
-    fn prompt_image(
-        &mut self,
-        name: &str,
-        log_time_ns: u64,
-        format: &str,
-        bytes: &[u8],
-    ) -> anyhow::Result<()> {
-        let topic = format!("{}/{name}", topics::PROMPT_IMAGE);
-        self.writer.image(&topic, log_time_ns, format, bytes)?;
-        if name == crate::pipeline::Tool::CrossSection.name() {
+    fn prompt_image(&mut self, p: &PromptImage) -> anyhow::Result<()> {
+        let topic = format!("{}/{}", topics::PROMPT_IMAGE, p.kind.name());
+        let format = p.image.format.name();
+        self.writer
+            .image(&topic, p.log_time_ns, format, &p.image.bytes)?;
+        if p.kind == PromptKind::Tool(Tool::CrossSection) {
             self.writer
-                .image(topics::CROSS_SECTION, log_time_ns, format, bytes)?;
+                .image(topics::CROSS_SECTION, p.log_time_ns, format, &p.image.bytes)?;
         }
         Ok(())
     }
 
-    fn vlm(&mut self, ex: &crate::vlm::Exchange, log_time_ns: u64) -> anyhow::Result<()> {
+    fn exchange(&mut self, ex: &Exchange, log_time_ns: u64) -> anyhow::Result<()> {
         self.writer
             .json(topics::VLM, "physquant.VlmExchange", log_time_ns, ex)
     }
 
-    fn estimate(
-        &mut self,
-        replay: &crate::pipeline::Replay,
-        _markdown: &str,
-        log_time_ns: u64,
-    ) -> anyhow::Result<()> {
+    fn estimate(&mut self, replay: &Replay) -> anyhow::Result<()> {
         #[derive(Serialize)]
         struct EstimateRecord<'a> {
             mass_kg: Option<f64>,
             mass_interval_kg: Option<[f64; 2]>,
             method: String,
-            estimate: &'a Option<crate::pipeline::mass::MassEstimate>,
-            fused: &'a Option<crate::pipeline::fuse::Fused>,
-            frames: &'a [crate::pipeline::FrameOutput],
-            summary: &'a crate::pipeline::Summary,
+            estimate: &'a Option<MassEstimate>,
+            fused: &'a Option<Fused>,
+            frames: &'a [FrameOutput],
+            summary: &'a Summary,
         }
-        let method = match &replay.fused {
-            Some(f) => format!("geometry: {} volume x density prior", f.method),
-            None => "geometry: no volume".to_owned(),
-        };
+        let t = replay.frames.last().map(|f| f.log_time_ns).unwrap_or(0);
         self.writer.json(
             topics::ESTIMATE,
             "physquant.Estimate",
-            log_time_ns,
+            t,
             &EstimateRecord {
                 mass_kg: replay.summary.mass_kg,
                 mass_interval_kg: replay.summary.mass_interval_kg,
-                method,
+                method: estimate_method(&replay.summary, replay.fused.as_ref()),
                 estimate: &replay.estimate,
                 fused: &replay.fused,
                 frames: &replay.frames,
@@ -309,7 +270,7 @@ impl crate::pipeline::Recorder for RunRecorder {
         )
     }
 
-    fn warning(&mut self, at: (usize, u64), w: &crate::warnings::Warning) -> anyhow::Result<()> {
+    fn warning(&mut self, w: &Warning, at: (usize, u64)) -> anyhow::Result<()> {
         self.writer
             .json(topics::WARNINGS, "physquant.Warning", at.1, w)
     }
@@ -318,11 +279,11 @@ impl crate::pipeline::Recorder for RunRecorder {
         let mut me = *self;
         me.frames.sort_unstable();
         me.frames.dedup();
-        let numbers: Vec<usize> = me.frames.iter().map(|f| f.1).collect();
-        me.writer.metadata(
-            RUN_METADATA,
-            crate::replay::run_metadata(&me.settings, &numbers)?,
-        )?;
+        let record = RunRecord {
+            settings: me.settings.clone(),
+            frames: me.frames.iter().map(|f| f.1).collect(),
+        };
+        me.writer.metadata(RUN_METADATA, record.to_map()?)?;
         me.writer.finish().map(drop)
     }
 }

@@ -1,11 +1,12 @@
 //! The binary as a user runs it: exit codes, stdout for results, stderr for diagnostics.
 
-mod common;
-
 use std::process::{Command, Output, Stdio};
 
 fn run(args: &[&str]) -> Output {
-    Command::new(common::bin()).args(args).output().unwrap()
+    Command::new(crate::common::bin())
+        .args(args)
+        .output()
+        .unwrap()
 }
 
 fn text(b: &[u8]) -> String {
@@ -35,7 +36,7 @@ fn inspect_a_recording() {
 
 #[test]
 fn a_cut_file_warns_and_exits_3() {
-    let tmp = common::TempDir::new("cli-cut");
+    let tmp = crate::common::TempDir::new("cli-cut");
     let bytes = std::fs::read(recording("box.mcap")).unwrap();
     let cut = tmp.join("cut.mcap");
     std::fs::write(&cut, &bytes[..bytes.len() / 2]).unwrap();
@@ -55,7 +56,7 @@ fn broken_files_are_errors_naming_the_file() {
         "inspect",
         &format!(
             "{}/mcap_edge/chunk_not_closed.mcap",
-            common::fixtures().display()
+            crate::common::fixtures().display()
         ),
     ]);
     assert_eq!(out.status.code(), Some(1));
@@ -98,7 +99,7 @@ fn bad_arguments_exit_2() {
 
 #[test]
 fn a_closed_stdout_is_not_an_error() {
-    let mut child = Command::new(common::bin())
+    let mut child = Command::new(crate::common::bin())
         .args(["inspect", "--json", &recording("mug.mcap")])
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())

@@ -1,8 +1,6 @@
 //! Bad input never panics, never allocates without bound, and always names the file and what
 //! is wrong. Real fixtures are cut and bit-flipped many times.
 
-mod common;
-
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::cell::Cell;
 
@@ -44,7 +42,7 @@ fn peak_during(f: impl FnOnce()) -> isize {
 }
 
 fn fixture(rel: &str) -> Vec<u8> {
-    std::fs::read(common::fixtures().join(rel)).unwrap()
+    std::fs::read(crate::common::fixtures().join(rel)).unwrap()
 }
 
 const FIXTURES: &[&str] = &[
@@ -137,7 +135,7 @@ fn a_file_cut_anywhere_keeps_every_message_before_the_cut() {
                         cut_src
                             .warnings()
                             .iter()
-                            .any(|w| w.code == "truncated_file"),
+                            .any(|w| w.code == physquant::contracts::WarningCode::TruncatedFile),
                         "{name}: no truncation warning: {:?}",
                         cut_src.warnings()
                     );
@@ -224,7 +222,7 @@ fn a_corrupt_chunk_is_skipped_and_the_others_still_read() {
 
 #[test]
 fn chunk_not_closed_is_a_clear_error() {
-    let path = common::fixtures().join("mcap_edge/chunk_not_closed.mcap");
+    let path = crate::common::fixtures().join("mcap_edge/chunk_not_closed.mcap");
     let mut result = None;
     let peak = peak_during(|| result = Some(McapSource::open(&path)));
     assert!(peak < 1 << 20, "peak allocation {peak}");
@@ -297,7 +295,7 @@ fn a_cut_inside_message_indexes_keeps_every_message_of_the_chunk() {
     let cut_src = McapSource::from_bytes("two.mcap", full[..cut].to_vec()).unwrap();
     assert_eq!(cut_src.messages().len(), 4, "{:?}", cut_src.warnings());
     let w = &cut_src.warnings()[0];
-    assert_eq!(w.code, "truncated_file");
+    assert_eq!(w.code, physquant::contracts::WarningCode::TruncatedFile);
     assert!(
         w.message.contains("4 messages before the cut"),
         "{}",

@@ -11,12 +11,10 @@
 //! A deliberate change of behaviour re-blesses the files, in a commit that says why:
 //! `cargo test --release --test golden -- --ignored bless`.
 
-mod common;
-
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use common::server::{chat_completion, Response, Server};
+use crate::common::server::{chat_completion, Response, Server};
 use serde_json::{json, Value};
 use sha2::{Digest, Sha256};
 
@@ -76,7 +74,7 @@ fn run_file_digest(path: &Path, dir: &str) -> Value {
 /// One replay through the binary: its summary and its run file's digest.
 fn replay(dir: &Path, capture: &Path, extra: &[&str], env: &[(&str, &str)]) -> Value {
     let run = dir.join("run.mcap");
-    let mut cmd = std::process::Command::new(common::bin());
+    let mut cmd = std::process::Command::new(crate::common::bin());
     cmd.arg("replay")
         .arg(capture)
         .args(["--json", "--save"])
@@ -137,7 +135,7 @@ fn model_server() -> Server {
 /// Every case, by name.
 fn cases() -> Vec<(String, Value)> {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
-    let tmp = common::TempDir::new("golden");
+    let tmp = crate::common::TempDir::new("golden");
     let mut out = Vec::new();
     let mut case = |name: String, capture: &Path, extra: &[&str], env: &[(&str, &str)]| {
         let dir = tmp.join(&name);
@@ -152,7 +150,7 @@ fn cases() -> Vec<(String, Value)> {
             &[],
         );
     }
-    let real = common::fixtures().join("real_dev");
+    let real = crate::common::fixtures().join("real_dev");
     let truth: Value =
         serde_json::from_slice(&std::fs::read(real.join("truth.json")).unwrap()).unwrap();
     for c in truth["captures"].as_array().unwrap() {
@@ -176,7 +174,7 @@ fn cases() -> Vec<(String, Value)> {
         );
     }
     let suite = tmp.join("suite");
-    let status = std::process::Command::new(common::bin())
+    let status = std::process::Command::new(crate::common::bin())
         .args(["synth", "--suite"])
         .arg(&suite)
         .output()

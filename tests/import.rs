@@ -1,16 +1,14 @@
 //! Importers: Record3D archives built here, the real folders of RGB-D frames, and bad input.
 
-mod common;
-
 use std::path::Path;
 use std::process::Command;
 
-use common::r3d::{write_r3d, R3dFrame, R3dSpec};
+use crate::common::r3d::{write_r3d, R3dFrame, R3dSpec};
 use physquant::capture::decode::{compressed_payload, MessageKind};
 use physquant::capture::{Capture, CaptureOptions};
+use physquant::contracts::Warnings;
 use physquant::geometry::isometry;
 use physquant::import::{frames, r3d};
-use physquant::warnings::Warnings;
 
 /// Imports a folder with the command line's defaults (30 fps for folders without timestamps).
 fn import_folder(
@@ -22,7 +20,7 @@ fn import_folder(
         fps: 30.0,
         ..Default::default()
     };
-    frames::import(Some(dir), out, &opts, warnings)
+    frames::import(Some(dir), out, &opts, warnings, &mut |_, _| {})
 }
 
 fn jpeg(w: u32, h: u32, seed: u8) -> Vec<u8> {
@@ -89,12 +87,12 @@ fn import_r3d(
     opts: &r3d::R3dOptions,
 ) -> (anyhow::Result<r3d::R3dReport>, Warnings) {
     let mut w = Warnings::new();
-    (r3d::import(path, out, opts, &mut w), w)
+    (r3d::import(path, out, opts, &mut w, &mut |_, _| {}), w)
 }
 
 #[test]
 fn r3d_imports_exactly_intrinsics_poses_depth_and_jpegs() {
-    let tmp = common::TempDir::new("r3d");
+    let tmp = crate::common::TempDir::new("r3d");
     let s = spec(64, 48, 16, 12);
     let src = tmp.join("cap.r3d");
     write_r3d(&src, &s);
@@ -167,7 +165,7 @@ fn r3d_imports_exactly_intrinsics_poses_depth_and_jpegs() {
 
 #[test]
 fn r3d_portrait_and_global_k() {
-    let tmp = common::TempDir::new("r3d-portrait");
+    let tmp = crate::common::TempDir::new("r3d-portrait");
     let mut s = spec(48, 64, 12, 16);
     for f in &mut s.frames {
         f.coeffs = None;
@@ -193,7 +191,7 @@ fn r3d_portrait_and_global_k() {
 
 #[test]
 fn r3d_bad_input_gives_clear_errors_or_skips_with_warnings() {
-    let tmp = common::TempDir::new("r3d-bad");
+    let tmp = crate::common::TempDir::new("r3d-bad");
     let out = tmp.join("out.mcap");
     let opts = r3d::R3dOptions::default();
     // Not a zip.
@@ -219,7 +217,8 @@ fn r3d_bad_input_gives_clear_errors_or_skips_with_warnings() {
     assert!(format!("{err:#}").contains("metadata"), "{err:#}");
     // Absurd declared sizes.
     let mut s = spec(64, 48, 16, 12);
-    s.metadata = Some(common::r3d::metadata_json(&s).replace("\"dw\":16", "\"dw\":4000000000"));
+    s.metadata =
+        Some(crate::common::r3d::metadata_json(&s).replace("\"dw\":16", "\"dw\":4000000000"));
     write_r3d(&tmp.join("huge.r3d"), &s);
     let err = import_r3d(&tmp.join("huge.r3d"), &out, &opts)
         .0
@@ -241,7 +240,7 @@ fn r3d_bad_input_gives_clear_errors_or_skips_with_warnings() {
             .iter()
             .flat_map(|d| d.to_le_bytes())
             .collect();
-        let mut z = common::r3d::lzfse(&raw);
+        let mut z = crate::common::r3d::lzfse(&raw);
         let at = flip % z.len();
         z[at] ^= 0xA5;
         s.frames[0].depth_blob = Some(z);
@@ -249,10 +248,10 @@ fn r3d_bad_input_gives_clear_errors_or_skips_with_warnings() {
         write_r3d(&path, &s);
         let (r, w) = import_r3d(&path, &out, &opts);
         let frames = r.unwrap().frames;
-        let named = w
-            .as_slice()
-            .iter()
-            .any(|w| w.code == "bad_frame" && w.message.contains("rgbd/0.depth"));
+        let named = w.as_slice().iter().any(|w| {
+            w.code == physquant::contracts::WarningCode::BadFrame
+                && w.message.contains("rgbd/0.depth")
+        });
         assert!(
             (frames == 2 && named) || (frames == 3 && w.is_empty()),
             "flip at {at}: {frames} frames, {:?}",
@@ -269,13 +268,13 @@ fn r3d_bad_input_gives_clear_errors_or_skips_with_warnings() {
     assert_eq!(
         w.as_slice()
             .iter()
-            .filter(|w| w.code == "unsafe_entry")
+            .filter(|w| w.code == physquant::contracts::WarningCode::UnsafeEntry)
             .count(),
         2
     );
     assert!(!tmp.path().parent().unwrap().join("evil.txt").exists());
     // Through the CLI: exit 1 and the file named.
-    let o = Command::new(common::bin())
+    let o = Command::new(crate::common::bin())
         .args(["import", "r3d"])
         .arg(tmp.join("noise.r3d"))
         .arg(&out)
@@ -287,10 +286,10 @@ fn r3d_bad_input_gives_clear_errors_or_skips_with_warnings() {
 
 #[test]
 fn the_tabletop_folder_imports_nine_pairs_with_its_intrinsics() {
-    let tmp = common::TempDir::new("frames");
+    let tmp = crate::common::TempDir::new("frames");
     let out = tmp.join("tabletop.mcap");
     let mut w = Warnings::new();
-    let dir = common::fixtures().join("rgbd_frames/uoc_tabletop");
+    let dir = crate::common::fixtures().join("rgbd_frames/uoc_tabletop");
     let r = import_folder(&dir, &out, &mut w).unwrap();
     assert_eq!(r.frames, 9);
     assert_eq!(r.layout, frames::Layout::Pairs);
@@ -310,7 +309,7 @@ fn the_tabletop_folder_imports_nine_pairs_with_its_intrinsics() {
     let (x, y) = (320, 300);
     assert!((f.depth.get(x, y) - png.get_pixel(x, y).0[0] as f32 / 1000.0).abs() < 1e-6);
     // The replay runs on it.
-    let o = common::run_in(
+    let o = crate::common::run_in(
         tmp.path(),
         &[
             "replay",
@@ -333,8 +332,8 @@ fn the_tabletop_folder_imports_nine_pairs_with_its_intrinsics() {
 
 #[test]
 fn the_tum_pair_imports_with_depth_in_metres() {
-    let tmp = common::TempDir::new("tum");
-    let dir = common::fixtures().join("rgbd_frames/tum_single");
+    let tmp = crate::common::TempDir::new("tum");
+    let dir = crate::common::fixtures().join("rgbd_frames/tum_single");
     let out = tmp.join("tum.mcap");
     let opts = frames::FramesOptions {
         color: Some(dir.join("TUM_color.png")),
@@ -347,7 +346,7 @@ fn the_tum_pair_imports_with_depth_in_metres() {
         fps: 30.0,
         ..Default::default()
     };
-    let r = frames::import(None, &out, &opts, &mut Warnings::new()).unwrap();
+    let r = frames::import(None, &out, &opts, &mut Warnings::new(), &mut |_, _| {}).unwrap();
     assert_eq!((r.frames, r.depth_scale), (1, 5000.0));
     let f = Capture::open(&out, &CaptureOptions::default())
         .unwrap()
@@ -367,7 +366,7 @@ fn the_tum_pair_imports_with_depth_in_metres() {
     let mean = valid.iter().sum::<f32>() / valid.len() as f32;
     assert!((0.3..5.0).contains(&mean), "mean depth {mean} m");
     // The replay runs on it too (a desk scene: no label, so warnings and exit 3).
-    let o = common::run_in(
+    let o = crate::common::run_in(
         tmp.path(),
         &[
             "replay",
@@ -386,8 +385,8 @@ fn the_tum_pair_imports_with_depth_in_metres() {
 
 #[test]
 fn folder_layouts_tum_and_physquantagent_and_bad_folders() {
-    let tmp = common::TempDir::new("layouts");
-    let src = common::fixtures().join("rgbd_frames/tum_single");
+    let tmp = crate::common::TempDir::new("layouts");
+    let src = crate::common::fixtures().join("rgbd_frames/tum_single");
     // TUM: rgb.txt, depth.txt, groundtruth.txt.
     let tum = tmp.join("tum");
     std::fs::create_dir_all(tum.join("rgb")).unwrap();
@@ -423,7 +422,9 @@ fn folder_layouts_tum_and_physquantagent_and_bad_folders() {
         (frames::Layout::Tum, 2, true)
     );
     assert!(
-        w.as_slice().iter().any(|w| w.code == "unpaired_frames"),
+        w.as_slice()
+            .iter()
+            .any(|w| w.code == physquant::contracts::WarningCode::UnpairedFrames),
         "{:?}",
         w.as_slice()
     );
@@ -461,7 +462,7 @@ fn folder_layouts_tum_and_physquantagent_and_bad_folders() {
     // A pairs folder with one unpaired and one differently sized frame: both skipped.
     let bad = tmp.join("bad");
     std::fs::create_dir_all(&bad).unwrap();
-    let t = common::fixtures().join("rgbd_frames/uoc_tabletop");
+    let t = crate::common::fixtures().join("rgbd_frames/uoc_tabletop");
     std::fs::copy(t.join("camera_params.json"), bad.join("camera_params.json")).unwrap();
     std::fs::copy(t.join("000000-color.png"), bad.join("000000-color.png")).unwrap();
     std::fs::copy(t.join("000000-depth.png"), bad.join("000000-depth.png")).unwrap();
@@ -474,7 +475,7 @@ fn folder_layouts_tum_and_physquantagent_and_bad_folders() {
     let mut w = Warnings::new();
     let r = import_folder(&bad, &tmp.join("bad.mcap"), &mut w).unwrap();
     assert_eq!(r.frames, 1);
-    let codes: Vec<&str> = w.as_slice().iter().map(|w| w.code.as_str()).collect();
+    let codes: Vec<&str> = w.as_slice().iter().map(|w| w.code.name()).collect();
     assert_eq!(
         codes,
         vec!["unpaired_frames", "bad_frame"],

@@ -1,7 +1,5 @@
 //! Real third-party captures and bags (../shared/fixtures/MANIFEST.md).
 
-mod common;
-
 use physquant::capture::decode::{self, MessageKind};
 use physquant::capture::{Capture, CaptureError, CaptureOptions};
 use physquant::inspect;
@@ -9,7 +7,7 @@ use physquant::mcapio::McapSource;
 
 #[test]
 fn realsense_d435_decodes_color_and_metric_depth_with_both_intrinsics() {
-    let path = common::fixtures().join("ros2/realsense_d435/rs_d435_ros2.mcap");
+    let path = crate::common::fixtures().join("ros2/realsense_d435/rs_d435_ros2.mcap");
     let cap = Capture::open(&path, &CaptureOptions::default()).expect("opens as a capture");
     assert_eq!(
         cap.roles.color.as_deref(),
@@ -45,7 +43,7 @@ fn realsense_d435_decodes_color_and_metric_depth_with_both_intrinsics() {
 
 #[test]
 fn rosbags_rs_camera_info_decodes_and_bad_images_fail_one_by_one() {
-    let path = common::fixtures().join("ros2/rosbags_rs/test_bag_mcap.mcap");
+    let path = crate::common::fixtures().join("ros2/rosbags_rs/test_bag_mcap.mcap");
     let src = McapSource::open(&path).expect("opens");
     assert!(src.warnings().is_empty(), "{:?}", src.warnings());
     let topic = |name: &str| src.channel_by_topic(name).expect(name).id;
@@ -86,7 +84,7 @@ fn rosbags_rs_camera_info_decodes_and_bad_images_fail_one_by_one() {
     let bad: Vec<_> = report
         .warnings
         .iter()
-        .filter(|w| w.code == "bad_message")
+        .filter(|w| w.code == physquant::contracts::WarningCode::BadMessage)
         .collect();
     assert_eq!(bad.len(), 4, "{bad:?}");
     assert!(bad.iter().all(|w| w.message.contains("/test/sensor_msgs/")));
@@ -100,7 +98,7 @@ fn rosbags_rs_camera_info_decodes_and_bad_images_fail_one_by_one() {
 
 #[test]
 fn rosbag2_bags_are_listed_and_are_not_captures() {
-    let dir = common::fixtures().join("ros2/rosbag2");
+    let dir = crate::common::fixtures().join("ros2/rosbag2");
     let cases = [
         (
             "cdr_test/cdr_test_0.mcap",
@@ -141,7 +139,7 @@ fn rosbag2_bags_are_listed_and_are_not_captures() {
 
 #[test]
 fn rosbags_rs_bag_is_not_a_capture_and_says_why() {
-    let path = common::fixtures().join("ros2/rosbags_rs/test_bag_mcap.mcap");
+    let path = crate::common::fixtures().join("ros2/rosbags_rs/test_bag_mcap.mcap");
     let msg = Capture::open(&path, &CaptureOptions::default())
         .unwrap_err()
         .to_string();

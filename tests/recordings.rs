@@ -1,7 +1,5 @@
 //! The committed recordings are exactly what the commands in recordings/README.md make.
 
-mod common;
-
 use std::path::Path;
 use std::process::Command;
 
@@ -31,7 +29,7 @@ fn words(line: &str) -> Vec<String> {
 fn recordings_regenerate_byte_for_byte_from_their_readme() {
     let root = Path::new(env!("CARGO_MANIFEST_DIR"));
     let readme = std::fs::read_to_string(root.join("recordings/README.md")).unwrap();
-    let tmp = common::TempDir::new("recordings");
+    let tmp = crate::common::TempDir::new("recordings");
     let mut checked = 0;
     for line in readme
         .lines()
@@ -42,7 +40,10 @@ fn recordings_regenerate_byte_for_byte_from_their_readme() {
         let committed = root.join(&args[1]);
         let name = committed.file_name().unwrap().to_owned();
         args[1] = tmp.join(&name).display().to_string();
-        let out = Command::new(common::bin()).args(&args).output().unwrap();
+        let out = Command::new(crate::common::bin())
+            .args(&args)
+            .output()
+            .unwrap();
         assert!(
             out.status.success(),
             "{line}: {}",

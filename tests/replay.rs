@@ -1,13 +1,12 @@
 //! The replay pipeline end to end: accuracy on synthetic captures with ground truth, the
 //! transparent-object case, run files that replay alone, real captures.
 
-mod common;
-
 use std::path::Path;
 use std::process::Command;
 
 use physquant::capture::{Capture, CaptureOptions};
-use physquant::pipeline::{self, detect::TargetHint, ReplaySettings, Summary};
+use physquant::contracts::{Summary, TargetHint, WarningCode};
+use physquant::pipeline::{self, ReplaySettings};
 use physquant::synth::{self, ShapeKind, SynthSpec};
 
 fn render(
@@ -47,7 +46,7 @@ fn within(got: f64, want: f64, tol: f64) -> bool {
 
 #[test]
 fn box_cylinder_and_sphere_sizes_within_3_percent_and_volumes_within_10() {
-    let tmp = common::TempDir::new("accuracy");
+    let tmp = crate::common::TempDir::new("accuracy");
     let cases: [Case; 3] = [
         (
             "box",
@@ -109,7 +108,7 @@ fn the_glass_is_flagged_depth_through_object_and_still_measured() {
     let through = s
         .warnings
         .iter()
-        .filter(|w| w.code == "depth_through_object")
+        .filter(|w| w.code == WarningCode::DepthThroughObject)
         .count();
     assert!(through >= s.frames_used.len() / 2, "{:?}", s.warnings);
     // The silhouettes still give a shape: a 7 cm x 10 cm glass.
@@ -124,11 +123,11 @@ fn the_glass_is_flagged_depth_through_object_and_still_measured() {
 
 #[test]
 fn a_run_file_replays_alone_to_the_same_summary() {
-    let tmp = common::TempDir::new("runfile");
+    let tmp = crate::common::TempDir::new("runfile");
     let mug = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/mug.mcap");
     let run = tmp.join("run.mcap");
     let json = |args: &[&str]| -> serde_json::Value {
-        let out = common::run_in(tmp.path(), args);
+        let out = crate::common::run_in(tmp.path(), args);
         assert!(
             out.status.success(),
             "{}",
@@ -182,9 +181,9 @@ fn a_run_file_replays_alone_to_the_same_summary() {
 
 #[test]
 fn the_json_summary_has_every_contract_key() {
-    let tmp = common::TempDir::new("json");
+    let tmp = crate::common::TempDir::new("json");
     let box_ = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/box.mcap");
-    let out = common::run_in(tmp.path(), &["replay", box_.to_str().unwrap(), "--json"]);
+    let out = crate::common::run_in(tmp.path(), &["replay", box_.to_str().unwrap(), "--json"]);
     // A recording with a known label and nothing wrong: exit 0, and the default .rrd beside.
     assert_eq!(
         out.status.code(),
@@ -229,10 +228,10 @@ fn the_json_summary_has_every_contract_key() {
 
 #[test]
 fn nothing_on_the_table_is_a_clear_error() {
-    use physquant::capture::meta::CaptureMeta;
     use physquant::capture::writer::{CaptureWriter, DepthEncoding, FrameOut};
+    use physquant::contracts::CaptureMeta;
     // A bare table seen from above: depth of a plane, a plain color image.
-    let tmp = common::TempDir::new("empty");
+    let tmp = crate::common::TempDir::new("empty");
     let path = tmp.join("empty.mcap");
     let k = synth::color_intrinsics(160, 120, 60.0);
     let mut depth = physquant::geometry::DepthMap::new(160, 120);
@@ -271,7 +270,7 @@ fn nothing_on_the_table_is_a_clear_error() {
 
 #[test]
 fn realsense_capture_with_an_roi_gives_plausible_extents() {
-    let path = common::fixtures().join("ros2/realsense_d435/rs_d435_ros2.mcap");
+    let path = crate::common::fixtures().join("ros2/realsense_d435/rs_d435_ros2.mcap");
     let settings = ReplaySettings {
         object: Some("backpack".into()),
         hint: TargetHint {
@@ -302,11 +301,11 @@ fn realsense_capture_with_an_roi_gives_plausible_extents() {
 
 #[test]
 fn tabletop_frames_replay_with_an_roi_to_plausible_sizes() {
-    let tmp = common::TempDir::new("tabletop");
-    let dir = common::fixtures().join("rgbd_frames/uoc_tabletop");
+    let tmp = crate::common::TempDir::new("tabletop");
+    let dir = crate::common::fixtures().join("rgbd_frames/uoc_tabletop");
     let out = tmp.join("scene4.mcap");
     // Converted here, with the folder's own intrinsics.
-    let status = Command::new(common::bin())
+    let status = Command::new(crate::common::bin())
         .args(["import", "frames", "--color"])
         .arg(dir.join("000004-color.png"))
         .arg("--depth")

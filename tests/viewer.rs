@@ -1,8 +1,6 @@
 //! What the viewer receives: the entity paths and timelines of the viewer contract, logged
 //! into an in-memory recording.
 
-mod common;
-
 use std::collections::BTreeSet;
 use std::path::Path;
 
@@ -76,8 +74,8 @@ fn a_replay_logs_every_entity_of_the_contract_on_frame_and_log_time() {
 
 #[test]
 fn layouts_are_written_by_the_layout_command() {
-    let tmp = common::TempDir::new("layouts");
-    let out = std::process::Command::new(common::bin())
+    let tmp = crate::common::TempDir::new("layouts");
+    let out = std::process::Command::new(crate::common::bin())
         .args(["layout"])
         .arg(tmp.path())
         .output()

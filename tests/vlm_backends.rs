@@ -3,45 +3,69 @@
 //! including the failure modes (429 then success, 500 forever, a reply slower than the
 //! timeout, a key echoed in an error).
 
-mod common;
-
 use std::time::{Duration, Instant};
 
+use crate::common::server::{chat_completion, gemini_reply, Response, Server};
 use base64::Engine as _;
-use common::server::{chat_completion, gemini_reply, Response, Server};
 use image::{Rgb, RgbImage};
-use physquant::pipeline::agent::{Agent, Trace};
-use physquant::pipeline::Tool;
-use physquant::vlm::config::{Detector, ModelSettings};
-use physquant::vlm::{ApiKey, HttpSettings, Part, Request, Stage, VlmError};
+use physquant::contracts::model::{Exchange, Part, Reply, Request, Stage};
+use physquant::contracts::{Backend, DetectorKind, Tool, WarningCode};
+use physquant::pipeline::agent::{Agent, AgentSettings, Trace};
+use physquant::vlm::{ApiKey, Connection, HttpSettings, ModelConfig, VlmError};
 use serde_json::{json, Value};
 
 const KEY: &str = "sk-physquant-FAKE-0123456789abcdef";
 
-fn settings(backend: &str, base_url: String, model: &str) -> ModelSettings {
-    ModelSettings {
-        backend: backend.into(),
-        model: Some(model.into()),
-        base_url,
-        key: ApiKey::new(KEY.into()),
-        key_source: Some("TEST_KEY".into()),
-        image_model: None,
-        detector: Detector::Auto,
-        box_format: None,
-        http: HttpSettings {
-            timeout: Duration::from_secs(10),
-            max_retries: 2,
-            retry_budget: Duration::from_secs(20),
-            backoff: Duration::from_millis(20),
+/// A model connection and how the method uses it, as the command line resolves them.
+struct Setup {
+    connection: ModelConfig,
+    agent: AgentSettings,
+}
+
+fn settings(backend: Backend, base_url: String, model: &str) -> Setup {
+    Setup {
+        connection: ModelConfig {
+            backend,
+            model: Some(model.into()),
+            base_url: Some(base_url),
+            api_key_env: None,
+            image_model: None,
+            grounding_dino_url: None,
+            http: HttpSettings {
+                timeout: Duration::from_secs(10),
+                max_retries: 2,
+                retry_budget: Duration::from_secs(20),
+                backoff: Duration::from_millis(20),
+            },
+            concurrency: 4,
+            recorded_from: None,
         },
-        max_image_side: 1024,
-        concurrency: 4,
-        recorded_from: None,
+        agent: AgentSettings {
+            detector: DetectorKind::Auto,
+            box_format: None,
+            max_image_side: 1024,
+        },
     }
 }
 
-fn agent(s: ModelSettings) -> Agent {
-    Agent::new(s).expect("an agent")
+/// An open connection (holding the test key) and the agent settings to speak to it with.
+struct Harness {
+    connection: Connection,
+    agent: AgentSettings,
+}
+
+impl Harness {
+    fn agent(&self) -> Agent<'_> {
+        Agent::new(&self.connection, self.agent.clone())
+    }
+}
+
+fn agent(s: Setup) -> Harness {
+    Harness {
+        connection: Connection::with_key(&s.connection, ApiKey::new(KEY.into()))
+            .expect("a connection"),
+        agent: s.agent,
+    }
 }
 
 /// A 640x480 frame: a grey table with a darker object in the middle.
@@ -57,19 +81,11 @@ fn frame() -> RgbImage {
 
 fn jpeg_part(label: &str) -> Part {
     let bytes = physquant::draw::encode_jpeg(&frame(), 90).unwrap();
-    Part::Image(physquant::vlm::Image::jpeg(bytes, label))
+    Part::Image(physquant::contracts::model::Image::jpeg(bytes, label))
 }
 
-fn exchange(
-    a: &Agent,
-    req: Request,
-) -> (
-    Result<physquant::vlm::Reply, VlmError>,
-    physquant::vlm::Exchange,
-) {
-    let rt = physquant::vlm::runtime().unwrap();
-    let client = a.client.clone();
-    rt.block_on(async move { client.exchange(&req).await })
+fn exchange(h: &Harness, req: Request) -> (Result<Reply, VlmError>, Exchange) {
+    h.connection.exchange(&req)
 }
 
 fn assert_no_key(what: &str, text: &str) {
@@ -86,14 +102,14 @@ fn openai_sends_data_urls_and_the_nested_schema_and_reads_vllm_reasoning() {
         ))
     });
     let a = agent(settings(
-        "openai",
+        Backend::Openai,
         format!("{}/v1", server.url()),
         "Qwen/Qwen3-VL-8B-Instruct",
     ));
     let f = frame();
     let frames = vec![&f; 8];
     let mut trace = Trace::default();
-    let (tools, reason) = a.select_tools(&frames, Some("mug"), &mut trace);
+    let (tools, reason) = a.agent().select_tools(&frames, Some("mug"), &mut trace);
     assert_eq!(tools, vec![Tool::ScaleEstimation, Tool::CrossSection]);
     assert!(reason.contains("wall thickness"), "{reason}");
     assert!(trace.warnings.is_empty(), "{:?}", trace.warnings);
@@ -171,13 +187,13 @@ fn llama_server_reasoning_content_and_fenced_json_are_read() {
         ))
     });
     let a = agent(settings(
-        "openai",
+        Backend::Openai,
         format!("{}/v1", server.url()),
         "qwen3-vl",
     ));
     let f = frame();
     let mut trace = Trace::default();
-    let (tools, _) = a.select_tools(&[&f], None, &mut trace);
+    let (tools, _) = a.agent().select_tools(&[&f], None, &mut trace);
     assert_eq!(tools, vec![Tool::ObjectDetection]);
     assert_eq!(
         trace.exchanges[0].reasoning.as_deref(),
@@ -198,16 +214,20 @@ fn an_unparseable_tool_choice_falls_back_to_scale_estimation_with_a_warning() {
             None,
         ))
     });
-    let a = agent(settings("openai", format!("{}/v1", server.url()), "m"));
+    let a = agent(settings(
+        Backend::Openai,
+        format!("{}/v1", server.url()),
+        "m",
+    ));
     let f = frame();
     let mut trace = Trace::default();
-    let (tools, _) = a.select_tools(&[&f], None, &mut trace);
+    let (tools, _) = a.agent().select_tools(&[&f], None, &mut trace);
     assert_eq!(tools, vec![Tool::ScaleEstimation]);
     assert!(
         trace
             .warnings
             .iter()
-            .any(|w| w.code == "tool_selection_unparsed"),
+            .any(|w| w.code == WarningCode::ToolSelectionUnparsed),
         "{:?}",
         trace.warnings
     );
@@ -226,7 +246,11 @@ fn a_429_is_retried_after_its_retry_after_and_then_succeeds() {
             Response::json(chat_completion("m", "Answer: 0.3 kg", None))
         }
     });
-    let a = agent(settings("openai", format!("{}/v1", server.url()), "m"));
+    let a = agent(settings(
+        Backend::Openai,
+        format!("{}/v1", server.url()),
+        "m",
+    ));
     let t = Instant::now();
     let (reply, ex) = exchange(
         &a,
@@ -243,7 +267,11 @@ fn a_429_is_retried_after_its_retry_after_and_then_succeeds() {
 #[test]
 fn a_500_that_never_recovers_fails_after_the_bounded_retries() {
     let server = Server::start(|_, _| Response::status(500, "{\"error\": \"CUDA out of memory\"}"));
-    let a = agent(settings("openai", format!("{}/v1", server.url()), "m"));
+    let a = agent(settings(
+        Backend::Openai,
+        format!("{}/v1", server.url()),
+        "m",
+    ));
     let (reply, ex) = exchange(
         &a,
         Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
@@ -262,9 +290,9 @@ fn a_reply_slower_than_the_timeout_is_a_timeout_error() {
     let server = Server::start(|_, _| {
         Response::json(chat_completion("m", "Answer: 1 kg", None)).delayed(Duration::from_secs(3))
     });
-    let mut s = settings("openai", format!("{}/v1", server.url()), "m");
-    s.http.timeout = Duration::from_millis(300);
-    s.http.max_retries = 0;
+    let mut s = settings(Backend::Openai, format!("{}/v1", server.url()), "m");
+    s.connection.http.timeout = Duration::from_millis(300);
+    s.connection.http.max_retries = 0;
     let a = agent(s);
     let t = Instant::now();
     let (reply, _) = exchange(
@@ -288,7 +316,11 @@ fn a_key_echoed_in_an_error_is_redacted() {
             &format!("{{\"error\": {{\"message\": \"Incorrect API key provided: {KEY}\"}}}}"),
         )
     });
-    let a = agent(settings("openai", format!("{}/v1", server.url()), "m"));
+    let a = agent(settings(
+        Backend::Openai,
+        format!("{}/v1", server.url()),
+        "m",
+    ));
     let (reply, ex) = exchange(
         &a,
         Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
@@ -302,7 +334,7 @@ fn a_key_echoed_in_an_error_is_redacted() {
         "{:?}",
         ex.error
     );
-    assert_no_key("the error message", &a.settings.key.redact(&err));
+    assert_no_key("the error message", &ApiKey::new(KEY.into()).redact(&err));
     assert_eq!(server.requests().len(), 1, "a 401 is not retried");
 }
 
@@ -330,13 +362,13 @@ fn gemini_keeps_thoughts_and_the_signature_and_sends_them_back_verbatim() {
             ))
         }
     });
-    let a = agent(settings("gemini", server.url(), "gemini-2.5-pro"));
+    let a = agent(settings(Backend::Gemini, server.url(), "gemini-2.5-pro"));
     let img = match jpeg_part("frame 0") {
         Part::Image(i) => i,
         Part::Text(_) => unreachable!(),
     };
     let mut trace = Trace::default();
-    let ans = a.mass(&[img], &[], Some("mug"), &mut trace);
+    let ans = a.agent().mass(&[img], &[], Some("mug"), &mut trace);
     assert_eq!(ans.parsed.as_ref().map(|p| p.kg), Some(0.35));
     assert!(ans.reasoning.as_deref().unwrap().contains("300-400 g"));
     assert_eq!(trace.exchanges.len(), 2, "one re-ask");
@@ -383,11 +415,12 @@ fn gemini_image_model_returns_the_last_non_thought_image() {
             ],
         ))
     });
-    let mut s = settings("gemini", server.url(), "gemini-2.5-pro");
-    s.image_model = Some("gemini-2.5-flash-image".into());
+    let mut s = settings(Backend::Gemini, server.url(), "gemini-2.5-pro");
+    s.connection.image_model = Some("gemini-2.5-flash-image".into());
     let a = agent(s);
     let mut trace = Trace::default();
     let img = a
+        .agent()
         .cross_section(&frame(), [220.0, 90.0, 420.0, 390.0], &mut trace)
         .expect("a sheet");
     let decoded = image::load_from_memory(&img.bytes).unwrap().to_rgb8();
@@ -426,10 +459,10 @@ fn ollama_sends_raw_base64_images_and_a_format_schema() {
             "eval_count": 32
         }))
     });
-    let a = agent(settings("ollama", server.url(), "qwen2.5vl:7b"));
+    let a = agent(settings(Backend::Ollama, server.url(), "qwen2.5vl:7b"));
     let f = frame();
     let mut trace = Trace::default();
-    let (tools, _) = a.select_tools(&[&f], None, &mut trace);
+    let (tools, _) = a.agent().select_tools(&[&f], None, &mut trace);
     assert_eq!(tools, vec![Tool::ScaleEstimation]);
     assert_eq!(trace.exchanges[0].usage.total_tokens, Some(1552));
     assert_eq!(
@@ -448,7 +481,8 @@ fn ollama_sends_raw_base64_images_and_a_format_schema() {
         .is_ok());
 }
 
-fn ground(a: &Agent) -> Option<[f64; 4]> {
+fn ground(h: &Harness) -> Option<[f64; 4]> {
+    let a = h.agent();
     let f = frame();
     let mut trace = Trace::default();
     let b = a.ground(&[(0, &f)], "mug", &mut trace);
@@ -470,7 +504,7 @@ fn qwen3_boxes_on_0_to_1000_are_converted_to_pixels() {
         ))
     });
     let a = agent(settings(
-        "openai",
+        Backend::Openai,
         format!("{}/v1", server.url()),
         "Qwen/Qwen3-VL-8B-Instruct",
     ));
@@ -492,7 +526,7 @@ fn qwen25_boxes_are_in_pixels_of_an_image_sent_in_multiples_of_28() {
         ))
     });
     let a = agent(settings(
-        "openai",
+        Backend::Openai,
         format!("{}/v1", server.url()),
         "Qwen/Qwen2.5-VL-7B-Instruct",
     ));
@@ -538,7 +572,7 @@ fn gemini_boxes_are_ymin_xmin_ymax_xmax_on_0_to_1000() {
             ],
         ))
     });
-    let a = agent(settings("gemini", server.url(), "gemini-2.5-pro"));
+    let a = agent(settings(Backend::Gemini, server.url(), "gemini-2.5-pro"));
     let b = ground(&a).expect("a box");
     assert!(near(b, [220.0, 90.0, 420.0, 390.0]), "{b:?}");
 }
@@ -555,12 +589,13 @@ fn grounding_dino_centre_boxes_with_the_papers_thresholds() {
             ]
         }))
     });
-    let mut s = settings("openai", "http://127.0.0.1:9/v1".into(), "unused");
-    s.detector = Detector::GroundingDino { url: server.url() };
+    let mut s = settings(Backend::Openai, "http://127.0.0.1:9/v1".into(), "unused");
+    s.connection.grounding_dino_url = Some(server.url());
+    s.agent.detector = DetectorKind::GroundingDino;
     let a = agent(s);
     let f = frame();
     let mut trace = Trace::default();
-    let b = a.ground(&[(0, &f)], "mug", &mut trace)[0].expect("a box");
+    let b = a.agent().ground(&[(0, &f)], "mug", &mut trace)[0].expect("a box");
     assert!(near(b, [220.0, 90.0, 420.0, 390.0]), "{b:?}");
     let r = &server.requests()[0];
     assert_eq!(r.path, "/grounding_dino/infer");
@@ -589,13 +624,13 @@ fn grounding_calls_run_concurrently_under_the_bound() {
             None,
         ))
     });
-    let mut s = settings("openai", format!("{}/v1", server.url()), "qwen3-vl");
-    s.concurrency = 3;
+    let mut s = settings(Backend::Openai, format!("{}/v1", server.url()), "qwen3-vl");
+    s.connection.concurrency = 3;
     let a = agent(s);
     let f = frame();
     let views: Vec<(usize, &RgbImage)> = (0..9).map(|i| (i * 30, &f)).collect();
     let mut trace = Trace::default();
-    let boxes = a.ground(&views, "mug", &mut trace);
+    let boxes = a.agent().ground(&views, "mug", &mut trace);
     assert!(boxes.iter().all(Option::is_some));
     // Results stay in frame order whatever order they finish in.
     let frames: Vec<Option<usize>> = trace.exchanges.iter().map(|e| e.frame).collect();
@@ -607,7 +642,6 @@ fn grounding_calls_run_concurrently_under_the_bound() {
 #[test]
 fn recorded_answers_match_by_digest_and_say_when_a_request_changed() {
     use physquant::vlm::recorded::Recorded;
-    use physquant::vlm::Exchange;
     let asked = Request::new(Stage::Mass, vec![Part::Text("How heavy is it?".into())]);
     let rec = |req: &Request, reply: &str| Exchange {
         stage: req.stage,

@@ -2,13 +2,11 @@
 //! run file replayed with `--backend recorded` and no server, and every output searched for
 //! the API key.
 
-mod common;
-
 use std::path::Path;
 use std::process::{Command, Output};
 use std::time::Duration;
 
-use common::server::{chat_completion, Response, Server};
+use crate::common::server::{chat_completion, Response, Server};
 use serde_json::Value;
 
 const KEY: &str = "sk-physquant-FAKE-0123456789abcdef";
@@ -19,7 +17,7 @@ fn mug() -> std::path::PathBuf {
 }
 
 /// A vLLM serving Qwen3-VL: it answers by what it is asked.
-fn answer(req: &common::server::Captured) -> Response {
+fn answer(req: &crate::common::server::Captured) -> Response {
     let body: Value = serde_json::from_slice(&req.body).unwrap();
     let schema = body["response_format"]["json_schema"]["name"].as_str();
     let text = body["messages"][0]["content"]
@@ -71,7 +69,7 @@ fn vllm() -> Server {
 }
 
 fn physquant(args: &[&str], dir: &Path) -> Output {
-    let out = Command::new(common::bin())
+    let out = Command::new(crate::common::bin())
         .args(args)
         .current_dir(dir)
         .env("OPENAI_API_KEY", KEY)
@@ -97,7 +95,7 @@ fn contains(hay: &[u8], needle: &str) -> bool {
 
 #[test]
 fn a_vlm_replay_gives_the_servers_mass_and_its_run_file_replays_without_the_server() {
-    let tmp = common::TempDir::new("vlm-e2e");
+    let tmp = crate::common::TempDir::new("vlm-e2e");
     let server = vllm();
     let base = format!("{}/v1", server.url());
     let mug = mug();
@@ -269,9 +267,9 @@ fn a_vlm_replay_gives_the_servers_mass_and_its_run_file_replays_without_the_serv
 
 #[test]
 fn a_missing_key_is_a_clear_error_before_any_work() {
-    let tmp = common::TempDir::new("vlm-key");
+    let tmp = crate::common::TempDir::new("vlm-key");
     let mug = mug();
-    let out = Command::new(common::bin())
+    let out = Command::new(crate::common::bin())
         .args([
             "replay",
             mug.to_str().unwrap(),
@@ -295,7 +293,7 @@ fn a_missing_key_is_a_clear_error_before_any_work() {
 
 #[test]
 fn ping_checks_a_profile() {
-    let tmp = common::TempDir::new("vlm-ping");
+    let tmp = crate::common::TempDir::new("vlm-ping");
     let server = Server::start(|_, _| Response::json(chat_completion("llava:13b", "pong", None)));
     std::fs::write(
         tmp.join("physquant.toml"),
@@ -384,10 +382,11 @@ fn viewer_buffers(
 #[test]
 fn the_viewer_gets_every_stages_exchanges_and_never_the_key() {
     use physquant::capture::{Capture, CaptureOptions};
-    use physquant::pipeline::{self, agent::Agent, Recorder, ReplaySettings};
+    use physquant::contracts::{Backend, DetectorKind, WarningCode};
+    use physquant::pipeline::agent::{Agent, AgentSettings};
+    use physquant::pipeline::{self, Recorder, ReplaySettings};
     use physquant::viewer::{Viewer, ViewerRecorder};
-    use physquant::vlm::config::{Detector, ModelSettings};
-    use physquant::vlm::{ApiKey, HttpSettings};
+    use physquant::vlm::{ApiKey, Connection, HttpSettings, ModelConfig};
 
     // The first grounding call is refused with the key echoed back: the failure reaches the
     // viewer's grounding panel, redacted.
@@ -400,24 +399,32 @@ fn the_viewer_gets_every_stages_exchanges_and_never_the_key() {
         }
         answer(req)
     });
-    let agent = Agent::new(ModelSettings {
-        backend: "openai".into(),
-        model: Some(MODEL.into()),
-        base_url: format!("{}/v1", server.url()),
-        key: ApiKey::new(KEY.into()),
-        key_source: Some("OPENAI_API_KEY".into()),
-        image_model: None,
-        detector: Detector::Auto,
-        box_format: None,
-        http: HttpSettings {
-            backoff: Duration::from_millis(10),
-            ..HttpSettings::default()
+    let connection = Connection::with_key(
+        &ModelConfig {
+            backend: Backend::Openai,
+            model: Some(MODEL.into()),
+            base_url: Some(format!("{}/v1", server.url())),
+            api_key_env: None,
+            image_model: None,
+            grounding_dino_url: None,
+            http: HttpSettings {
+                backoff: Duration::from_millis(10),
+                ..HttpSettings::default()
+            },
+            concurrency: 1,
+            recorded_from: None,
         },
-        max_image_side: 1024,
-        concurrency: 1,
-        recorded_from: None,
-    })
+        ApiKey::new(KEY.into()),
+    )
     .unwrap();
+    let agent = Agent::new(
+        &connection,
+        AgentSettings {
+            detector: DetectorKind::Auto,
+            box_format: None,
+            max_image_side: 1024,
+        },
+    );
     let (rec, storage) = rerun::RecordingStreamBuilder::new(physquant::viewer::APP_ID)
         .memory()
         .unwrap();
@@ -440,7 +447,7 @@ fn the_viewer_gets_every_stages_exchanges_and_never_the_key() {
             .summary
             .warnings
             .iter()
-            .any(|w| w.code == "vlm_failed" && w.message.contains("[redacted]")),
+            .any(|w| w.code == WarningCode::VlmFailed && w.message.contains("[redacted]")),
         "{:?}",
         replay.summary.warnings
     );

@@ -31,7 +31,7 @@ pub fn base_capture() -> PathBuf {
             depth: (256, 192),
             ..SynthSpec::new(ShapeKind::Mug)
         };
-        let mut progress = physquant::progress::Progress::new("rendering");
+        let progress = physquant::cli::progress::Progress::new("rendering");
         synth::write_capture(&spec, &path, &mut |k, n| progress.update(k, n)).expect("synth");
     }
     path

@@ -8,23 +8,26 @@
 
 pub mod cdr;
 pub mod decode;
-pub mod meta;
 pub mod roles;
 pub mod writer;
 
 use std::collections::BTreeMap;
 use std::path::Path;
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
-use image::RgbImage;
 use nalgebra::Isometry3;
+use rayon::prelude::*;
 
-use crate::geometry::DepthMap;
+use crate::contracts::capture::CAPTURE_METADATA;
+use crate::contracts::frame::SourceChannel;
+use crate::contracts::run::{RunRecord, RUN_METADATA};
+use crate::contracts::{
+    CaptureMeta, EncodedImage, ImageFormat, RgbdFrame, SourceMessage, Warning, WarningCode,
+    WarningStage,
+};
 use crate::geometry::Intrinsics;
 use crate::mcapio::read::{McapSource, MsgLoc, ReadError};
-use crate::warnings::Warning;
 use decode::{CameraModel, ImageData, MessageKind, TransformMsg};
-pub use meta::{CaptureMeta, CAPTURE_METADATA};
 pub use roles::{Roles, TopicInfo, TopicOverrides};
 
 /// How to open a capture.
@@ -59,40 +62,6 @@ pub struct FramePair {
     pub depth: Option<MsgLoc>,
 }
 
-/// One decoded RGB-D observation.
-#[derive(Debug, Clone)]
-pub struct RgbdFrame {
-    /// The frame's number: its index among the capture's color frames, or, for a run file,
-    /// among the frames of the capture it was made from.
-    pub index: usize,
-    /// Index into [`Capture::pairs`].
-    pub pair: usize,
-    pub log_time_ns: u64,
-    pub color: RgbImage,
-    pub color_k: Intrinsics,
-    /// Depth in metres at the depth sensor's resolution; 0 = no depth.
-    pub depth: DepthMap,
-    pub depth_k: Intrinsics,
-    /// Extrinsic from the depth camera to the color camera, when the capture has one; without
-    /// it both share their optical centre.
-    pub color_from_depth: Option<Isometry3<f64>>,
-    /// Pose of the color camera (OpenCV axes) in the world, when the capture has poses.
-    pub world_from_camera: Option<Isometry3<f64>>,
-    pub color_frame_id: String,
-}
-
-impl RgbdFrame {
-    /// Depth re-sampled onto the color pixel grid.
-    pub fn depth_in_color(&self) -> DepthMap {
-        crate::geometry::register_depth(
-            &self.depth,
-            &self.depth_k,
-            &self.color_k,
-            self.color_from_depth.as_ref(),
-        )
-    }
-}
-
 #[derive(Debug, Clone, Copy)]
 struct RoleChannel {
     id: u16,
@@ -117,6 +86,8 @@ pub struct Capture {
     color_info: Option<RoleChannel>,
     depth_info: Option<RoleChannel>,
     poses: Vec<RoleChannel>,
+    /// Every channel as a frame's source messages name it.
+    source_channels: BTreeMap<u16, Arc<SourceChannel>>,
     camera_cache: Mutex<BTreeMap<(u16, u64), Result<CameraModel, String>>>,
 }
 
@@ -184,140 +155,36 @@ impl Capture {
         let topics = roles::describe_topics(&source);
         let roles = roles::assign_roles(&topics, &opts.topics);
         let file = source.path().display().to_string();
-        let find =
-            |topic: &Option<String>,
-             what: &str,
-             flag: &str|
-             -> Result<Option<RoleChannel>, CaptureError> {
-                let Some(topic) = topic else { return Ok(None) };
-                let t = topics.iter().find(|t| &t.topic == topic).ok_or_else(|| {
-                    CaptureError::Roles(format!(
-                        "{flag} {topic}: no such topic; {}: {file}",
-                        describe_available(&topics)
-                    ))
-                })?;
-                Ok(Some(RoleChannel {
-                    id: t.channel_id,
-                    kind: t.kind,
-                }))
-                .and_then(|r| {
-                    let ok = match what {
-                        "image" => t.kind.is_raw_image() || t.kind.is_compressed_image(),
-                        _ => t.kind.is_camera_model(),
-                    };
-                    if ok {
-                        Ok(r)
-                    } else {
-                        Err(CaptureError::Roles(format!(
-                        "{flag} {topic}: the topic carries {} ({}), not an {what} message type \
-                         physquant reads: {file}",
-                        if t.schema.is_empty() { "no schema" } else { &t.schema },
-                        t.message_encoding
-                    )))
-                    }
-                })
-            };
-        let color = find(&roles.color, "image", "--color-topic")?;
-        let depth = find(&roles.depth, "image", "--depth-topic")?;
-        let (color, depth) = match (color, depth) {
-            (Some(c), Some(d)) => (c, d),
-            (c, d) => {
-                let missing = match (c.is_some(), d.is_some()) {
-                    (false, false) => "no color or depth image topic",
-                    (true, false) => "a color topic but no depth image topic",
-                    _ => "a depth topic but no color image topic",
+        let ch = RoleChannels::find(&topics, &roles, &file)?;
+        let meta = read_meta(&source, &mut warnings);
+        let pairs = pair_frames(
+            &source,
+            &ch,
+            &roles,
+            opts.pair_tolerance_ns,
+            &file,
+            &mut warnings,
+        )?;
+        let source_channels = source
+            .channels()
+            .map(|c| {
+                let schema = source
+                    .schema(c.schema_id)
+                    .map(|s| (s.name.clone(), s.encoding.clone(), s.data.clone()));
+                let channel = SourceChannel {
+                    id: c.id,
+                    topic: c.topic.clone(),
+                    message_encoding: c.message_encoding.clone(),
+                    metadata: c.metadata.clone(),
+                    schema,
                 };
-                return Err(CaptureError::Roles(format!(
-                    "not an RGB-D capture: found {missing} (color: sensor_msgs/msg/Image, \
-                     sensor_msgs/msg/CompressedImage, foxglove.RawImage or \
-                     foxglove.CompressedImage; depth: 16UC1, mono16 or 32FC1 images); {}; \
-                     choose topics with --color-topic/--depth-topic: {file}",
-                    describe_available(&topics)
-                )));
-            }
-        };
-        if color.id == depth.id {
-            return Err(CaptureError::Roles(format!(
-                "the color and depth roles name the same topic: {file}"
-            )));
-        }
-        let color_info = find(&roles.color_info, "camera model", "--info-topic")?;
-        let depth_info = find(&roles.depth_info, "camera model", "--depth-info-topic")?;
-        if color_info.is_none() {
-            return Err(CaptureError::Roles(format!(
-                "no camera intrinsics: the capture has no sensor_msgs/msg/CameraInfo or \
-                 foxglove.CameraCalibration topic, and metric scale needs fx, fy, cx, cy; {}: {file}",
-                describe_available(&topics)
-            )));
-        }
-        let poses = roles
-            .poses
-            .iter()
-            .filter_map(|p| topics.iter().find(|t| &t.topic == p))
-            .map(|t| RoleChannel {
-                id: t.channel_id,
-                kind: t.kind,
+                (c.id, Arc::new(channel))
             })
             .collect();
-        let meta = read_meta(&source, &mut warnings);
-
-        // Pair every color frame with the nearest depth frame in log time.
-        let depth_msgs = source.channel_messages(depth.id);
-        let mut pairs = Vec::new();
-        let mut unpaired = 0usize;
-        for c in source.channel_messages(color.id) {
-            let i = depth_msgs.partition_point(|d| d.log_time < c.log_time);
-            let best = [i.checked_sub(1), Some(i)]
-                .into_iter()
-                .flatten()
-                .filter_map(|j| depth_msgs.get(j))
-                .min_by_key(|d| d.log_time.abs_diff(c.log_time))
-                .filter(|d| d.log_time.abs_diff(c.log_time) <= opts.pair_tolerance_ns)
-                .copied();
-            if best.is_none() {
-                unpaired += 1;
-            }
-            pairs.push(FramePair {
-                color: *c,
-                depth: best,
-            });
-        }
-        if pairs.is_empty() {
-            return Err(CaptureError::Roles(format!(
-                "the color topic {} has no messages: {file}",
-                roles.color.as_deref().unwrap_or("")
-            )));
-        }
-        if unpaired == pairs.len() {
-            return Err(CaptureError::Roles(format!(
-                "no color frame has a depth frame within {:.0} ms of it (color {}, depth {}): \
-                 {file}",
-                opts.pair_tolerance_ns as f64 / 1e6,
-                roles.color.as_deref().unwrap_or(""),
-                roles.depth.as_deref().unwrap_or("")
-            )));
-        }
-        if unpaired > 0 {
-            warnings.push(Warning::new(
-                "read",
-                "unpaired_frames",
-                format!(
-                    "{unpaired} of {} color frames have no depth frame within {:.0} ms and \
-                     cannot be used",
-                    pairs.len(),
-                    opts.pair_tolerance_ns as f64 / 1e6
-                ),
-            ));
-        }
-        let run = source.metadata_named(crate::results::RUN_METADATA);
+        let run = source.metadata_named(RUN_METADATA);
         let is_run_file = run.is_some();
         let frame_numbers = run
-            .and_then(|m| m.metadata.get("frames"))
-            .and_then(|f| {
-                f.split(',')
-                    .map(|n| n.trim().parse::<usize>().ok())
-                    .collect::<Option<Vec<usize>>>()
-            })
+            .map(|m| RunRecord::from_map(&m.metadata).frames)
             .filter(|v| v.len() == pairs.len())
             .unwrap_or_else(|| (0..pairs.len()).collect());
         Ok(Self {
@@ -329,13 +196,182 @@ impl Capture {
             frame_numbers,
             is_run_file,
             warnings,
-            color,
-            depth,
-            color_info,
-            depth_info,
-            poses,
+            color: ch.color,
+            depth: ch.depth,
+            color_info: ch.color_info,
+            depth_info: ch.depth_info,
+            poses: ch.poses,
+            source_channels,
             camera_cache: Mutex::new(BTreeMap::new()),
         })
+    }
+
+    /// Decodes one frame pair.
+    pub fn load_frame(&self, index: usize) -> Result<RgbdFrame, String> {
+        let pair = self
+            .pairs
+            .get(index)
+            .ok_or_else(|| format!("frame {index} does not exist"))?;
+        let depth_loc = pair.depth.ok_or_else(|| {
+            format!("frame {index} has no depth frame within the pairing tolerance")
+        })?;
+        let topic = |id: u16| {
+            self.source
+                .channel(id)
+                .map(|c| c.topic.clone())
+                .unwrap_or_default()
+        };
+        let where_ =
+            |loc: &MsgLoc| format!("{} at log time {}", topic(loc.channel_id), loc.log_time);
+        let read = |loc: &MsgLoc| {
+            self.source
+                .read(loc)
+                .map(|m| m.data)
+                .map_err(|e| format!("{}: {e}", where_(loc)))
+        };
+        let cdata = read(&pair.color)?;
+        let color = decode::decode_image(self.color.kind, &cdata)
+            .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
+        let ImageData::Color(color_img) = color.image else {
+            return Err(format!(
+                "{}: the color topic carries depth",
+                where_(&pair.color)
+            ));
+        };
+        let ddata = read(&depth_loc)?;
+        let depth = decode::decode_image(self.depth.kind, &ddata)
+            .map_err(|e| format!("{}: {e}", where_(&depth_loc)))?;
+        let ImageData::Depth(depth_map) = depth.image else {
+            return Err(format!(
+                "{}: the depth topic carries a color image, not depth",
+                where_(&depth_loc)
+            ));
+        };
+        let t = pair.color.log_time;
+        let (cw, ch) = color_img.dimensions();
+        let color_cam = self
+            .camera_at(self.color_info.ok_or("no color camera model")?, t)
+            .map_err(|e| format!("camera model for {}: {e}", topic(self.color.id)))?;
+        let color_k = intrinsics_for(&color_cam, cw, ch);
+        let depth_k = match self.depth_info {
+            Some(di) if Some(di.id) != self.color_info.map(|c| c.id) => {
+                let cam = self
+                    .camera_at(di, depth_loc.log_time)
+                    .map_err(|e| format!("camera model for {}: {e}", topic(self.depth.id)))?;
+                intrinsics_for(&cam, depth_map.width, depth_map.height)
+            }
+            // One camera model for both: depth is registered to color (possibly at a lower
+            // resolution, as Record3D's LiDAR depth is).
+            _ => color_k.scaled_to(depth_map.width, depth_map.height),
+        };
+        let mut color_from_depth = None;
+        let mut world_from_camera = None;
+        if !self.poses.is_empty() {
+            let tfs = self.transforms_near(t, 100_000_000);
+            let tree = TfTree::new(&tfs, t);
+            let cf = color.frame_id.as_str();
+            let df = depth.frame_id.as_str();
+            if !cf.is_empty() && !df.is_empty() && cf != df {
+                color_from_depth = tree.relative(cf, df);
+            }
+            world_from_camera = tree.root_from(cf).or_else(|| tree.pose_without_child(t));
+        }
+        Ok(RgbdFrame {
+            index: self.frame_numbers.get(index).copied().unwrap_or(index),
+            pair: index,
+            log_time_ns: t,
+            color: color_img,
+            color_k,
+            depth: depth_map,
+            depth_k,
+            color_from_depth,
+            world_from_camera,
+            color_frame_id: color.frame_id,
+            color_encoded: decode::compressed_payload(self.color.kind, &cdata).map(|bytes| {
+                EncodedImage {
+                    format: if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
+                        ImageFormat::Jpeg
+                    } else {
+                        ImageFormat::Png
+                    },
+                    bytes,
+                }
+            }),
+            source: self.source_messages(index, &read)?,
+        })
+    }
+
+    /// The messages a frame is made of, copied out of their chunks.
+    fn source_messages(
+        &self,
+        index: usize,
+        read: &dyn Fn(&MsgLoc) -> Result<bytes::Bytes, String>,
+    ) -> Result<Vec<SourceMessage>, String> {
+        self.frame_messages(index)
+            .iter()
+            .filter_map(|loc| {
+                let channel = self.source_channels.get(&loc.channel_id)?.clone();
+                Some(read(loc).map(|data| SourceMessage {
+                    channel,
+                    log_time_ns: loc.log_time,
+                    position: loc.record_end,
+                    data: bytes::Bytes::copy_from_slice(&data),
+                }))
+            })
+            .collect()
+    }
+
+    /// Decodes several frames on all cores; results in the order asked.
+    pub fn load_frames(&self, indices: &[usize]) -> Vec<Result<RgbdFrame, String>> {
+        indices.par_iter().map(|&i| self.load_frame(i)).collect()
+    }
+
+    /// Decodes frames in order on all cores, handing each to `f` and dropping it: memory holds
+    /// a few frames whatever the number asked.
+    pub fn for_each_frame(
+        &self,
+        indices: &[usize],
+        mut f: impl FnMut(usize, Result<RgbdFrame, String>),
+    ) {
+        let batch = 2 * rayon::current_num_threads();
+        for chunk in indices.chunks(batch) {
+            for (i, r) in chunk.iter().zip(self.load_frames(chunk)) {
+                f(*i, r);
+            }
+        }
+    }
+
+    /// Sharpness of a frame's color message: its compressed size (blur removes the detail
+    /// that costs bits); for raw frames, the mean squared gradient of a subsampled luma.
+    pub fn sharpness(&self, index: usize) -> Option<f64> {
+        let pair = self.pairs.get(index)?;
+        let data = self.source.read(&pair.color).ok()?.data;
+        let kind = self.color.kind;
+        if kind.is_compressed_image() {
+            return Some(data.len() as f64);
+        }
+        let msg = decode::decode_image(kind, &data).ok()?;
+        let ImageData::Color(img) = msg.image else {
+            return None;
+        };
+        let (w, h) = img.dimensions();
+        let step = (w / 320).max(1);
+        let luma = |x: u32, y: u32| {
+            let p = img.get_pixel(x, y).0;
+            0.299 * p[0] as f64 + 0.587 * p[1] as f64 + 0.114 * p[2] as f64
+        };
+        let (mut sum, mut n) = (0.0, 0usize);
+        for y in (0..h.saturating_sub(step)).step_by(step as usize) {
+            for x in (0..w.saturating_sub(step)).step_by(step as usize) {
+                let (gx, gy) = (
+                    luma(x + step, y) - luma(x, y),
+                    luma(x, y + step) - luma(x, y),
+                );
+                sum += gx * gx + gy * gy;
+                n += 1;
+            }
+        }
+        (n > 0).then(|| sum / n as f64)
     }
 
     /// Number of color frames.
@@ -469,134 +505,180 @@ impl Capture {
         }
         out
     }
+}
 
-    /// Decodes one frame pair.
-    pub fn load_frame(&self, index: usize) -> Result<RgbdFrame, String> {
-        let pair = self
-            .pairs
-            .get(index)
-            .ok_or_else(|| format!("frame {index} does not exist"))?;
-        let depth_loc = pair.depth.ok_or_else(|| {
-            format!("frame {index} has no depth frame within the pairing tolerance")
-        })?;
-        let topic = |id: u16| {
-            self.source
-                .channel(id)
-                .map(|c| c.topic.clone())
-                .unwrap_or_default()
-        };
-        let where_ =
-            |loc: &MsgLoc| format!("{} at log time {}", topic(loc.channel_id), loc.log_time);
-        let cmsg = self
-            .source
-            .read(&pair.color)
-            .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
-        let color = decode::decode_image(self.color.kind, &cmsg.data)
-            .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
-        let ImageData::Color(color_img) = color.image else {
-            return Err(format!(
-                "{}: the color topic carries depth",
-                where_(&pair.color)
-            ));
-        };
-        let dmsg = self
-            .source
-            .read(&depth_loc)
-            .map_err(|e| format!("{}: {e}", where_(&depth_loc)))?;
-        let depth = decode::decode_image(self.depth.kind, &dmsg.data)
-            .map_err(|e| format!("{}: {e}", where_(&depth_loc)))?;
-        let ImageData::Depth(depth_map) = depth.image else {
-            return Err(format!(
-                "{}: the depth topic carries a color image, not depth",
-                where_(&depth_loc)
-            ));
-        };
-        let t = pair.color.log_time;
-        let (cw, ch) = color_img.dimensions();
-        let color_cam = self
-            .camera_at(self.color_info.ok_or("no color camera model")?, t)
-            .map_err(|e| format!("camera model for {}: {e}", topic(self.color.id)))?;
-        let color_k = intrinsics_for(&color_cam, cw, ch);
-        let depth_k = match self.depth_info {
-            Some(di) if Some(di.id) != self.color_info.map(|c| c.id) => {
-                let cam = self
-                    .camera_at(di, depth_loc.log_time)
-                    .map_err(|e| format!("camera model for {}: {e}", topic(self.depth.id)))?;
-                intrinsics_for(&cam, depth_map.width, depth_map.height)
+/// The channels of each role, checked: color and depth images on two topics, a color camera
+/// model; an explicit topic that does not exist or carries the wrong type is an error naming
+/// the flag.
+struct RoleChannels {
+    color: RoleChannel,
+    depth: RoleChannel,
+    color_info: Option<RoleChannel>,
+    depth_info: Option<RoleChannel>,
+    poses: Vec<RoleChannel>,
+}
+
+impl RoleChannels {
+    fn find(topics: &[TopicInfo], roles: &Roles, file: &str) -> Result<Self, CaptureError> {
+        let color = role_channel(topics, &roles.color, "image", "--color-topic", file)?;
+        let depth = role_channel(topics, &roles.depth, "image", "--depth-topic", file)?;
+        let (color, depth) = match (color, depth) {
+            (Some(c), Some(d)) => (c, d),
+            (c, d) => {
+                let missing = match (c.is_some(), d.is_some()) {
+                    (false, false) => "no color or depth image topic",
+                    (true, false) => "a color topic but no depth image topic",
+                    _ => "a depth topic but no color image topic",
+                };
+                return Err(CaptureError::Roles(format!(
+                    "not an RGB-D capture: found {missing} (color: sensor_msgs/msg/Image, \
+                     sensor_msgs/msg/CompressedImage, foxglove.RawImage or \
+                     foxglove.CompressedImage; depth: 16UC1, mono16 or 32FC1 images); {}; \
+                     choose topics with --color-topic/--depth-topic: {file}",
+                    describe_available(topics)
+                )));
             }
-            // One camera model for both: depth is registered to color (possibly at a lower
-            // resolution, as Record3D's LiDAR depth is).
-            _ => color_k.scaled_to(depth_map.width, depth_map.height),
         };
-        let mut color_from_depth = None;
-        let mut world_from_camera = None;
-        if !self.poses.is_empty() {
-            let tfs = self.transforms_near(t, 100_000_000);
-            let tree = TfTree::new(&tfs, t);
-            let cf = color.frame_id.as_str();
-            let df = depth.frame_id.as_str();
-            if !cf.is_empty() && !df.is_empty() && cf != df {
-                color_from_depth = tree.relative(cf, df);
-            }
-            world_from_camera = tree.root_from(cf).or_else(|| tree.pose_without_child(t));
+        if color.id == depth.id {
+            return Err(CaptureError::Roles(format!(
+                "the color and depth roles name the same topic: {file}"
+            )));
         }
-        Ok(RgbdFrame {
-            index: self.frame_numbers.get(index).copied().unwrap_or(index),
-            pair: index,
-            log_time_ns: t,
-            color: color_img,
-            color_k,
-            depth: depth_map,
-            depth_k,
-            color_from_depth,
-            world_from_camera,
-            color_frame_id: color.frame_id,
+        let color_info = role_channel(
+            topics,
+            &roles.color_info,
+            "camera model",
+            "--info-topic",
+            file,
+        )?;
+        let depth_info = role_channel(
+            topics,
+            &roles.depth_info,
+            "camera model",
+            "--depth-info-topic",
+            file,
+        )?;
+        if color_info.is_none() {
+            return Err(CaptureError::Roles(format!(
+                "no camera intrinsics: the capture has no sensor_msgs/msg/CameraInfo or \
+                 foxglove.CameraCalibration topic, and metric scale needs fx, fy, cx, cy; {}: {file}",
+                describe_available(topics)
+            )));
+        }
+        let poses = roles
+            .poses
+            .iter()
+            .filter_map(|p| topics.iter().find(|t| &t.topic == p))
+            .map(|t| RoleChannel {
+                id: t.channel_id,
+                kind: t.kind,
+            })
+            .collect();
+        Ok(Self {
+            color,
+            depth,
+            color_info,
+            depth_info,
+            poses,
         })
     }
+}
 
-    /// Decodes frames in order on all cores, handing each to `f` and dropping it: memory holds
-    /// a few frames whatever the number asked.
-    pub fn for_each_frame(
-        &self,
-        indices: &[usize],
-        mut f: impl FnMut(usize, Result<RgbdFrame, String>),
-    ) {
-        let threads = std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1);
-        for batch in indices.chunks(threads * 2) {
-            for (i, r) in batch.iter().zip(self.load_frames(batch)) {
-                f(*i, r);
-            }
-        }
+/// The channel of one role's topic, when the role has one; `what` is `image` or `camera model`.
+fn role_channel(
+    topics: &[TopicInfo],
+    topic: &Option<String>,
+    what: &str,
+    flag: &str,
+    file: &str,
+) -> Result<Option<RoleChannel>, CaptureError> {
+    let Some(topic) = topic else { return Ok(None) };
+    let t = topics.iter().find(|t| &t.topic == topic).ok_or_else(|| {
+        CaptureError::Roles(format!(
+            "{flag} {topic}: no such topic; {}: {file}",
+            describe_available(topics)
+        ))
+    })?;
+    let ok = match what {
+        "image" => t.kind.is_raw_image() || t.kind.is_compressed_image(),
+        _ => t.kind.is_camera_model(),
+    };
+    if !ok {
+        return Err(CaptureError::Roles(format!(
+            "{flag} {topic}: the topic carries {} ({}), not an {what} message type physquant \
+             reads: {file}",
+            if t.schema.is_empty() {
+                "no schema"
+            } else {
+                &t.schema
+            },
+            t.message_encoding
+        )));
     }
+    Ok(Some(RoleChannel {
+        id: t.channel_id,
+        kind: t.kind,
+    }))
+}
 
-    /// Decodes several frames on all cores; results in the order asked.
-    pub fn load_frames(&self, indices: &[usize]) -> Vec<Result<RgbdFrame, String>> {
-        let threads = std::thread::available_parallelism()
-            .map(|n| n.get())
-            .unwrap_or(1)
-            .min(indices.len().max(1));
-        let next = std::sync::atomic::AtomicUsize::new(0);
-        let results: Mutex<Vec<Option<Result<RgbdFrame, String>>>> =
-            Mutex::new((0..indices.len()).map(|_| None).collect());
-        std::thread::scope(|s| {
-            for _ in 0..threads {
-                s.spawn(|| loop {
-                    let k = next.fetch_add(1, std::sync::atomic::Ordering::Relaxed);
-                    let Some(&i) = indices.get(k) else { break };
-                    let r = self.load_frame(i);
-                    results.lock().unwrap_or_else(|e| e.into_inner())[k] = Some(r);
-                });
-            }
-        });
-        results
-            .into_inner()
-            .unwrap_or_else(|e| e.into_inner())
+/// Every color frame with the nearest depth frame in log time, within the tolerance; a
+/// warning for frames that have none, an error when no frame has one.
+fn pair_frames(
+    source: &McapSource,
+    ch: &RoleChannels,
+    roles: &Roles,
+    tolerance_ns: u64,
+    file: &str,
+    warnings: &mut Vec<Warning>,
+) -> Result<Vec<FramePair>, CaptureError> {
+    let depth_msgs = source.channel_messages(ch.depth.id);
+    let mut pairs = Vec::new();
+    let mut unpaired = 0usize;
+    for c in source.channel_messages(ch.color.id) {
+        let i = depth_msgs.partition_point(|d| d.log_time < c.log_time);
+        let best = [i.checked_sub(1), Some(i)]
             .into_iter()
-            .map(|r| r.unwrap_or_else(|| Err("frame was not decoded".into())))
-            .collect()
+            .flatten()
+            .filter_map(|j| depth_msgs.get(j))
+            .min_by_key(|d| d.log_time.abs_diff(c.log_time))
+            .filter(|d| d.log_time.abs_diff(c.log_time) <= tolerance_ns)
+            .copied();
+        if best.is_none() {
+            unpaired += 1;
+        }
+        pairs.push(FramePair {
+            color: *c,
+            depth: best,
+        });
     }
+    if pairs.is_empty() {
+        return Err(CaptureError::Roles(format!(
+            "the color topic {} has no messages: {file}",
+            roles.color.as_deref().unwrap_or("")
+        )));
+    }
+    if unpaired == pairs.len() {
+        return Err(CaptureError::Roles(format!(
+            "no color frame has a depth frame within {:.0} ms of it (color {}, depth {}): \
+             {file}",
+            tolerance_ns as f64 / 1e6,
+            roles.color.as_deref().unwrap_or(""),
+            roles.depth.as_deref().unwrap_or("")
+        )));
+    }
+    if unpaired > 0 {
+        warnings.push(Warning::new(
+            WarningStage::Read,
+            WarningCode::UnpairedFrames,
+            format!(
+                "{unpaired} of {} color frames have no depth frame within {:.0} ms and \
+                 cannot be used",
+                pairs.len(),
+                tolerance_ns as f64 / 1e6
+            ),
+        ));
+    }
+    Ok(pairs)
 }
 
 /// Intrinsics at the image's size (a camera model for another resolution is rescaled).
@@ -700,4 +782,38 @@ impl TfTree {
 /// `parent_from_child` of a transform message.
 pub fn transform_isometry(t: &TransformMsg) -> Isometry3<f64> {
     crate::geometry::isometry(t.translation, t.rotation_xyzw)
+}
+
+impl crate::pipeline::FrameSource for Capture {
+    fn name(&self) -> String {
+        self.source.path().display().to_string()
+    }
+
+    fn frame_count(&self) -> usize {
+        self.pairs.len()
+    }
+
+    fn log_time_ns(&self, pair: usize) -> u64 {
+        self.pairs.get(pair).map(|p| p.color.log_time).unwrap_or(0)
+    }
+
+    fn has_depth(&self, pair: usize) -> bool {
+        self.pairs.get(pair).is_some_and(|p| p.depth.is_some())
+    }
+
+    fn sharpness(&self, pair: usize) -> Option<f64> {
+        Capture::sharpness(self, pair)
+    }
+
+    fn load(&self, pair: usize) -> Result<RgbdFrame, String> {
+        self.load_frame(pair)
+    }
+
+    fn meta(&self) -> &CaptureMeta {
+        &self.meta
+    }
+
+    fn warnings(&self) -> &[Warning] {
+        &self.warnings
+    }
 }

@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 use foxglove::schemas::{CameraCalibration, CompressedImage, FrameTransform, RawImage, Timestamp};
 use nalgebra::Isometry3;
 
-use super::meta::{CaptureMeta, CAPTURE_METADATA};
+use crate::contracts::capture::{CaptureMeta, CAPTURE_METADATA};
 use crate::geometry::DepthMap;
 use crate::geometry::{isometry_parts, Intrinsics};
 use crate::mcapio::McapOut;

@@ -18,11 +18,11 @@ use std::path::{Path, PathBuf};
 use anyhow::{bail, Context as _};
 use serde_json::Value;
 
-use crate::capture::meta::CaptureMeta;
 use crate::capture::writer::{CaptureWriter, DepthEncoding, FrameOut};
+use crate::contracts::CaptureMeta;
+use crate::contracts::{WarningCode, WarningStage, Warnings};
 use crate::geometry::DepthMap;
 use crate::geometry::{isometry, Intrinsics};
-use crate::warnings::Warnings;
 
 /// Overrides and additions from the command line.
 #[derive(Debug, Clone, Default)]
@@ -284,6 +284,7 @@ pub fn import(
     out: &Path,
     opts: &FramesOptions,
     warnings: &mut Warnings,
+    progress: &mut dyn FnMut(usize, usize),
 ) -> anyhow::Result<ImportReport> {
     let mut partial = PartialK::default();
     let mut poses: Vec<(f64, nalgebra::Isometry3<f64>)> = Vec::new();
@@ -338,7 +339,7 @@ pub fn import(
                     }
                 }
                 if unpaired > 0 {
-                    warnings.warn("import", "unpaired_frames", format!("{unpaired} color frames in {} have no depth frame within 20 ms; skipped", dir.display()));
+                    warnings.warn(WarningStage::Import, WarningCode::UnpairedFrames, format!("{unpaired} color frames in {} have no depth frame within 20 ms; skipped", dir.display()));
                 }
                 (Layout::Tum, pairs)
             } else if dir.join("camera_params.json").is_file() {
@@ -359,8 +360,8 @@ pub fn import(
                         });
                     } else {
                         warnings.warn(
-                            "import",
-                            "unpaired_frames",
+                            WarningStage::Import,
+                            WarningCode::UnpairedFrames,
                             format!("{name} has no {stem}-depth.png beside it; skipped"),
                         );
                     }
@@ -398,8 +399,8 @@ pub fn import(
                             time_ns: None,
                         }),
                         None => warnings.warn(
-                            "import",
-                            "unpaired_frames",
+                            WarningStage::Import,
+                            WarningCode::UnpairedFrames,
                             format!(
                                 "{} has no depth frame of the same name; skipped",
                                 c.display()
@@ -473,9 +474,8 @@ pub fn import(
     };
     let mut w = CaptureWriter::create(out, &meta, encoding)?;
     let period = (1e9 / opts.fps.max(0.01)) as u64;
-    let mut progress = crate::progress::Progress::new("importing");
     for (i, p) in pairs.iter().enumerate() {
-        progress.update(i, pairs.len());
+        progress(i, pairs.len());
         let color = std::fs::read(&p.color)
             .with_context(|| format!("cannot read {}", p.color.display()))?;
         let format = color_format(&color, &p.color)?;
@@ -483,14 +483,18 @@ pub fn import(
         let depth = match read_depth(&p.depth, scale) {
             Ok(d) => d,
             Err(e) => {
-                warnings.warn("import", "bad_frame", format!("{e:#}; the pair is skipped"));
+                warnings.warn(
+                    WarningStage::Import,
+                    WarningCode::BadFrame,
+                    format!("{e:#}; the pair is skipped"),
+                );
                 continue;
             }
         };
         if size != (w0, h0) {
             warnings.warn(
-                "import",
-                "bad_frame",
+                WarningStage::Import,
+                WarningCode::BadFrame,
                 format!(
                     "{} is {}x{}, not {w0}x{h0} like the first frame; skipped",
                     p.color.display(),
@@ -510,8 +514,8 @@ pub fn import(
             .flatten();
         if !poses.is_empty() && pose.is_none() {
             warnings.warn(
-                "import",
-                "no_pose",
+                WarningStage::Import,
+                WarningCode::NoPose,
                 format!("{}: no ground-truth pose within 20 ms", p.color.display()),
             );
         }
@@ -525,7 +529,7 @@ pub fn import(
             world_from_camera: pose.as_ref(),
         })?;
     }
-    progress.update(pairs.len(), pairs.len());
+    progress(pairs.len(), pairs.len());
     let frames = w.frames();
     if frames == 0 {
         bail!("no frame pair could be imported");

@@ -15,11 +15,11 @@ use anyhow::{bail, Context as _};
 use nalgebra::{Isometry3, Matrix3, Rotation3, UnitQuaternion};
 use serde::Deserialize;
 
-use crate::capture::meta::CaptureMeta;
 use crate::capture::writer::{CaptureWriter, DepthEncoding, FrameOut};
+use crate::contracts::CaptureMeta;
+use crate::contracts::{WarningCode, WarningStage, Warnings};
 use crate::geometry::DepthMap;
 use crate::geometry::{isometry, Intrinsics};
-use crate::warnings::Warnings;
 
 /// Largest image side accepted from the metadata.
 const MAX_SIDE: u32 = 16_384;
@@ -158,6 +158,7 @@ pub fn import(
     out: &Path,
     opts: &R3dOptions,
     warnings: &mut Warnings,
+    progress: &mut dyn FnMut(usize, usize),
 ) -> anyhow::Result<R3dReport> {
     let file =
         std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
@@ -177,8 +178,8 @@ pub fn import(
         .collect();
     for n in &unsafe_names {
         warnings.warn(
-            "import",
-            "unsafe_entry",
+            WarningStage::Import,
+            WarningCode::UnsafeEntry,
             format!(
                 "the entry {n:?} of {} has an absolute path or `..`; ignored",
                 path.display()
@@ -241,8 +242,8 @@ pub fn import(
     let per_frame = !meta.per_frame_intrinsic_coeffs.is_empty();
     if per_frame && meta.per_frame_intrinsic_coeffs.len() < n_frames {
         warnings.warn(
-            "import",
-            "short_metadata",
+            WarningStage::Import,
+            WarningCode::ShortMetadata,
             format!(
                 "perFrameIntrinsicCoeffs has {} entries for {n_frames} frames; the rest use K",
                 meta.per_frame_intrinsic_coeffs.len()
@@ -251,8 +252,8 @@ pub fn import(
     }
     if !meta.poses.is_empty() && meta.poses.len() < n_frames {
         warnings.warn(
-            "import",
-            "short_metadata",
+            WarningStage::Import,
+            WarningCode::ShortMetadata,
             format!(
                 "poses has {} entries for {n_frames} frames; the rest have none",
                 meta.poses.len()
@@ -275,9 +276,8 @@ pub fn import(
     let mut w = CaptureWriter::create(out, &record, DepthEncoding::Metres)?;
     let depth_len = meta.dw as usize * meta.dh as usize;
     let mut skipped = 0;
-    let mut progress = crate::progress::Progress::new("importing");
     for i in 0..n_frames {
-        progress.update(i, n_frames);
+        progress(i, n_frames);
         let frame = (|| -> anyhow::Result<()> {
             let jpg_name = format!("rgbd/{i}.jpg");
             let jpg = read_entry(&mut zip, &jpg_name, MAX_ENTRY_BYTES)?.context("missing")?;
@@ -364,13 +364,13 @@ pub fn import(
         if let Err(e) = frame {
             skipped += 1;
             warnings.warn(
-                "import",
-                "bad_frame",
+                WarningStage::Import,
+                WarningCode::BadFrame,
                 format!("frame {i} of {}: {e:#}; skipped", path.display()),
             );
         }
     }
-    progress.update(n_frames, n_frames);
+    progress(n_frames, n_frames);
     let frames = w.frames();
     if frames == 0 {
         bail!("no frame of {} could be imported", path.display());

@@ -28,7 +28,7 @@ use super::records::{
     parse_footer, parse_message, parse_message_index, parse_metadata, parse_schema, ChannelRecord,
     ChunkHeader, MetadataRecord, SchemaRecord, MAGIC, MESSAGE_HEADER_LEN,
 };
-use crate::warnings::Warning;
+use crate::contracts::{Warning, WarningCode, WarningStage};
 
 /// Largest decompressed chunk accepted (a damaged size field must not become an allocation).
 pub const MAX_CHUNK_BYTES: u64 = 1 << 30;
@@ -552,7 +552,7 @@ impl McapSource {
         }
         if footer.summary_start < MAGIC.len() as u64 || footer.summary_start > footer_offset {
             self.warn(
-                "damaged_summary",
+                WarningCode::DamagedSummary,
                 format!(
                     "the footer points to a summary at byte {} outside the file; scanning the \
                      data section instead",
@@ -602,7 +602,7 @@ impl McapSource {
         }
         if let Some(detail) = damaged {
             self.warn(
-                "damaged_summary",
+                WarningCode::DamagedSummary,
                 format!("{detail}; the data section is scanned without it"),
             );
             return SummaryInfo {
@@ -614,8 +614,9 @@ impl McapSource {
         info
     }
 
-    fn warn(&mut self, code: &str, message: String) {
-        self.warnings.push(Warning::new("read", code, message));
+    fn warn(&mut self, code: WarningCode, message: String) {
+        self.warnings
+            .push(Warning::new(WarningStage::Read, code, message));
     }
 
     /// One pass over the data section's record headers.
@@ -665,7 +666,7 @@ impl McapSource {
                 }
                 if let Some(next) = summary.chunk_offsets.range(pos + 1..).next().copied() {
                     self.warn(
-                        "damaged_record",
+                        WarningCode::DamagedRecord,
                         format!(
                             "the {} record at byte {pos} claims {rlen} bytes, more than the file \
                              holds; skipped to the next indexed chunk at byte {next}",
@@ -692,7 +693,7 @@ impl McapSource {
                         });
                     }
                     self.warn(
-                        "unclosed_record",
+                        WarningCode::UnclosedRecord,
                         format!(
                             "the {} record at byte {pos} was never closed; {recovered} messages \
                              before it were recovered",
@@ -701,7 +702,7 @@ impl McapSource {
                     );
                 } else {
                     self.warn(
-                        "truncated_file",
+                        WarningCode::TruncatedFile,
                         format!(
                             "the file ends inside a {} record at byte {pos} ({} of {rlen} bytes \
                              present): it was cut off; {recovered} messages before the cut were \
@@ -723,7 +724,7 @@ impl McapSource {
                     };
                     if let Err(e) = self.small_record(opcode, &body) {
                         self.warn(
-                            "damaged_record",
+                            WarningCode::DamagedRecord,
                             format!(
                                 "the {} record at byte {pos} is damaged: {e}",
                                 op::name(opcode)
@@ -740,7 +741,7 @@ impl McapSource {
                     match parse_message(body) {
                         Ok((h, _)) => loose.push((pos, end, h)),
                         Err(e) => self.warn(
-                            "damaged_record",
+                            WarningCode::DamagedRecord,
                             format!("the message record at byte {pos} is damaged: {e}"),
                         ),
                     }
@@ -779,11 +780,11 @@ impl McapSource {
                             })
                         }
                         Ok(_) => self.warn(
-                            "damaged_record",
+                            WarningCode::DamagedRecord,
                             format!("the attachment record at byte {pos} declares more data than it holds"),
                         ),
                         Err(e) => self.warn(
-                            "damaged_record",
+                            WarningCode::DamagedRecord,
                             format!("the attachment record at byte {pos} is damaged: {e}"),
                         ),
                     }
@@ -804,11 +805,11 @@ impl McapSource {
         let cut_reported = self
             .warnings
             .iter()
-            .any(|w| w.code == "truncated_file" || w.code == "unclosed_record");
+            .any(|w| w.code == WarningCode::TruncatedFile || w.code == WarningCode::UnclosedRecord);
         if ended && !summary.complete && !cut_reported {
             // All data is there, but the summary or footer after it was cut off.
             self.warn(
-                "truncated_file",
+                WarningCode::TruncatedFile,
                 format!(
                     "the file ends at byte {} after its data but without a complete footer: it \
                      was cut off in its summary; every message was recovered",
@@ -819,7 +820,7 @@ impl McapSource {
         if !ended && !summary.complete && pos >= self.len {
             let recovered = self.messages.len() + loose.len();
             self.warn(
-                "truncated_file",
+                WarningCode::TruncatedFile,
                 format!(
                     "the file ends at byte {} without a data end record or footer: it was cut \
                      off; {recovered} messages before the cut were recovered",
@@ -851,7 +852,7 @@ impl McapSource {
     ) {
         let recovered = self.messages.len() + loose.len();
         self.warn(
-            "truncated_file",
+            WarningCode::TruncatedFile,
             format!(
                 "the file ends inside {what} at byte {pos}: it was cut off; {recovered} messages \
                  before the cut were recovered"
@@ -886,7 +887,7 @@ impl McapSource {
         }
         match self.schemas.get(&s.id) {
             Some(old) if **old != s => self.warn(
-                "conflicting_record",
+                WarningCode::ConflictingRecord,
                 format!(
                     "schema {} is defined twice with different contents ({} and {}); the first \
                      is kept",
@@ -903,7 +904,7 @@ impl McapSource {
     fn add_channel(&mut self, c: ChannelRecord) {
         match self.channels.get(&c.id) {
             Some(old) if **old != c => self.warn(
-                "conflicting_record",
+                WarningCode::ConflictingRecord,
                 format!(
                     "channel {} is defined twice with different contents ({} and {}); the first \
                      is kept",
@@ -935,7 +936,7 @@ impl McapSource {
             Ok(h) => h,
             Err(e) => {
                 self.warn(
-                    "damaged_chunk",
+                    WarningCode::DamagedChunk,
                     format!("the chunk at byte {pos} has a damaged header ({e}); it is skipped"),
                 );
                 return None;
@@ -946,7 +947,7 @@ impl McapSource {
         let complete = present == rlen && declared_end.is_some_and(|e| e <= rlen);
         if present == rlen && !complete {
             self.warn(
-                "damaged_chunk",
+                WarningCode::DamagedChunk,
                 format!(
                     "the chunk at byte {pos} declares {} bytes of records but is only {rlen} bytes \
                      long; it is skipped",
@@ -962,7 +963,7 @@ impl McapSource {
         };
         if header.uncompressed_size > MAX_CHUNK_BYTES && complete {
             self.warn(
-                "damaged_chunk",
+                WarningCode::DamagedChunk,
                 format!(
                     "the chunk at byte {pos} claims {} bytes uncompressed (limit {MAX_CHUNK_BYTES}); \
                      it is skipped",
@@ -1033,7 +1034,7 @@ impl McapSource {
                     .unwrap_or_else(|e| e.into_inner())
                     .insert(p.id);
                 self.warn(
-                    "damaged_chunk",
+                    WarningCode::DamagedChunk,
                     format!(
                         "the chunk at byte {} is damaged ({e}); its messages are skipped",
                         loc.record_offset
@@ -1047,7 +1048,7 @@ impl McapSource {
             let Some((opcode, body)) = record_in(&data, pos) else {
                 if loc.complete {
                     self.warn(
-                        "damaged_chunk",
+                        WarningCode::DamagedChunk,
                         format!(
                             "the chunk at byte {} has a cut-off record at offset {pos}; the rest \
                              of it is skipped",
@@ -1077,7 +1078,7 @@ impl McapSource {
             };
             if let Err(e) = res {
                 self.warn(
-                    "damaged_chunk",
+                    WarningCode::DamagedChunk,
                     format!(
                         "the {} record at offset {rec_at} of the chunk at byte {} is damaged: {e}",
                         op::name(opcode),
@@ -1101,7 +1102,7 @@ impl McapSource {
         });
         for (id, n) in unknown {
             self.warn(
-                "unknown_channel",
+                WarningCode::UnknownChannel,
                 format!("{n} messages name channel {id}, which the file never defines; skipped"),
             );
         }

@@ -14,7 +14,8 @@
 //! exist: ITTF ball 2.7 g/40 mm, ITF tennis ball 57 g/6.7 cm, USGA golf ball 45.9 g/42.7 mm,
 //! LEGO 2x4 brick 2.3 g).
 
-use serde::{Deserialize, Serialize};
+use super::fuse::{single_view_volumes, FuseFrame};
+use crate::contracts::{Fused, MassEstimate, Warning, WarningCode, WarningStage, Warnings};
 
 /// A density prior.
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -207,21 +208,6 @@ pub fn prior_for(label: &str) -> (Prior, Option<&'static str>) {
     }
 }
 
-/// The geometry backend's estimate.
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct MassEstimate {
-    pub mass_kg: f64,
-    pub interval_kg: [f64; 2],
-    pub volume_m3: f64,
-    pub material: String,
-    pub density_kg_m3: f64,
-    pub fill: f64,
-    pub effective_density_kg_m3: f64,
-    /// The key that matched, or null for the generic prior.
-    pub prior_key: Option<String>,
-    pub label: Option<String>,
-}
-
 pub fn estimate(label: Option<&str>, volume_m3: f64) -> MassEstimate {
     let (prior, key) = label.map(prior_for).unwrap_or((GENERIC, None));
     let rho = prior.effective_density();
@@ -240,6 +226,43 @@ pub fn estimate(label: Option<&str>, volume_m3: f64) -> MassEstimate {
         prior_key: key.map(str::to_owned),
         label: label.map(str::to_owned),
     }
+}
+
+/// The warning for a label no prior understands (or no label at all).
+pub fn label_warning(label: Option<&str>) -> Option<Warning> {
+    match label {
+        None => Some(Warning::new(
+            WarningStage::Mass,
+            WarningCode::NoObjectLabel,
+            "no object label (--object, or `object` in the capture's metadata): the generic \
+             density prior is used",
+        )),
+        Some(l) if prior_for(l).1.is_none() => Some(Warning::new(
+            WarningStage::Mass,
+            WarningCode::UnknownObjectLabel,
+            format!(
+                "no density prior matches {l:?}: the generic prior is used, with a wide interval"
+            ),
+        )),
+        _ => None,
+    }
+}
+
+/// The stage: the geometry backend's estimate from the fused volume, and each frame's
+/// single-view mass (frame number, kg); a warning when the label matches no prior.
+pub fn stage(
+    label: Option<&str>,
+    fused: Option<&Fused>,
+    contributions: &[FuseFrame<'_>],
+    warnings: &mut Warnings,
+) -> (Option<MassEstimate>, Vec<(usize, f64)>) {
+    warnings.extend(label_warning(label));
+    let estimate = fused.map(|f| estimate(label, f.volume_m3));
+    let singles = single_view_volumes(contributions)
+        .into_iter()
+        .map(|(frame, volume)| (frame, self::estimate(label, volume).mass_kg))
+        .collect();
+    (estimate, singles)
 }
 
 #[cfg(test)]

@@ -6,28 +6,19 @@
 
 use image::{Rgb, RgbImage};
 
-use super::fuse::Fused;
-use crate::geometry::{Mask, VoxelGrid};
-
-use super::scale::ScaleResult;
+use super::agent::{Agent, Trace};
+use crate::contracts::stages::{PromptImage, PromptKind};
+use crate::contracts::units::length_text;
+use crate::contracts::{
+    EncodedImage, ExtremePoint, FrameOutput, Fused, ImageFormat, RgbdFrame, ScaleResult, Tool,
+};
 use crate::draw::{self, BLUE, GREEN, WHITE, YELLOW};
+use crate::geometry::{Mask, VoxelGrid};
 
 /// Prompt images are legible at this display width.
 pub const SHOWN_WIDTH: u32 = 640;
 /// Smallest glyph height once shown.
 pub const MIN_GLYPH_PX: u32 = 11;
-
-/// "8.1 cm", "12 cm", "0.9 cm", "1.20 m".
-pub fn length_text(m: f64) -> String {
-    let cm = m * 100.0;
-    if m >= 1.0 {
-        format!("{m:.2} m")
-    } else if cm >= 10.0 {
-        format!("{cm:.0} cm")
-    } else {
-        format!("{cm:.1} cm")
-    }
-}
 
 /// The frame resized for the prompt, and the factor from color pixels to prompt pixels.
 pub fn base_image(color: &RgbImage, max_side: u32) -> (RgbImage, f64) {
@@ -72,7 +63,7 @@ pub fn scale_image(color: &RgbImage, mask: &Mask, scale: &ScaleResult, max_side:
     draw::tint_mask(&mut img, &tint, YELLOW, 0.18);
     let ts = scale_for(&img);
     let lw = (ts as f64 * 1.2).max(2.0);
-    let p = |e: &super::scale::ExtremePoint| (e.px[0] * s, e.px[1] * s);
+    let p = |e: &ExtremePoint| (e.px[0] * s, e.px[1] * s);
     let (a, b, c, d) = (
         p(&scale.min_x),
         p(&scale.max_x),
@@ -327,15 +318,94 @@ pub fn cross_section_sheet(
     Some(img)
 }
 
-#[cfg(test)]
-mod tests {
-    use super::*;
+/// What the prompt stage draws from.
+pub struct Inputs<'a> {
+    pub frames: &'a [RgbdFrame],
+    pub outputs: &'a [FrameOutput],
+    pub fused: Option<&'a Fused>,
+    /// The tools whose images are made, in any order (they are drawn in the paper's).
+    pub tools: &'a [Tool],
+    pub label: &'a Option<String>,
+    pub max_side: u32,
+}
 
-    #[test]
-    fn lengths_read_naturally() {
-        assert_eq!(length_text(0.081), "8.1 cm");
-        assert_eq!(length_text(0.125), "12 cm");
-        assert_eq!(length_text(0.009), "0.9 cm");
-        assert_eq!(length_text(1.2), "1.20 m");
+/// The prompt stage's output: the frame the images were drawn from (its position among the
+/// sampled frames) and the tools' images, in the reference order (the bounding-box image
+/// first, scale and cross-section last).
+#[derive(Debug, Clone, Default)]
+pub struct Prompts {
+    pub reference: Option<usize>,
+    pub images: Vec<PromptImage>,
+}
+
+/// The stage: the tools' images of the reference frame (the first whose object is whole and
+/// measured by depth, else the first with a detection). The cross-section sheet is the image
+/// model's when there is one, else the geometric sheet of the fused shape.
+pub fn tool_images(
+    inp: &Inputs<'_>,
+    agent: Option<&Agent<'_>>,
+    trace: &mut Trace,
+) -> anyhow::Result<Prompts> {
+    let outputs = inp.outputs;
+    let reference = outputs
+        .iter()
+        .position(|o| {
+            o.detection.as_ref().is_some_and(|d| !d.partial)
+                && o.scale.as_ref().is_some_and(|s| !s.through_object)
+        })
+        .or_else(|| outputs.iter().position(|o| o.detection.is_some()));
+    let mut images = Vec::new();
+    let Some(r) = reference else {
+        return Ok(Prompts { reference, images });
+    };
+    let (f, o) = (&inp.frames[r], &outputs[r]);
+    let Some(det) = &o.detection else {
+        return Ok(Prompts { reference, images });
+    };
+    let label = inp.label.as_deref().unwrap_or("object");
+    let max_side = inp.max_side;
+    for tool in Tool::ALL.iter().filter(|t| inp.tools.contains(t)) {
+        let drawn = match tool {
+            Tool::ObjectDetection => Some(bbox_image(&f.color, det.bbox_px, label, max_side)),
+            Tool::ScaleEstimation => o
+                .scale
+                .as_ref()
+                .map(|s| scale_image(&f.color, &det.mask_color, s, max_side)),
+            Tool::CrossSection => {
+                // The image model's sheet when there is one; else the geometric one.
+                let generated = agent.and_then(|a| a.cross_section(&f.color, det.bbox_px, trace));
+                if let Some(img) = generated {
+                    images.push(PromptImage {
+                        kind: PromptKind::Tool(*tool),
+                        log_time_ns: f.log_time_ns,
+                        image: EncodedImage {
+                            format: ImageFormat::from_mime(&img.mime),
+                            bytes: img.bytes,
+                        },
+                    });
+                    continue;
+                }
+                inp.fused
+                    .and_then(|fu| cross_section_sheet(&f.color, det.bbox_px, fu, max_side / 2))
+            }
+        };
+        let Some(img) = drawn else { continue };
+        let image = if *tool == Tool::CrossSection {
+            EncodedImage {
+                format: ImageFormat::Png,
+                bytes: draw::encode_png(&img)?,
+            }
+        } else {
+            EncodedImage {
+                format: ImageFormat::Jpeg,
+                bytes: draw::encode_jpeg(&img, 90)?,
+            }
+        };
+        images.push(PromptImage {
+            kind: PromptKind::Tool(*tool),
+            log_time_ns: f.log_time_ns,
+            image,
+        });
     }
+    Ok(Prompts { reference, images })
 }

@@ -9,6 +9,9 @@
 
 use serde::{Deserialize, Serialize};
 
+use super::{FrameSource, ReplaySettings};
+use crate::contracts::{Warning, WarningCode, WarningStage, Warnings};
+
 /// The paper's stride and cap.
 pub const PAPER_STRIDE: usize = 30;
 pub const PAPER_MAX_FRAMES: usize = 15;
@@ -120,6 +123,67 @@ pub fn choose(targets: &[usize], candidates: &[Vec<Candidate>]) -> Vec<Choice> {
     }
     out.sort_by_key(|c| c.chosen);
     out
+}
+
+/// The stage: the frames to use (a run file's own frames when `fixed_frames` is set), with a
+/// warning for targets that had to be skipped; an error when none is left.
+pub fn sample(
+    source: &dyn FrameSource,
+    settings: &ReplaySettings,
+    warnings: &mut Warnings,
+) -> anyhow::Result<Vec<Choice>> {
+    let n = source.frame_count();
+    let choices = match &settings.fixed_frames {
+        Some(fixed) => fixed
+            .iter()
+            .filter(|i| **i < n && source.has_depth(**i))
+            .map(|&i| Choice {
+                target: i,
+                chosen: i,
+                gain: 1.0,
+            })
+            .collect(),
+        None => {
+            let times: Vec<u64> = (0..n).map(|i| source.log_time_ns(i)).collect();
+            let targets = targets(n, stride_for(&times), settings.frames);
+            let candidates: Vec<Vec<Candidate>> =
+                targets.iter().map(|&t| neighbourhood(source, t)).collect();
+            let choices = choose(&targets, &candidates);
+            if choices.len() < targets.len() {
+                warnings.push(Warning::new(
+                    WarningStage::Sample,
+                    WarningCode::NoDepthPartner,
+                    format!(
+                        "{} of {} target frames have no depth frame near them and were skipped",
+                        targets.len() - choices.len(),
+                        targets.len()
+                    ),
+                ));
+            }
+            choices
+        }
+    };
+    if choices.is_empty() {
+        anyhow::bail!(
+            "no frame of {} has both color and depth to use",
+            source.name()
+        );
+    }
+    Ok(choices)
+}
+
+/// The candidates around a target: its close neighbours and itself.
+fn neighbourhood(source: &dyn FrameSource, target: usize) -> Vec<Candidate> {
+    let n = source.frame_count();
+    let lo = target.saturating_sub(NEIGHBOURS);
+    let hi = (target + NEIGHBOURS).min(n.saturating_sub(1));
+    (lo..=hi)
+        .map(|i| Candidate {
+            index: i,
+            has_depth: source.has_depth(i),
+            sharpness: source.sharpness(i),
+        })
+        .collect()
 }
 
 #[cfg(test)]

@@ -18,49 +18,18 @@
 //! lowest pixel (where the object meets the table) meets the plane.
 
 use nalgebra::Vector3;
-use serde::{Deserialize, Serialize};
+use rayon::prelude::*;
 
 use super::detect::min_height;
-use crate::geometry::{median, Intrinsics, Plane};
-use crate::geometry::{DepthMap, Mask};
+use crate::contracts::{
+    DepthSource, Detection, ExtremePoint, RgbdFrame, ScaleMethod, ScaleResult, Warning,
+    WarningCode, WarningStage, Warnings,
+};
+use crate::geometry::{median, DepthMap, Intrinsics, Mask, Plane};
 
 pub const EROSION_PX: u32 = 5;
 /// Half-size of the depth patch (5x5).
 pub const PATCH_HALF: i64 = 2;
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ExtremePoint {
-    /// Color pixel (u, v).
-    pub px: [f64; 2],
-    /// Depth used for it, metres.
-    pub depth_m: Option<f64>,
-    /// Where the depth came from: `patch5`, `patch11` (widened after a hole) or `plane`.
-    pub depth_source: Option<String>,
-    /// Back-projected point in the color camera frame.
-    pub point_m: Option<[f64; 3]>,
-}
-
-#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
-pub struct ScaleResult {
-    pub frame: usize,
-    pub min_x: ExtremePoint,
-    pub max_x: ExtremePoint,
-    pub min_y: ExtremePoint,
-    pub max_y: ExtremePoint,
-    /// The X and Y extents with both corrections.
-    pub extent_x_m: Option<f64>,
-    pub extent_y_m: Option<f64>,
-    /// The literal paper values: image-plane lengths between the eroded extreme points.
-    pub literal_x_m: Option<f64>,
-    pub literal_y_m: Option<f64>,
-    /// Share of mask pixels with depth.
-    pub depth_valid_fraction: f64,
-    /// Share of the valid depths inside the mask that lie on or behind the support plane.
-    pub depth_behind_fraction: f64,
-    pub through_object: bool,
-    /// `depth` or `plane_footprint`.
-    pub method: String,
-}
 
 /// Depth at a color pixel: median of the non-zero values in a (2h+1)² patch.
 fn patch_depth(depth: &DepthMap, u: f64, v: f64, half: i64) -> Option<f64> {
@@ -185,18 +154,18 @@ pub fn measure(
     };
     let point = |px: [f64; 2]| -> ExtremePoint {
         let (z, src) = if through {
-            (contact, contact.map(|_| "plane"))
+            (contact, contact.map(|_| DepthSource::Plane))
         } else if let Some(z) = patch_depth(depth, px[0], px[1], PATCH_HALF) {
-            (Some(z), Some("patch5"))
+            (Some(z), Some(DepthSource::Patch5))
         } else if let Some(z) = patch_depth(depth, px[0], px[1], 2 * PATCH_HALF + 1) {
-            (Some(z), Some("patch11"))
+            (Some(z), Some(DepthSource::Patch11))
         } else {
             (None, None)
         };
         ExtremePoint {
             px,
             depth_m: z,
-            depth_source: src.map(str::to_owned),
+            depth_source: src,
             point_m: z.map(|z| {
                 let p = k.back_project(px[0], px[1], z);
                 [p.x, p.y, p.z]
@@ -234,8 +203,94 @@ pub fn measure(
         depth_valid_fraction: valid_fraction,
         depth_behind_fraction: behind_fraction,
         through_object: through,
-        method: if through { "plane_footprint" } else { "depth" }.to_owned(),
+        method: if through {
+            ScaleMethod::PlaneFootprint
+        } else {
+            ScaleMethod::Depth
+        },
     })
+}
+
+/// The stage: every detected frame measured on its depth in color pixels, with warnings for
+/// depth that passes through the object, holes at the extreme points, and failures.
+pub fn measure_frames(
+    frames: &[RgbdFrame],
+    detections: &[Option<Detection>],
+    warnings: &mut Warnings,
+) -> Vec<Option<ScaleResult>> {
+    let measured: Vec<(Option<ScaleResult>, Option<Warning>)> = frames
+        .par_iter()
+        .zip(detections)
+        .map(|(f, d)| match d {
+            Some(det) => measure_frame(f, det),
+            None => (None, None),
+        })
+        .collect();
+    measured
+        .into_iter()
+        .map(|(s, w)| {
+            warnings.extend(w);
+            s
+        })
+        .collect()
+}
+
+fn measure_frame(f: &RgbdFrame, det: &Detection) -> (Option<ScaleResult>, Option<Warning>) {
+    let depth_color = f.depth_in_color();
+    let warn = |code, message: String| {
+        Some(Warning::new(WarningStage::Scale, code, message).at_frame(f.index))
+    };
+    match measure(
+        f.index,
+        &det.mask_color,
+        &depth_color,
+        &f.color_k,
+        &det.plane,
+        det.plane_threshold_m,
+    ) {
+        Ok(s) => {
+            let w = if s.through_object {
+                let why = if s.depth_valid_fraction < 0.25 {
+                    format!(
+                        "only {:.0}% of the mask has depth",
+                        100.0 * s.depth_valid_fraction
+                    )
+                } else {
+                    format!(
+                        "{:.0}% of the depth inside the mask lies on or behind the support plane",
+                        100.0 * s.depth_behind_fraction
+                    )
+                };
+                warn(
+                    WarningCode::DepthThroughObject,
+                    format!(
+                        "frame {}: {why}: the depth passes through the object (transparent or \
+                         reflective?); the extents use the mask's footprint on the plane",
+                        f.index
+                    ),
+                )
+            } else if [&s.min_x, &s.max_x, &s.min_y, &s.max_y]
+                .iter()
+                .any(|p| p.depth_source != Some(DepthSource::Patch5))
+            {
+                warn(
+                    WarningCode::DepthHoles,
+                    format!(
+                        "frame {}: an extreme point has no depth in its 5x5 patch; a wider patch \
+                         was used or the extent is unknown",
+                        f.index
+                    ),
+                )
+            } else {
+                None
+            };
+            (Some(s), w)
+        }
+        Err(e) => (
+            None,
+            warn(WarningCode::ScaleFailed, format!("frame {}: {e}", f.index)),
+        ),
+    }
 }
 
 #[cfg(test)]
@@ -280,7 +335,7 @@ mod tests {
         // The literal value is 10 px short (and one more: extreme pixel centres).
         assert!((r.literal_x_m.unwrap() - 0.0725).abs() < 0.003);
         assert!(!r.through_object);
-        assert_eq!(r.min_x.depth_source.as_deref(), Some("patch5"));
+        assert_eq!(r.min_x.depth_source, Some(DepthSource::Patch5));
     }
 
     #[test]
@@ -288,8 +343,8 @@ mod tests {
         let (mask, depth, plane) = scene(1.0);
         let r = measure(0, &mask, &depth, &k(), &plane, 0.005).unwrap();
         assert!(r.through_object);
-        assert_eq!(r.method, "plane_footprint");
-        assert_eq!(r.min_x.depth_source.as_deref(), Some("plane"));
+        assert_eq!(r.method, ScaleMethod::PlaneFootprint);
+        assert_eq!(r.min_x.depth_source, Some(DepthSource::Plane));
         assert!(r.depth_behind_fraction > 0.99);
     }
 }

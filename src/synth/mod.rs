@@ -19,8 +19,8 @@ use image::codecs::jpeg::JpegEncoder;
 use nalgebra::{Isometry3, Matrix3, Rotation3, Translation3, UnitQuaternion, Vector3};
 use serde::Serialize;
 
-use crate::capture::meta::CaptureMeta;
 use crate::capture::writer::{CaptureWriter, DepthEncoding, FrameOut};
+use crate::contracts::CaptureMeta;
 use crate::geometry::{Intrinsics, Rng};
 use materials::Material;
 use render::Scene;

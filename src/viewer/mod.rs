@@ -13,11 +13,15 @@ use rerun::blueprint::{
 };
 use rerun::RecordingStream;
 
-use crate::capture::RgbdFrame;
-use crate::geometry::isometry_parts;
-use crate::geometry::Mask;
-use crate::pipeline::scale::ScaleResult;
-use crate::warnings::Warning;
+use crate::contracts::model::{Exchange, Stage};
+use crate::contracts::stages::{PromptImage, PromptKind};
+use crate::contracts::units::{format_kg, length_text, truncate};
+use crate::contracts::{
+    Backend, Detection, FrameOutput, FuseMethod, Fused, RgbdFrame, ScaleResult, Tool, Warning,
+};
+use crate::geometry::{isometry_parts, Mask};
+use crate::pipeline::agent::answers;
+use crate::pipeline::{Recorder, Replay};
 
 pub const APP_ID: &str = "physquant";
 
@@ -315,9 +319,9 @@ impl Viewer {
 
     pub fn scale(&self, frame: usize, log_time_ns: u64, s: &ScaleResult) -> anyhow::Result<()> {
         self.at(frame, log_time_ns);
-        let p = |e: &crate::pipeline::scale::ExtremePoint| (e.px[0] as f32, e.px[1] as f32);
+        let p = |e: &crate::contracts::ExtremePoint| (e.px[0] as f32, e.px[1] as f32);
         let fmt = |v: Option<f64>, a: &str| match v {
-            Some(m) => format!("{a} {}", crate::pipeline::prompt::length_text(m)),
+            Some(m) => format!("{a} {}", length_text(m)),
             None => format!("{a} ?"),
         };
         self.rec
@@ -449,7 +453,7 @@ impl ViewerRecorder {
 }
 
 /// One exchange for a person: what was asked, with which images, what came back.
-pub fn exchange_markdown(ex: &crate::vlm::Exchange) -> String {
+pub fn exchange_markdown(ex: &Exchange) -> String {
     let mut md = format!(
         "## {}{}\n\n`{}` · model `{}` · {} ms · {} attempt(s) · request `{}`\n\n",
         ex.stage.name().replace('_', " "),
@@ -474,17 +478,11 @@ pub fn exchange_markdown(ex: &crate::vlm::Exchange) -> String {
         ));
     }
     if let Some(r) = &ex.reasoning {
-        md.push_str(&format!(
-            "\n**Reasoning**\n\n{}\n",
-            crate::vlm::truncate(r, 4000)
-        ));
+        md.push_str(&format!("\n**Reasoning**\n\n{}\n", truncate(r, 4000)));
     }
     match (&ex.reply_text, &ex.error) {
         (_, Some(e)) => md.push_str(&format!("\n**Error**: {e}\n")),
-        (Some(t), None) => md.push_str(&format!(
-            "\n**Reply**\n\n{}\n",
-            crate::vlm::truncate(t, 6000)
-        )),
+        (Some(t), None) => md.push_str(&format!("\n**Reply**\n\n{}\n", truncate(t, 6000))),
         _ => {}
     }
     if !ex.reply_images.is_empty() {
@@ -494,17 +492,12 @@ pub fn exchange_markdown(ex: &crate::vlm::Exchange) -> String {
         ));
     }
     if let (Some(t), None) = (&ex.reply_text, &ex.error) {
-        use crate::vlm::{parse, Stage};
         let parsed = match ex.stage {
-            Stage::Mass | Stage::MassReask => Some(match parse::parse_mass(t) {
-                Some(p) => format!(
-                    "{} kg (from {:?})",
-                    crate::pipeline::format_kg(p.kg),
-                    p.snippet
-                ),
+            Stage::Mass | Stage::MassReask => Some(match answers::parse_mass(t) {
+                Some(p) => format!("{} kg (from {:?})", format_kg(p.kg), p.snippet),
                 None => "no \"Answer: X kg\" found".to_owned(),
             }),
-            Stage::ToolSelection => Some(match parse::parse_tools(t) {
+            Stage::ToolSelection => Some(match answers::parse_tools(t) {
                 Some((tools, _, unknown)) => {
                     let mut names: Vec<&str> = tools.iter().map(|t| t.name()).collect();
                     if names.is_empty() {
@@ -531,53 +524,107 @@ pub fn exchange_markdown(ex: &crate::vlm::Exchange) -> String {
     md
 }
 
-impl crate::pipeline::Recorder for ViewerRecorder {
-    fn frame(
-        &mut self,
-        capture: &crate::capture::Capture,
-        frame: &RgbdFrame,
-        depth_in_color: &crate::geometry::DepthMap,
-    ) -> anyhow::Result<()> {
+/// The estimate explained, for the viewer's reasoning panel.
+pub fn estimate_markdown(replay: &Replay) -> String {
+    let s = &replay.summary;
+    let mut md = String::new();
+    md.push_str("# Mass estimate (geometry backend)\n\n");
+    md.push_str("No model was asked: the embedded estimator multiplies the fused volume by a density prior.\n\n");
+    if let Some(f) = &replay.fused {
+        md.push_str(&format!(
+            "- **Volume**: {:.3e} m³ enclosed ({}; {} view(s){}).\n- **Size**: {} × {} × {} (length × width × height on the support plane).\n",
+            f.volume_m3,
+            f.method.name().replace('_', " "),
+            f.views,
+            f.shape_prior.as_ref().map(|p| format!(", {p} prior")).unwrap_or_default(),
+            length_text(f.length_m),
+            length_text(f.width_m),
+            length_text(f.height_m),
+        ));
+    }
+    if let Some(e) = &replay.estimate {
+        md.push_str(&format!(
+            "- **Density prior**: {} — {} at {:.0} kg/m³ × fill {:.2} = {:.0} kg/m³.\n",
+            e.prior_key
+                .as_deref()
+                .map(|k| format!("\"{k}\""))
+                .unwrap_or_else(|| "generic (no label matched)".into()),
+            e.material,
+            e.density_kg_m3,
+            e.fill,
+            e.effective_density_kg_m3
+        ));
+        md.push_str(&format!(
+            "- **Mass**: **{} kg** (interval {}–{} kg).\n",
+            format_kg(e.mass_kg),
+            format_kg(e.interval_kg[0]),
+            format_kg(e.interval_kg[1])
+        ));
+    }
+    if let (Some(t), Some(r)) = (s.true_mass_kg, s.mnre) {
+        md.push_str(&format!(
+            "- **Ground truth**: {} kg (min ratio {:.3}).\n",
+            format_kg(t),
+            r
+        ));
+    }
+    if let Some(x) = &s.extent_m {
+        md.push_str(&format!(
+            "- **Paper scale estimate** (median over frames): X {}, Y {}.\n",
+            x.x.map(length_text).unwrap_or_else(|| "?".into()),
+            x.y.map(length_text).unwrap_or_else(|| "?".into()),
+        ));
+    }
+    if !s.warnings.is_empty() {
+        md.push_str(&format!(
+            "\n**{} warning(s)** — see the warnings panel.\n",
+            s.warnings.len()
+        ));
+    }
+    if let Some(a) = &s.answer_text {
+        md.push_str(&format!("\n> {a}\n"));
+    }
+    md
+}
+
+impl Recorder for ViewerRecorder {
+    fn frame(&mut self, frame: &RgbdFrame) -> anyhow::Result<()> {
         // JPEG and PNG frames go in as they are; raw frames as pixels.
-        let encoded = capture
-            .color_bytes(frame.pair)
-            .ok()
-            .and_then(|b| crate::capture::decode::compressed_payload(capture.color_kind(), &b));
-        self.viewer.frame(frame, encoded.as_deref(), depth_in_color)
+        let encoded = frame.color_encoded.as_ref().map(|e| e.bytes.as_slice());
+        self.viewer.frame(frame, encoded, &frame.depth_in_color())
     }
 
-    fn detection(
-        &mut self,
-        frame: &RgbdFrame,
-        det: &crate::pipeline::Detection,
-        mask_color: &Mask,
-        label: &str,
-    ) -> anyhow::Result<()> {
-        let text = format!("{label} ({})", det.source.replace('_', " "));
+    fn detection(&mut self, frame: &RgbdFrame, det: &Detection, label: &str) -> anyhow::Result<()> {
+        let text = format!("{label} ({})", det.source.name().replace('_', " "));
         self.viewer
             .detection(frame.index, frame.log_time_ns, det.bbox_px, &text)?;
-        self.viewer.mask(frame.index, frame.log_time_ns, mask_color)
+        self.viewer
+            .mask(frame.index, frame.log_time_ns, &det.mask_color)
     }
 
     fn scale(&mut self, frame: &RgbdFrame, s: &ScaleResult) -> anyhow::Result<()> {
         self.viewer.scale(frame.index, frame.log_time_ns, s)
     }
 
-    fn single_view_mass(&mut self, frame: usize, log_time_ns: u64, kg: f64) -> anyhow::Result<()> {
-        self.viewer
-            .mass(paths::MASS_PER_FRAME, frame, log_time_ns, kg)
+    fn single_view_mass(&mut self, frame: &FrameOutput) -> anyhow::Result<()> {
+        match frame.single_view_mass_kg {
+            Some(kg) => self
+                .viewer
+                .mass(paths::MASS_PER_FRAME, frame.index, frame.log_time_ns, kg),
+            None => Ok(()),
+        }
     }
 
-    fn fused(&mut self, fused: &crate::pipeline::fuse::Fused) -> anyhow::Result<()> {
+    fn fused(&mut self, fused: &Fused) -> anyhow::Result<()> {
         self.viewer.object_points(&fused.points)?;
-        let posed = fused.method != "single_view";
+        let posed = fused.method != FuseMethod::SingleView;
         self.viewer.world_axes(posed)?;
         if let (Some(grid), true) = (&fused.grid, posed) {
             let label = format!(
                 "{} x {} x {}",
-                crate::pipeline::prompt::length_text(fused.length_m),
-                crate::pipeline::prompt::length_text(fused.width_m),
-                crate::pipeline::prompt::length_text(fused.height_m)
+                length_text(fused.length_m),
+                length_text(fused.width_m),
+                length_text(fused.height_m)
             );
             self.viewer.object_box(
                 grid,
@@ -588,28 +635,25 @@ impl crate::pipeline::Recorder for ViewerRecorder {
         Ok(())
     }
 
-    fn prompt_image(
-        &mut self,
-        name: &str,
-        _log_time_ns: u64,
-        _format: &str,
-        bytes: &[u8],
-    ) -> anyhow::Result<()> {
-        if name.starts_with("frame") {
+    fn prompt_image(&mut self, p: &PromptImage) -> anyhow::Result<()> {
+        let PromptKind::Tool(tool) = p.kind else {
             // The frames a model sees are the camera frames, resized: not logged twice.
             return Ok(());
+        };
+        if tool == Tool::CrossSection {
+            self.viewer
+                .image_png(paths::CROSS_SECTION, &p.image.bytes)?;
         }
-        if name == crate::pipeline::Tool::CrossSection.name() {
-            self.viewer.image_png(paths::CROSS_SECTION, bytes)?;
-        }
-        self.viewer
-            .image_png(&format!("{}/{name}", paths::PROMPT), bytes)
+        self.viewer.image_png(
+            &format!("{}/{}", paths::PROMPT, tool.name()),
+            &p.image.bytes,
+        )
     }
 
-    fn vlm(&mut self, ex: &crate::vlm::Exchange, _log_time_ns: u64) -> anyhow::Result<()> {
+    fn exchange(&mut self, ex: &Exchange, _log_time_ns: u64) -> anyhow::Result<()> {
         // Gathered per stage, logged once with the estimate.
         let stage = match ex.stage {
-            crate::vlm::Stage::MassReask => crate::vlm::Stage::Mass,
+            Stage::MassReask => Stage::Mass,
             s => s,
         };
         let doc = self.stage_docs.entry(stage.name().to_owned()).or_default();
@@ -617,19 +661,14 @@ impl crate::pipeline::Recorder for ViewerRecorder {
         Ok(())
     }
 
-    fn estimate(
-        &mut self,
-        replay: &crate::pipeline::Replay,
-        markdown: &str,
-        _log_time_ns: u64,
-    ) -> anyhow::Result<()> {
+    fn estimate(&mut self, replay: &Replay) -> anyhow::Result<()> {
         // The geometry backend's reasoning is the mass panel; next to a model it is its own.
-        let path = if replay.summary.backend == "geometry" {
+        let path = if replay.summary.backend == Backend::Geometry {
             format!("{}/mass", paths::VLM)
         } else {
             paths::GEOMETRY.to_owned()
         };
-        self.viewer.markdown(&path, markdown)?;
+        self.viewer.markdown(&path, &estimate_markdown(replay))?;
         for (stage, doc) in std::mem::take(&mut self.stage_docs) {
             self.viewer
                 .markdown(&format!("{}/{stage}", paths::VLM), &doc)?;
@@ -643,7 +682,7 @@ impl crate::pipeline::Recorder for ViewerRecorder {
         Ok(())
     }
 
-    fn warning(&mut self, at: (usize, u64), w: &Warning) -> anyhow::Result<()> {
+    fn warning(&mut self, w: &Warning, at: (usize, u64)) -> anyhow::Result<()> {
         self.viewer.warning(at, w)
     }
 

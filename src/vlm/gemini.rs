@@ -5,7 +5,8 @@
 
 use serde_json::{json, Value};
 
-use super::{post_json, ApiKey, HttpSettings, Image, Part, Reply, Request, Turn, Usage, VlmError};
+use super::{post_json, ApiKey, HttpSettings, VlmError};
+use crate::contracts::model::{Image, Part, Reply, Request, Turn, Usage};
 
 pub const DEFAULT_BASE_URL: &str = "https://generativelanguage.googleapis.com";
 

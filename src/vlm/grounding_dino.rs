@@ -2,9 +2,12 @@
 //! with a base64 image and the text classes; predictions are centre-based boxes in pixels.
 //! Thresholds are the paper's: box 0.35, text 0.25.
 
+use std::time::Instant;
+
 use serde_json::{json, Value};
 
-use super::{post_json, ApiKey, HttpSettings, Image, VlmError};
+use super::{post_json, record, seed_of, ApiKey, HttpSettings, VlmError};
+use crate::contracts::model::{Exchange, Image, Reply, Request};
 
 pub const BOX_THRESHOLD: f64 = 0.35;
 pub const TEXT_THRESHOLD: f64 = 0.25;
@@ -88,5 +91,50 @@ impl GroundingDino {
             }
         }
         Ok((best, attempts))
+    }
+
+    /// One grounding call answered by the detector and recorded like a model exchange: the
+    /// reply is the best box as `[{"bbox_2d": [x0, y0, x1, y1], "label", "confidence"}]` in
+    /// the sent image's pixels (or `[]`), under the digest of `req`.
+    pub async fn exchange(&self, req: &Request) -> (Option<Reply>, Exchange) {
+        let started = Instant::now();
+        let digest = req.digest();
+        let label = req.target.clone().unwrap_or_default();
+        let im = req
+            .images()
+            .next()
+            .cloned()
+            .unwrap_or_else(|| Image::jpeg(Vec::new(), "none"));
+        let result = self
+            .detect(&im, &label, seed_of(&digest))
+            .await
+            .map(|(best, attempts)| {
+                let text = match best {
+                    Some(b) => {
+                        json!([{"bbox_2d": b.bbox, "label": label, "confidence": b.confidence}])
+                            .to_string()
+                    }
+                    None => "[]".to_owned(),
+                };
+                let reply = Reply {
+                    text,
+                    reasoning: None,
+                    images: Vec::new(),
+                    usage: Default::default(),
+                    model: None,
+                    raw_turn: None,
+                };
+                (reply, attempts)
+            });
+        let ex = record(
+            req,
+            digest,
+            "grounding-dino",
+            Some("grounding-dino".into()),
+            &result,
+            Some(&self.key),
+            started,
+        );
+        (result.ok().map(|(r, _)| r), ex)
     }
 }

@@ -6,7 +6,8 @@
 
 use serde_json::{json, Value};
 
-use super::{post_json, ApiKey, HttpSettings, Part, Reply, Request, Turn, Usage, VlmError};
+use super::{post_json, ApiKey, HttpSettings, VlmError};
+use crate::contracts::model::{Part, Reply, Request, Turn, Usage};
 
 pub const DEFAULT_BASE_URL: &str = "https://api.openai.com/v1";
 

@@ -9,9 +9,10 @@ use std::sync::Mutex;
 
 use base64::Engine as _;
 
-use super::{Exchange, Image, Reply, Request, Stage, VlmError};
+use super::VlmError;
+use crate::contracts::model::{Exchange, Image, Reply, Request, Stage};
+use crate::contracts::run::topics::VLM;
 use crate::mcapio::McapSource;
-use crate::results::topics::VLM;
 
 #[derive(Debug)]
 pub struct Recorded {

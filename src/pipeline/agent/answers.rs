@@ -4,7 +4,7 @@
 
 use serde_json::Value;
 
-use crate::pipeline::Tool;
+use crate::contracts::{BoxFormat, Tool};
 
 /// A parsed mass.
 #[derive(Debug, Clone, PartialEq)]
@@ -334,48 +334,6 @@ pub fn parse_tools(reply: &str) -> Option<(Vec<Tool>, String, Vec<String>)> {
         .unwrap_or("")
         .to_owned();
     Some((tools, reason, unknown))
-}
-
-/// How a model states boxes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum BoxFormat {
-    /// Qwen3-VL: `bbox_2d` [x1, y1, x2, y2] on 0–1000.
-    Qwen3,
-    /// Qwen2.5-VL: `bbox_2d` in absolute pixels of the image it was sent.
-    Qwen25,
-    /// Gemini: `box_2d` [ymin, xmin, ymax, xmax] on 0–1000.
-    Gemini,
-}
-
-impl BoxFormat {
-    pub fn parse(s: &str) -> Option<Self> {
-        match s.to_ascii_lowercase().replace(['-', '_', '.'], "").as_str() {
-            "qwen3" | "qwen3vl" | "normalized" => Some(Self::Qwen3),
-            "qwen25" | "qwen25vl" | "absolute" => Some(Self::Qwen25),
-            "gemini" => Some(Self::Gemini),
-            _ => None,
-        }
-    }
-
-    pub fn name(self) -> &'static str {
-        match self {
-            Self::Qwen3 => "qwen3",
-            Self::Qwen25 => "qwen2.5",
-            Self::Gemini => "gemini",
-        }
-    }
-
-    /// The convention a model most likely uses, from its backend and name.
-    pub fn guess(backend: &str, model: &str) -> Self {
-        let m = model.to_ascii_lowercase();
-        if backend == "gemini" || m.contains("gemini") {
-            Self::Gemini
-        } else if m.contains("qwen2.5") || m.contains("qwen2_5") || m.contains("qwen25") {
-            Self::Qwen25
-        } else {
-            Self::Qwen3
-        }
-    }
 }
 
 /// The first box in a grounding reply, in pixels of an image `w` x `h` (the image the model was

@@ -5,7 +5,7 @@ use std::collections::BTreeMap;
 
 use serde::{Deserialize, Serialize};
 
-use crate::warnings::Warning;
+use super::warning::{Warning, WarningCode, WarningStage};
 
 pub const CAPTURE_METADATA: &str = "physquant.capture";
 
@@ -38,8 +38,8 @@ impl CaptureMeta {
                 Ok(v) if v.is_finite() && v > 0.0 => Some(v),
                 _ => {
                     warnings.push(Warning::new(
-                        "read",
-                        "bad_metadata",
+                        WarningStage::Read,
+                        WarningCode::BadMetadata,
                         format!(
                             "{CAPTURE_METADATA} field `{key}` = {value:?} is not a positive \
                              number; ignored"

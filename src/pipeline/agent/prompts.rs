@@ -3,7 +3,7 @@
 
 use serde_json::{json, Value};
 
-use super::parse::BoxFormat;
+use crate::contracts::BoxFormat;
 
 /// Stage 1 (paper).
 pub const TOOL_SELECTION: &str = "You will be given an image of an object. Your task is to \
@@ -81,5 +81,3 @@ pub fn grounding(label: &str, format: BoxFormat) -> String {
         ),
     }
 }
-
-pub const PING: &str = "Reply with the single word: pong";

@@ -1,0 +1,55 @@
+//! A progress bar on stderr for long jobs (rendering, importing), drawn only when stderr is a
+//! terminal.
+
+use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+/// A bar with a label, the count, the rate and the time left.
+pub struct Progress {
+    bar: ProgressBar,
+}
+
+impl Progress {
+    pub fn new(label: &str) -> Self {
+        let bar = ProgressBar::with_draw_target(Some(0), ProgressDrawTarget::stderr());
+        let style =
+            ProgressStyle::with_template("{prefix} [{bar:30}] {pos}/{len} ({per_sec}, {eta} left)")
+                .unwrap_or_else(|_| ProgressStyle::default_bar())
+                .progress_chars("#> ");
+        bar.set_style(style);
+        bar.set_prefix(label.to_owned());
+        Self { bar }
+    }
+
+    pub fn set_label(&self, label: &str) {
+        self.bar.set_prefix(label.to_owned());
+    }
+
+    /// Reports `done` of `total` (a `done` beyond `total` is shown as done).
+    pub fn update(&self, done: usize, total: usize) {
+        self.bar.set_length(total as u64);
+        self.bar.set_position(done.min(total) as u64);
+        if done >= total {
+            self.bar.finish();
+        }
+    }
+}
+
+impl Drop for Progress {
+    fn drop(&mut self) {
+        if !self.bar.is_finished() {
+            self.bar.abandon();
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn more_done_than_total_does_not_panic() {
+        let p = Progress::new("test");
+        p.update(5, 3);
+        p.update(0, 0);
+    }
+}

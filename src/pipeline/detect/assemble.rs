@@ -1,0 +1,290 @@
+//! One frame's detection from what segmentation, the target choice and the color cue found:
+//! the target's mask on the depth grid and in color pixels, its box, and what went wrong.
+
+use nalgebra::Vector3;
+
+use super::segment::{DepthView, Segmentation};
+use super::FrameHint;
+use crate::contracts::{
+    Detection, DetectionSource, RgbdFrame, TargetHint, Warning, WarningCode, WarningStage,
+};
+use crate::geometry::raster::rect_mask;
+use crate::geometry::Mask;
+
+/// The chosen component's mask on the depth grid.
+pub fn component_mask(seg: &Segmentation, index: usize) -> Mask {
+    let id = index as u32 + 1;
+    Mask {
+        width: seg.depth_width,
+        height: seg.depth_height,
+        data: seg.labels.iter().map(|l| *l == id).collect(),
+    }
+}
+
+/// Maps a depth-grid mask into color pixels. Without an extrinsic each color pixel takes the
+/// depth pixel on its ray; with one, the mask's points are splatted and the gaps closed.
+pub fn mask_to_color(mask: &Mask, view: &DepthView<'_>) -> Mask {
+    let (cw, ch) = (view.color_k.width, view.color_k.height);
+    let mut out = Mask::new(cw, ch);
+    if view.color_from_depth.translation.vector.norm() < 1e-9
+        && view.color_from_depth.rotation.angle() < 1e-9
+    {
+        let col: Vec<Option<u32>> = (0..cw)
+            .map(|u| {
+                let x = (u as f64 - view.color_k.cx) / view.color_k.fx;
+                let du = (view.depth_k.fx * x + view.depth_k.cx).round();
+                (du >= 0.0 && du < mask.width as f64).then_some(du as u32)
+            })
+            .collect();
+        for v in 0..ch {
+            let y = (v as f64 - view.color_k.cy) / view.color_k.fy;
+            let dv = (view.depth_k.fy * y + view.depth_k.cy).round();
+            if dv < 0.0 || dv >= mask.height as f64 {
+                continue;
+            }
+            let row = dv as u32;
+            for (u, du) in col.iter().enumerate() {
+                if let Some(du) = du {
+                    out.data[v as usize * cw as usize + u] = mask.get(*du, row);
+                }
+            }
+        }
+        return out;
+    }
+    let r = ((view.color_k.fx / view.depth_k.fx).ceil() as i64).clamp(1, 16);
+    for v in 0..mask.height {
+        for u in 0..mask.width {
+            if !mask.get(u, v) {
+                continue;
+            }
+            if let Some((_, (x, y))) = view.point(u, v) {
+                for dy in -r..=r {
+                    for dx in -r..=r {
+                        let (px, py) = (x.round() as i64 + dx, y.round() as i64 + dy);
+                        if px >= 0 && py >= 0 && px < cw as i64 && py < ch as i64 {
+                            out.data[py as usize * cw as usize + px as usize] = true;
+                        }
+                    }
+                }
+            }
+        }
+    }
+    // The splat radius already closes small gaps; shrink back by it.
+    out.erode((r / 2) as u32)
+}
+
+/// Keeps only the depth pixels whose color projection falls inside `r` grown by `margin` of
+/// its size on each side.
+pub fn clip_to_rect(mask: &mut Mask, view: &DepthView<'_>, r: &[f64; 4], margin: f64) {
+    let (mw, mh) = ((r[2] - r[0]) * margin, (r[3] - r[1]) * margin);
+    let g = [r[0] - mw, r[1] - mh, r[2] + mw, r[3] + mh];
+    let w = mask.width;
+    for i in 0..mask.data.len() {
+        if !mask.data[i] {
+            continue;
+        }
+        let (u, v) = (i as u32 % w, i as u32 / w);
+        let inside = view
+            .point(u, v)
+            .is_some_and(|(_, (x, y))| x >= g[0] && x < g[2] && y >= g[1] && y < g[3]);
+        mask.data[i] = inside;
+    }
+}
+
+/// Color-pixel bounding box of a depth-grid mask's points.
+pub fn mask_bbox_px(mask: &Mask, view: &DepthView<'_>) -> Option<[f64; 4]> {
+    let mut b = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    for (i, m) in mask.data.iter().enumerate() {
+        if !*m {
+            continue;
+        }
+        let (u, v) = (i as u32 % mask.width, i as u32 / mask.width);
+        if let Some((_, (x, y))) = view.point(u, v) {
+            b = [b[0].min(x), b[1].min(y), b[2].max(x), b[3].max(y)];
+        }
+    }
+    b[0].is_finite().then_some(b)
+}
+
+/// Depth-grid pixels whose rays fall inside a color-pixel rectangle.
+pub fn rect_on_depth_grid(view: &DepthView<'_>, r: &[f64; 4]) -> Mask {
+    let (w, h) = (view.depth.width, view.depth.height);
+    let mut m = Mask::new(w, h);
+    for v in 0..h {
+        for u in 0..w {
+            let dir = view.color_from_depth.rotation
+                * Vector3::new(
+                    (u as f64 - view.depth_k.cx) / view.depth_k.fx,
+                    (v as f64 - view.depth_k.cy) / view.depth_k.fy,
+                    1.0,
+                );
+            if let Some((x, y)) = view.color_k.project(&dir) {
+                if x >= r[0] && x < r[2] && y >= r[1] && y < r[3] {
+                    m.data[v as usize * w as usize + u as usize] = true;
+                }
+            }
+        }
+    }
+    m
+}
+
+/// One frame's detection and the warnings it raised, in the order raised.
+pub struct Found {
+    pub detection: Option<Detection>,
+    pub warnings: Vec<Warning>,
+}
+
+/// Builds a frame's detection from its segmentation, the chosen component, the color cue and
+/// the hint: a component (clipped to the box when there is one), the cue's silhouette, the box
+/// itself when nothing stands out of the plane inside it, or nothing.
+pub fn assemble(
+    f: &RgbdFrame,
+    seg: Option<&Segmentation>,
+    pick: Option<usize>,
+    cue: Option<Mask>,
+    h: &FrameHint,
+) -> Found {
+    let view = DepthView::of(f);
+    let hint = &h.hint;
+    let mut warnings = Vec::new();
+    let det = match (seg, pick) {
+        (Some(s), Some(i)) => Some(from_component(s, i, &view, hint, h.box_from)),
+        (Some(s), None) if cue.is_some() => {
+            let mask = cue.unwrap_or_default();
+            let sx = f.color_k.width as f64 / mask.width as f64;
+            let sy = f.color_k.height as f64 / mask.height as f64;
+            let b = mask.bbox().unwrap_or([0, 0, 0, 0]);
+            Some(Detection {
+                bbox_px: [
+                    b[0] as f64 * sx,
+                    b[1] as f64 * sy,
+                    b[2] as f64 * sx,
+                    b[3] as f64 * sy,
+                ],
+                score: 1.0,
+                source: DetectionSource::ColorParallax,
+                partial: mask.touches_border(),
+                plane: s.plane,
+                plane_threshold_m: s.plane_threshold_m,
+                components: s.components.len(),
+                mask,
+                mask_color: Mask::default(),
+            })
+        }
+        (Some(s), None) if hint.roi.is_some() => {
+            let r = hint.roi.unwrap_or_default();
+            warnings.push(
+                Warning::new(
+                    WarningStage::Detect,
+                    WarningCode::RoiFallback,
+                    format!(
+                        "frame {}: nothing stands out of the support plane in the {} box; the \
+                         box itself is used as the object's mask",
+                        f.index,
+                        if h.box_from.is_some() {
+                            "model's"
+                        } else {
+                            "--roi"
+                        }
+                    ),
+                )
+                .at_frame(f.index),
+            );
+            Some(Detection {
+                bbox_px: r,
+                score: 0.0,
+                source: DetectionSource::Roi,
+                partial: false,
+                plane: s.plane,
+                plane_threshold_m: s.plane_threshold_m,
+                components: s.components.len(),
+                mask: rect_on_depth_grid(&view, &r),
+                mask_color: Mask::default(),
+            })
+        }
+        (seg, _) => {
+            let why = if seg.is_none() {
+                "too little depth to find a support plane"
+            } else {
+                "nothing stands out of the support plane"
+            };
+            warnings.push(
+                Warning::new(
+                    WarningStage::Detect,
+                    WarningCode::NoObject,
+                    format!("frame {}: no object found ({why})", f.index),
+                )
+                .at_frame(f.index),
+            );
+            None
+        }
+    };
+    let detection = det.map(|mut d| {
+        d.mask_color = if d.source == DetectionSource::Roi {
+            rect_mask(f.color_k.width, f.color_k.height, &d.bbox_px)
+        } else {
+            mask_to_color(&d.mask, &view)
+        };
+        if d.partial {
+            warnings.push(
+                Warning::new(
+                    WarningStage::Detect,
+                    WarningCode::ObjectPartiallyOutside,
+                    format!(
+                        "frame {}: the object touches the image border and may be cut off",
+                        f.index
+                    ),
+                )
+                .at_frame(f.index),
+            );
+        }
+        d
+    });
+    Found {
+        detection,
+        warnings,
+    }
+}
+
+/// The chosen component as a detection; a box (the user's or a model's) bounds the object:
+/// what lies outside it is something else that touches it (a chair, the wall behind).
+fn from_component(
+    s: &Segmentation,
+    i: usize,
+    view: &DepthView<'_>,
+    hint: &TargetHint,
+    box_from: Option<DetectionSource>,
+) -> Detection {
+    let mut mask = component_mask(s, i);
+    if let Some(r) = &hint.roi {
+        clip_to_rect(&mut mask, view, r, 0.1);
+    }
+    let c = &s.components[i];
+    let total: usize = s.components.iter().map(|c| c.pixels).sum();
+    let bbox_px = if hint.roi.is_some() {
+        mask_bbox_px(&mask, view).unwrap_or(c.bbox_px)
+    } else {
+        c.bbox_px
+    };
+    let partial = if hint.roi.is_some() {
+        mask.touches_border()
+    } else {
+        c.touches_border
+    };
+    Detection {
+        bbox_px,
+        score: c.pixels as f64 / total.max(1) as f64,
+        source: box_from.unwrap_or(DetectionSource::DepthComponent),
+        partial,
+        plane: s.plane,
+        plane_threshold_m: s.plane_threshold_m,
+        components: s.components.len(),
+        mask,
+        mask_color: Mask::default(),
+    }
+}

@@ -1,0 +1,123 @@
+//! Stage: object detection with the embedded depth detector, refined by a model's box where
+//! there is one.
+//!
+//! Per frame: segment by depth ([`segment`]), choose the target ([`choose`]); across posed
+//! frames, re-choose outliers so that every view shows the same object; where depth shows
+//! nothing, the plane-parallax color cue ([`parallax`]); then build each frame's detection
+//! ([`assemble`]). Everything is in the color camera's frame; masks live on the depth grid and
+//! are mapped into color pixels for the stages that measure in them.
+
+pub mod assemble;
+pub mod choose;
+pub mod parallax;
+pub mod segment;
+
+use rayon::prelude::*;
+
+use crate::contracts::{Detection, DetectionSource, RgbdFrame, TargetHint, Warnings};
+pub use segment::{min_height, Component, DepthView, Segmentation};
+
+/// What is known about the target in one frame before detection.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct FrameHint {
+    pub hint: TargetHint,
+    /// Set when the box of `hint` came from a grounding model, not from the user.
+    pub box_from: Option<DetectionSource>,
+}
+
+/// Detects the target in every frame (None where nothing was found, with a warning); fails
+/// when no frame shows anything. `file` names the capture in that error.
+pub fn detect(
+    frames: &[RgbdFrame],
+    hints: &[FrameHint],
+    seed: u64,
+    file: &str,
+    warnings: &mut Warnings,
+) -> anyhow::Result<Vec<Option<Detection>>> {
+    let segs: Vec<Option<Segmentation>> = frames
+        .par_iter()
+        .zip(hints)
+        .map(|(f, h)| segment::segment(&DepthView::of(f), &h.hint, seed ^ f.index as u64))
+        .collect();
+    let mut picks: Vec<Option<usize>> = segs
+        .iter()
+        .zip(frames)
+        .zip(hints)
+        .map(|((s, f), h)| {
+            s.as_ref()
+                .and_then(|s| choose::choose(s, &h.hint, &f.color_k, None))
+        })
+        .collect();
+    choose::agree_across_views(frames, &segs, hints, &mut picks);
+    let cues = parallax::cues(frames, &segs, &picks, hints);
+    let found: Vec<assemble::Found> = frames
+        .par_iter()
+        .zip(&segs)
+        .zip(&picks)
+        .zip(cues)
+        .zip(hints)
+        .map(|((((f, s), p), cue), h)| assemble::assemble(f, s.as_ref(), *p, cue, h))
+        .collect();
+    let mut detections = Vec::with_capacity(found.len());
+    for f in found {
+        warnings.extend(f.warnings);
+        detections.push(f.detection);
+    }
+    if detections.iter().all(Option::is_none) {
+        anyhow::bail!(
+            "no object found in any of the {} sampled frames of {file}: nothing stands out of \
+             the support plane (a transparent or very flat object?); give --roi X0,Y0,X1,Y1 \
+             around it",
+            detections.len()
+        );
+    }
+    Ok(detections)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_box_on_a_table_is_one_component_nearest_the_centre() {
+        use crate::synth::{self, render, ShapeKind, SynthSpec};
+        // A 10 x 6 x 5 cm box rendered on the table, seen from the orbit's first pose.
+        let spec = SynthSpec {
+            frames: 4,
+            ..SynthSpec::new(ShapeKind::Box)
+        };
+        let (object, mat) = synth::build_object(&spec).unwrap();
+        let pose = synth::orbit(&spec, &object)[0];
+        let scene = render::Scene::new(object, *mat, 0.3);
+        let color_k = synth::color_intrinsics(320, 240, 62.0);
+        let depth_k = color_k.scaled_to(160, 120);
+        let depth = render::render_depth(&scene, &pose, &depth_k, 1, 0);
+        let view = DepthView {
+            depth: &depth,
+            depth_k: &depth_k,
+            color_k: &color_k,
+            color_from_depth: nalgebra::Isometry3::identity(),
+        };
+        let seg = segment::segment(&view, &TargetHint::default(), 3).unwrap();
+        assert_eq!(seg.components.len(), 1, "{:?}", seg.components);
+        let i = choose::choose(&seg, &TargetHint::default(), &color_k, None).unwrap();
+        let c = &seg.components[i];
+        assert!((c.height_m - 0.05).abs() < 0.006, "{c:?}");
+        assert!(!c.touches_border);
+        // Its box holds the image centre, and an ROI elsewhere finds nothing.
+        assert!(c.bbox_px[0] < 160.0 && c.bbox_px[2] > 160.0, "{c:?}");
+        let far = TargetHint {
+            roi: Some([0.0, 0.0, 20.0, 20.0]),
+            point: None,
+        };
+        assert_eq!(choose::choose(&seg, &far, &color_k, None), None);
+        let mask = assemble::component_mask(&seg, i);
+        assert_eq!(mask.count(), c.pixels);
+        // In color pixels the mask is four times as many pixels (twice the resolution).
+        let in_color = assemble::mask_to_color(&mask, &view).count() as f64;
+        assert!(
+            (in_color / (4.0 * c.pixels as f64) - 1.0).abs() < 0.1,
+            "{in_color}"
+        );
+    }
+}

@@ -1,0 +1,16 @@
+//! The integration tests, as one test binary (one link of the library instead of one per
+//! file). Each module is one area; `cargo test --release --test physquant <area>::` runs one.
+
+mod common;
+
+mod cli;
+mod damage;
+mod golden;
+mod import;
+mod mcap_conformance;
+mod real_fixtures;
+mod recordings;
+mod replay;
+mod viewer;
+mod vlm_backends;
+mod vlm_replay;
