@@ -201,7 +201,7 @@ impl Recorder for RunRecorder {
         let t = frame.log_time_ns;
         self.writer.detection(t, det.bbox_px, label)?;
         self.writer
-            .mask(t, &frame.color_frame_id, &det.mask_color)?;
+            .mask(t, &frame.color_frame_id, &det.mask_color.full())?;
         #[derive(Serialize)]
         struct DetectionRecord<'a> {
             frame: usize,

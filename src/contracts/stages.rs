@@ -9,7 +9,7 @@ use serde::{Deserialize, Serialize};
 use super::frame::EncodedImage;
 use super::warning::{named_enum, Warning};
 use super::{Backend, Tool};
-use crate::geometry::{Mask, Plane, VoxelGrid};
+use crate::geometry::{Mask, PlacedMask, Plane, VoxelGrid};
 
 named_enum! {
     /// Where a frame's target mask came from.
@@ -158,9 +158,10 @@ pub struct Detection {
     /// Target mask on the depth grid.
     #[serde(skip)]
     pub mask: Mask,
-    /// The same mask in color pixels (what the viewer shows and the scale stage measures).
+    /// The same mask in color pixels (what the viewer shows and the scale stage measures),
+    /// kept as its bounding box.
     #[serde(skip)]
-    pub mask_color: Mask,
+    pub mask_color: PlacedMask,
 }
 
 /// One sampled frame's results.

@@ -13,7 +13,7 @@ use serde::{Deserialize, Serialize};
 
 pub use hull::{convex_hull, inside_convex, min_area_rect, polygon_area, OrientedRect};
 pub use plane::{fit_plane_lsq, fit_plane_ransac, Plane};
-pub use raster::{register_depth, DepthMap, Mask};
+pub use raster::{register_depth, DepthMap, Mask, PlacedMask};
 pub use voxel::VoxelGrid;
 
 /// Pinhole intrinsics at a given image size.

@@ -2,6 +2,7 @@
 //! color camera's pixels.
 
 use nalgebra::{Isometry3, Point3};
+use rayon::prelude::*;
 
 use super::Intrinsics;
 
@@ -133,6 +134,65 @@ impl Mask {
     }
 }
 
+/// A mask kept as the part of it that is set: its bounding box within a larger grid. A
+/// frame's target in color pixels is a small part of a large image; this keeps it small.
+#[derive(Debug, Clone, PartialEq, Eq, Default)]
+pub struct PlacedMask {
+    /// The full grid's size.
+    pub width: u32,
+    pub height: u32,
+    /// Where the crop's first pixel lies in the full grid.
+    pub x0: u32,
+    pub y0: u32,
+    pub crop: Mask,
+}
+
+impl PlacedMask {
+    /// The mask cropped to its set pixels (an empty mask keeps no pixels).
+    pub fn from_mask(mask: &Mask) -> Self {
+        let (x0, y0, x1, y1) = match mask.bbox() {
+            Some([x0, y0, x1, y1]) => (x0, y0, x1, y1),
+            None => (0, 0, 0, 0),
+        };
+        let mut crop = Mask::new(x1 - x0, y1 - y0);
+        for y in y0..y1 {
+            let src = (y * mask.width + x0) as usize;
+            let dst = ((y - y0) * crop.width) as usize;
+            crop.data[dst..dst + crop.width as usize]
+                .copy_from_slice(&mask.data[src..src + crop.width as usize]);
+        }
+        Self {
+            width: mask.width,
+            height: mask.height,
+            x0,
+            y0,
+            crop,
+        }
+    }
+
+    /// Whether pixel (x, y) of the full grid is set.
+    #[inline]
+    pub fn get(&self, x: u32, y: u32) -> bool {
+        x >= self.x0
+            && y >= self.y0
+            && x - self.x0 < self.crop.width
+            && y - self.y0 < self.crop.height
+            && self.crop.get(x - self.x0, y - self.y0)
+    }
+
+    /// The mask on the full grid.
+    pub fn full(&self) -> Mask {
+        let mut m = Mask::new(self.width, self.height);
+        for y in 0..self.crop.height {
+            let src = (y * self.crop.width) as usize;
+            let dst = ((y + self.y0) * self.width + self.x0) as usize;
+            m.data[dst..dst + self.crop.width as usize]
+                .copy_from_slice(&self.crop.data[src..src + self.crop.width as usize]);
+        }
+        m
+    }
+}
+
 pub fn dilate1(m: &Mask) -> Mask {
     let (w, h) = (m.width as i64, m.height as i64);
     let mut out = m.clone();
@@ -234,16 +294,18 @@ pub fn register_depth(
                 })
                 .collect();
             let dw = depth.width as usize;
-            for (v, dv) in row.iter().enumerate() {
-                let Some(dv) = dv else { continue };
-                let src = &depth.data[*dv as usize * dw..(*dv as usize + 1) * dw];
-                let dst = &mut out.data[v * w as usize..(v + 1) * w as usize];
-                for (d, du) in dst.iter_mut().zip(&col) {
-                    if let Some(du) = du {
-                        *d = src[*du as usize];
+            out.data
+                .par_chunks_mut(w.max(1) as usize)
+                .zip(&row)
+                .for_each(|(dst, dv)| {
+                    let Some(dv) = dv else { return };
+                    let src = &depth.data[*dv as usize * dw..(*dv as usize + 1) * dw];
+                    for (d, du) in dst.iter_mut().zip(&col) {
+                        if let Some(du) = du {
+                            *d = src[*du as usize];
+                        }
                     }
-                }
-            }
+                });
         }
         Some(t) => {
             let footprint = ((color_k.fx / depth_k.fx).max(color_k.fy / depth_k.fy))
@@ -328,5 +390,19 @@ mod tests {
         let e = m.erode(2);
         assert_eq!(e.bbox(), Some([4, 7, 16, 13]));
         assert_eq!(m.erode(6).count(), 0);
+    }
+
+    #[test]
+    fn a_placed_mask_is_the_same_mask() {
+        let mut m = Mask::new(30, 20);
+        for (x, y) in [(3, 4), (10, 4), (7, 15), (29, 19)] {
+            m.data[y * 30 + x] = true;
+        }
+        let p = PlacedMask::from_mask(&m);
+        assert_eq!((p.x0, p.y0, p.crop.width, p.crop.height), (3, 4, 27, 16));
+        assert_eq!(p.full(), m);
+        assert!(p.get(29, 19) && p.get(7, 15) && !p.get(0, 0) && !p.get(8, 15));
+        let empty = PlacedMask::from_mask(&Mask::new(5, 5));
+        assert_eq!(empty.full(), Mask::new(5, 5));
     }
 }

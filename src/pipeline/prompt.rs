@@ -13,7 +13,7 @@ use crate::contracts::{
     EncodedImage, ExtremePoint, FrameOutput, Fused, ImageFormat, RgbdFrame, ScaleResult, Tool,
 };
 use crate::draw::{self, BLUE, GREEN, WHITE, YELLOW};
-use crate::geometry::{Mask, VoxelGrid};
+use crate::geometry::{PlacedMask, VoxelGrid};
 
 /// Prompt images are legible at this display width.
 pub const SHOWN_WIDTH: u32 = 640;
@@ -49,7 +49,12 @@ pub fn bbox_image(color: &RgbImage, bbox_px: [f64; 4], label: &str, max_side: u3
 }
 
 /// Scale estimation: the mask, its extreme points and the X (green) and Y (blue) extents.
-pub fn scale_image(color: &RgbImage, mask: &Mask, scale: &ScaleResult, max_side: u32) -> RgbImage {
+pub fn scale_image(
+    color: &RgbImage,
+    mask: &PlacedMask,
+    scale: &ScaleResult,
+    max_side: u32,
+) -> RgbImage {
     let (mut img, s) = base_image(color, max_side);
     // A light tint of the mask, sampled onto the prompt grid.
     let (w, h) = img.dimensions();
@@ -339,8 +344,9 @@ pub struct Prompts {
 }
 
 /// The stage: the tools' images of the reference frame (the first whose object is whole and
-/// measured by depth, else the first with a detection). The cross-section sheet is the image
-/// model's when there is one, else the geometric sheet of the fused shape.
+/// measured by depth, else the first with a detection), in the paper's order. The
+/// cross-section sheet is the image model's when there is one, else the geometric sheet of
+/// the fused shape.
 pub fn tool_images(
     inp: &Inputs<'_>,
     agent: Option<&Agent<'_>>,
@@ -364,48 +370,71 @@ pub fn tool_images(
     };
     let label = inp.label.as_deref().unwrap_or("object");
     let max_side = inp.max_side;
-    for tool in Tool::ALL.iter().filter(|t| inp.tools.contains(t)) {
-        let drawn = match tool {
-            Tool::ObjectDetection => Some(bbox_image(&f.color, det.bbox_px, label, max_side)),
-            Tool::ScaleEstimation => o
-                .scale
-                .as_ref()
-                .map(|s| scale_image(&f.color, &det.mask_color, s, max_side)),
-            Tool::CrossSection => {
-                // The image model's sheet when there is one; else the geometric one.
-                let generated = agent.and_then(|a| a.cross_section(&f.color, det.bbox_px, trace));
-                if let Some(img) = generated {
-                    images.push(PromptImage {
-                        kind: PromptKind::Tool(*tool),
-                        log_time_ns: f.log_time_ns,
-                        image: EncodedImage {
+    let want = |t: Tool| inp.tools.contains(&t);
+    // The image model's sheet when there is one (a model call, made first); the drawn images
+    // in parallel: the box, the scale axes, and the geometric sheet when no model drew one.
+    let generated = want(Tool::CrossSection)
+        .then(|| agent.and_then(|a| a.cross_section(&f.color, det.bbox_px, trace)))
+        .flatten();
+    let jpeg = |img: RgbImage| -> anyhow::Result<EncodedImage> {
+        Ok(EncodedImage {
+            format: ImageFormat::Jpeg,
+            bytes: draw::encode_jpeg(&img, 90)?,
+        })
+    };
+    let (bbox, (scale, sheet)) = rayon::join(
+        || {
+            want(Tool::ObjectDetection)
+                .then(|| jpeg(bbox_image(&f.color, det.bbox_px, label, max_side)))
+                .transpose()
+        },
+        || {
+            rayon::join(
+                || {
+                    o.scale
+                        .as_ref()
+                        .filter(|_| want(Tool::ScaleEstimation))
+                        .map(|s| jpeg(scale_image(&f.color, &det.mask_color, s, max_side)))
+                        .transpose()
+                },
+                || -> anyhow::Result<Option<EncodedImage>> {
+                    if let Some(img) = &generated {
+                        return Ok(Some(EncodedImage {
                             format: ImageFormat::from_mime(&img.mime),
-                            bytes: img.bytes,
-                        },
-                    });
-                    continue;
-                }
-                inp.fused
-                    .and_then(|fu| cross_section_sheet(&f.color, det.bbox_px, fu, max_side / 2))
-            }
-        };
-        let Some(img) = drawn else { continue };
-        let image = if *tool == Tool::CrossSection {
-            EncodedImage {
-                format: ImageFormat::Png,
-                bytes: draw::encode_png(&img)?,
-            }
-        } else {
-            EncodedImage {
-                format: ImageFormat::Jpeg,
-                bytes: draw::encode_jpeg(&img, 90)?,
-            }
-        };
-        images.push(PromptImage {
-            kind: PromptKind::Tool(*tool),
-            log_time_ns: f.log_time_ns,
-            image,
-        });
+                            bytes: img.bytes.clone(),
+                        }));
+                    }
+                    let drawn = want(Tool::CrossSection)
+                        .then(|| inp.fused)
+                        .flatten()
+                        .and_then(|fu| {
+                            cross_section_sheet(&f.color, det.bbox_px, fu, max_side / 2)
+                        });
+                    drawn
+                        .map(|img| {
+                            Ok(EncodedImage {
+                                format: ImageFormat::Png,
+                                bytes: draw::encode_png(&img)?,
+                            })
+                        })
+                        .transpose()
+                },
+            )
+        },
+    );
+    let drawn = [
+        (Tool::ObjectDetection, bbox?),
+        (Tool::ScaleEstimation, scale?),
+        (Tool::CrossSection, sheet?),
+    ];
+    for (tool, image) in drawn {
+        if let Some(image) = image {
+            images.push(PromptImage {
+                kind: PromptKind::Tool(tool),
+                log_time_ns: f.log_time_ns,
+                image,
+            });
+        }
     }
     Ok(Prompts { reference, images })
 }

@@ -242,7 +242,7 @@ fn measure_frame(f: &RgbdFrame, det: &Detection) -> (Option<ScaleResult>, Option
     };
     match measure(
         f.index,
-        &det.mask_color,
+        &det.mask_color.full(),
         &depth_color,
         &f.color_k,
         &det.plane,

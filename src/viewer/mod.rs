@@ -7,6 +7,7 @@
 use std::path::Path;
 
 use anyhow::Context as _;
+use rayon::prelude::*;
 use rerun::blueprint::{
     Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView,
     Spatial3DView, Tabs, TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
@@ -263,11 +264,16 @@ impl Viewer {
                 )
                 .map_err(err)?,
         }
-        let mut mm = Vec::with_capacity(depth_in_color.data.len() * 2);
-        for z in &depth_in_color.data {
-            let v = (z * 1000.0).round().clamp(0.0, 65535.0) as u16;
-            mm.extend_from_slice(&v.to_ne_bytes());
-        }
+        // Millimetres, rows in parallel; the float-to-int cast saturates at 0 and 65535.
+        let w = depth_in_color.width.max(1) as usize;
+        let mut mm = vec![0u8; depth_in_color.data.len() * 2];
+        mm.par_chunks_mut(2 * w)
+            .zip(depth_in_color.data.par_chunks(w))
+            .for_each(|(out, row)| {
+                for (o, z) in out.chunks_exact_mut(2).zip(row) {
+                    o.copy_from_slice(&((z * 1000.0 + 0.5) as u16).to_ne_bytes());
+                }
+            });
         self.rec
             .log(
                 paths::DEPTH,
@@ -599,7 +605,7 @@ impl Recorder for ViewerRecorder {
         self.viewer
             .detection(frame.index, frame.log_time_ns, det.bbox_px, &text)?;
         self.viewer
-            .mask(frame.index, frame.log_time_ns, &det.mask_color)
+            .mask(frame.index, frame.log_time_ns, &det.mask_color.full())
     }
 
     fn scale(&mut self, frame: &RgbdFrame, s: &ScaleResult) -> anyhow::Result<()> {

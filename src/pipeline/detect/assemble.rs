@@ -9,7 +9,7 @@ use crate::contracts::{
     Detection, DetectionSource, RgbdFrame, TargetHint, Warning, WarningCode, WarningStage,
 };
 use crate::geometry::raster::rect_mask;
-use crate::geometry::Mask;
+use crate::geometry::{Mask, PlacedMask};
 
 /// The chosen component's mask on the depth grid.
 pub fn component_mask(seg: &Segmentation, index: usize) -> Mask {
@@ -173,7 +173,7 @@ pub fn assemble(
                 plane_threshold_m: s.plane_threshold_m,
                 components: s.components.len(),
                 mask,
-                mask_color: Mask::default(),
+                mask_color: PlacedMask::default(),
             })
         }
         (Some(s), None) if hint.roi.is_some() => {
@@ -204,7 +204,7 @@ pub fn assemble(
                 plane_threshold_m: s.plane_threshold_m,
                 components: s.components.len(),
                 mask: rect_on_depth_grid(&view, &r),
-                mask_color: Mask::default(),
+                mask_color: PlacedMask::default(),
             })
         }
         (seg, _) => {
@@ -225,11 +225,11 @@ pub fn assemble(
         }
     };
     let detection = det.map(|mut d| {
-        d.mask_color = if d.source == DetectionSource::Roi {
+        d.mask_color = PlacedMask::from_mask(&if d.source == DetectionSource::Roi {
             rect_mask(f.color_k.width, f.color_k.height, &d.bbox_px)
         } else {
             mask_to_color(&d.mask, &view)
-        };
+        });
         if d.partial {
             warnings.push(
                 Warning::new(
@@ -285,6 +285,6 @@ fn from_component(
         plane_threshold_m: s.plane_threshold_m,
         components: s.components.len(),
         mask,
-        mask_color: Mask::default(),
+        mask_color: PlacedMask::default(),
     }
 }
