@@ -405,7 +405,7 @@ pub fn tool_images(
                         }));
                     }
                     let drawn = want(Tool::CrossSection)
-                        .then(|| inp.fused)
+                        .then_some(inp.fused)
                         .flatten()
                         .and_then(|fu| {
                             cross_section_sheet(&f.color, det.bbox_px, fu, max_side / 2)
