@@ -1211,8 +1211,9 @@ pub(crate) fn decompress_chunk(
         }
         "lz4" => {
             let mut out = Vec::new();
-            let res =
-                lz4::Decoder::new(&raw[..]).and_then(|d| d.take(limit + 1).read_to_end(&mut out));
+            let res = lz4_flex::frame::FrameDecoder::new(&raw[..])
+                .take(limit + 1)
+                .read_to_end(&mut out);
             match res {
                 Ok(_) => Bytes::from(out),
                 Err(_) if !complete => Bytes::from(out),
@@ -1240,4 +1241,78 @@ pub(crate) fn decompress_chunk(
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use std::io::Write as _;
+
+    fn record(op: u8, body: &[u8]) -> Vec<u8> {
+        let mut r = vec![op];
+        r.extend_from_slice(&(body.len() as u64).to_le_bytes());
+        r.extend_from_slice(body);
+        r
+    }
+
+    fn string(s: &str) -> Vec<u8> {
+        let mut v = (s.len() as u32).to_le_bytes().to_vec();
+        v.extend_from_slice(s.as_bytes());
+        v
+    }
+
+    /// A file of one LZ4 chunk (a channel and two messages), as other writers make them.
+    fn lz4_file(messages: &[(u64, &[u8])]) -> Vec<u8> {
+        let mut inner = Vec::new();
+        let mut channel = 1u16.to_le_bytes().to_vec();
+        channel.extend_from_slice(&0u16.to_le_bytes());
+        channel.extend(string("/data"));
+        channel.extend(string("json"));
+        channel.extend_from_slice(&0u32.to_le_bytes());
+        inner.extend(record(op::CHANNEL, &channel));
+        for (i, (t, data)) in messages.iter().enumerate() {
+            let mut m = 1u16.to_le_bytes().to_vec();
+            m.extend_from_slice(&(i as u32).to_le_bytes());
+            m.extend_from_slice(&t.to_le_bytes());
+            m.extend_from_slice(&t.to_le_bytes());
+            m.extend_from_slice(data);
+            inner.extend(record(op::MESSAGE, &m));
+        }
+        let mut enc = lz4_flex::frame::FrameEncoder::new(Vec::new());
+        enc.write_all(&inner).unwrap();
+        let compressed = enc.finish().unwrap();
+        let mut chunk = messages[0].0.to_le_bytes().to_vec();
+        chunk.extend_from_slice(&messages[messages.len() - 1].0.to_le_bytes());
+        chunk.extend_from_slice(&(inner.len() as u64).to_le_bytes());
+        chunk.extend_from_slice(&crc32fast::hash(&inner).to_le_bytes());
+        chunk.extend(string("lz4"));
+        chunk.extend_from_slice(&(compressed.len() as u64).to_le_bytes());
+        chunk.extend_from_slice(&compressed);
+        let mut header = string("");
+        header.extend(string("a writer using LZ4"));
+        let mut file = MAGIC.to_vec();
+        file.extend(record(op::HEADER, &header));
+        file.extend(record(op::CHUNK, &chunk));
+        file.extend(record(op::DATA_END, &0u32.to_le_bytes()));
+        file.extend(record(op::FOOTER, &[0u8; 20]));
+        file.extend_from_slice(MAGIC);
+        file
+    }
+
+    #[test]
+    fn lz4_chunks_decompress() {
+        let msgs: [(u64, &[u8]); 2] = [(10, b"{\"a\": 1}"), (20, b"{\"b\": [1, 2, 3]}")];
+        let src = McapSource::from_bytes("lz4.mcap", lz4_file(&msgs)).unwrap();
+        assert!(src.warnings().is_empty(), "{:?}", src.warnings());
+        let got: Vec<(u64, Vec<u8>)> = src
+            .messages()
+            .iter()
+            .map(|loc| {
+                let m = src.read(loc).unwrap();
+                (m.log_time, m.data.to_vec())
+            })
+            .collect();
+        let want: Vec<(u64, Vec<u8>)> = msgs.iter().map(|(t, d)| (*t, d.to_vec())).collect();
+        assert_eq!(got, want);
+    }
 }
