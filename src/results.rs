@@ -180,8 +180,18 @@ impl RunRecorder {
     }
 }
 
-/// How the mass of the estimate record was found.
-fn estimate_method(_summary: &Summary, fused: Option<&Fused>) -> String {
+/// How the mass of the estimate record was found: the model's Stage 2 answer in a model run
+/// (the geometry estimate is in `estimate`), else the geometry backend's method.
+fn estimate_method(summary: &Summary, fused: Option<&Fused>) -> String {
+    if summary.backend.is_model() {
+        let model = summary.model.as_deref().unwrap_or("?");
+        let parsed = if summary.parsed {
+            "answer"
+        } else {
+            "answer (unparsed: no mass)"
+        };
+        return format!("{}: model {model}, Stage 2 {parsed}", summary.backend);
+    }
     match fused {
         Some(f) => format!("geometry: {} volume x density prior", f.method),
         None => "geometry: no volume".to_owned(),

@@ -9,7 +9,7 @@
 //! boxes, a `synth --suite`, and a model run against a scripted loopback server.
 //!
 //! A deliberate change of behaviour re-blesses the files, in a commit that says why:
-//! `cargo test --release --test golden -- --ignored bless`.
+//! `cargo test --release --test physquant golden::bless -- --ignored`.
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};

@@ -254,6 +254,21 @@ fn a_vlm_replay_gives_the_servers_mass_and_its_run_file_replays_without_the_serv
         if m.channel.topic == "/physquant/vlm" {
             vlm_records += 1;
         }
+        if m.channel.topic == "/physquant/estimate" {
+            // The estimate of a model run is the model's, and says so (it used to name the
+            // geometry method).
+            let v: Value = serde_json::from_slice(&m.data).unwrap();
+            assert_eq!(v["mass_kg"], 0.35);
+            assert_eq!(
+                v["method"],
+                format!("openai: model {MODEL}, Stage 2 answer"),
+                "{v}"
+            );
+            assert!(
+                v["estimate"]["mass_kg"].as_f64().is_some(),
+                "the geometry estimate beside"
+            );
+        }
     }
     assert!(texts > 0, "the search sees decompressed content");
     assert_eq!(vlm_records, 1 + frames + 1);
@@ -471,4 +486,14 @@ fn the_viewer_gets_every_stages_exchanges_and_never_the_key() {
     );
     // ...and the key is in none of it.
     assert!(!found(KEY), "the API key reached the viewer");
+    // The geometry panel of a model run says that the model gave the mass (it used to say
+    // that no model was asked).
+    assert!(
+        found("Geometry estimate (beside the openai model)"),
+        "the geometry panel names the model beside it"
+    );
+    assert!(
+        !found("No model was asked"),
+        "the geometry panel of a model run says no model was asked"
+    );
 }

@@ -22,6 +22,7 @@ use crate::contracts::{
 };
 use crate::geometry::{isometry_parts, Mask};
 use crate::pipeline::agent::answers;
+use crate::pipeline::summary::{geometry_answer, min_ratio};
 use crate::pipeline::{Recorder, Replay};
 
 pub const APP_ID: &str = "physquant";
@@ -534,8 +535,25 @@ pub fn exchange_markdown(ex: &Exchange) -> String {
 pub fn estimate_markdown(replay: &Replay) -> String {
     let s = &replay.summary;
     let mut md = String::new();
-    md.push_str("# Mass estimate (geometry backend)\n\n");
-    md.push_str("No model was asked: the embedded estimator multiplies the fused volume by a density prior.\n\n");
+    let model_run = s.backend.is_model();
+    if model_run {
+        md.push_str(&format!(
+            "# Geometry estimate (beside the {} model)\n\n",
+            s.backend
+        ));
+        md.push_str(&format!(
+            "The {} model{} gave the mass (see the mass panel). The embedded estimator computed \
+             this beside it: the fused volume times a density prior.\n\n",
+            s.backend,
+            s.model
+                .as_deref()
+                .map(|m| format!(" `{m}`"))
+                .unwrap_or_default()
+        ));
+    } else {
+        md.push_str("# Mass estimate (geometry backend)\n\n");
+        md.push_str("No model was asked: the embedded estimator multiplies the fused volume by a density prior.\n\n");
+    }
     if let Some(f) = &replay.fused {
         md.push_str(&format!(
             "- **Volume**: {:.3e} m³ enclosed ({}; {} view(s){}).\n- **Size**: {} × {} × {} (length × width × height on the support plane).\n",
@@ -567,7 +585,13 @@ pub fn estimate_markdown(replay: &Replay) -> String {
             format_kg(e.interval_kg[1])
         ));
     }
-    if let (Some(t), Some(r)) = (s.true_mass_kg, s.mnre) {
+    // The ratio of the estimate this panel shows (the geometry one, next to a model).
+    let ratio = if model_run {
+        min_ratio(s.geometry_mass_kg, s.true_mass_kg)
+    } else {
+        s.mnre
+    };
+    if let (Some(t), Some(r)) = (s.true_mass_kg, ratio) {
         md.push_str(&format!(
             "- **Ground truth**: {} kg (min ratio {:.3}).\n",
             format_kg(t),
@@ -587,7 +611,15 @@ pub fn estimate_markdown(replay: &Replay) -> String {
             s.warnings.len()
         ));
     }
-    if let Some(a) = &s.answer_text {
+    let answer = if model_run {
+        replay
+            .estimate
+            .as_ref()
+            .map(|e| geometry_answer(e, replay.fused.as_ref()))
+    } else {
+        s.answer_text.clone()
+    };
+    if let Some(a) = answer {
         md.push_str(&format!("\n> {a}\n"));
     }
     md
