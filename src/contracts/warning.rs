@@ -102,7 +102,7 @@ pub struct Warning {
     /// What happened, for a person.
     pub message: String,
     /// The frame it concerns, when it concerns one (its place on the viewer's timeline).
-    #[serde(skip)]
+    #[serde(default)]
     pub frame: Option<usize>,
 }
 

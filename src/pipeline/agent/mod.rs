@@ -72,7 +72,7 @@ impl Trace {
     fn push(&mut self, ex: Exchange) {
         self.vlm_ms += ex.latency_ms;
         if let Some(e) = &ex.error {
-            self.warnings.push(Warning::new(
+            let mut w = Warning::new(
                 WarningStage::Vlm,
                 WarningCode::VlmFailed,
                 format!(
@@ -82,7 +82,9 @@ impl Trace {
                         .map(|f| format!(" for frame {f}"))
                         .unwrap_or_default()
                 ),
-            ));
+            );
+            w.frame = ex.frame;
+            self.warnings.push(w);
         }
         self.exchanges.push(ex);
     }
