@@ -223,6 +223,60 @@ pub fn render(r: &InspectReport) -> String {
         }
     }
     let _ = writeln!(s, "topics:");
+    render_topics(&mut s, r);
+    let role = |o: &Option<String>| o.clone().unwrap_or_else(|| "none".into());
+    let _ = writeln!(
+        s,
+        "roles:     color {}, depth {}, color intrinsics {}, depth intrinsics {}",
+        role(&r.roles.color),
+        role(&r.roles.depth),
+        role(&r.roles.color_info),
+        role(&r.roles.depth_info)
+    );
+    if !r.roles.poses.is_empty() {
+        let _ = writeln!(s, "           poses {}", r.roles.poses.join(", "));
+    }
+    if !r.roles.robot_state.is_empty() {
+        let _ = writeln!(
+            s,
+            "           robot state {}",
+            r.roles.robot_state.join(", ")
+        );
+    }
+    if let Some(checks) = &r.check {
+        for c in checks {
+            let _ = writeln!(
+                s,
+                "check:     {}: {} decoded, {} failed",
+                c.topic, c.decoded, c.failed
+            );
+        }
+    }
+    for m in &r.metadata {
+        let values: Vec<String> = m
+            .values
+            .iter()
+            .map(|(k, v)| format!("{k}={}", one_line(v)))
+            .collect();
+        let _ = writeln!(s, "metadata:  {}: {}", m.name, values.join(" "));
+    }
+    for a in &r.attachments {
+        let _ = writeln!(
+            s,
+            "attachment: {} ({}, {})",
+            a.name,
+            a.media_type,
+            human_bytes(a.bytes)
+        );
+    }
+    for w in &r.warnings {
+        let _ = writeln!(s, "warning:   {w}");
+    }
+    s
+}
+
+/// One line per topic: schema, encoding, count, what the first message shows, its roles.
+fn render_topics(s: &mut String, r: &InspectReport) {
     let role_of = |t: &TopicInfo| -> Vec<&str> {
         let mut v = Vec::new();
         let is = |o: &Option<String>| o.as_deref() == Some(t.topic.as_str());
@@ -282,58 +336,9 @@ pub fn render(r: &InspectReport) -> String {
             format!("  [{}]", roles.join(", "))
         };
         let _ = writeln!(
-            s,
+            *s,
             "  {:width$}  {} ({})  {} msgs{extra}{roles}",
             t.topic, schema, t.message_encoding, t.messages
         );
     }
-    let role = |o: &Option<String>| o.clone().unwrap_or_else(|| "none".into());
-    let _ = writeln!(
-        s,
-        "roles:     color {}, depth {}, color intrinsics {}, depth intrinsics {}",
-        role(&r.roles.color),
-        role(&r.roles.depth),
-        role(&r.roles.color_info),
-        role(&r.roles.depth_info)
-    );
-    if !r.roles.poses.is_empty() {
-        let _ = writeln!(s, "           poses {}", r.roles.poses.join(", "));
-    }
-    if !r.roles.robot_state.is_empty() {
-        let _ = writeln!(
-            s,
-            "           robot state {}",
-            r.roles.robot_state.join(", ")
-        );
-    }
-    if let Some(checks) = &r.check {
-        for c in checks {
-            let _ = writeln!(
-                s,
-                "check:     {}: {} decoded, {} failed",
-                c.topic, c.decoded, c.failed
-            );
-        }
-    }
-    for m in &r.metadata {
-        let values: Vec<String> = m
-            .values
-            .iter()
-            .map(|(k, v)| format!("{k}={}", one_line(v)))
-            .collect();
-        let _ = writeln!(s, "metadata:  {}: {}", m.name, values.join(" "));
-    }
-    for a in &r.attachments {
-        let _ = writeln!(
-            s,
-            "attachment: {} ({}, {})",
-            a.name,
-            a.media_type,
-            human_bytes(a.bytes)
-        );
-    }
-    for w in &r.warnings {
-        let _ = writeln!(s, "warning:   {w}");
-    }
-    s
 }

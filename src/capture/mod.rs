@@ -383,11 +383,7 @@ impl Capture {
         !self.poses.is_empty()
     }
 
-    pub fn color_kind(&self) -> MessageKind {
-        self.color.kind
-    }
-
-    /// Raw bytes of a frame's color message (the sampler scores sharpness on them).
+    /// Raw bytes of a frame's color message, as recorded.
     pub fn color_bytes(&self, index: usize) -> Result<bytes::Bytes, String> {
         let pair = self.pairs.get(index).ok_or("frame index out of range")?;
         self.source

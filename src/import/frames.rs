@@ -279,136 +279,54 @@ fn nearest<T: Copy>(list: &[(f64, T)], t: f64, tol: f64) -> Option<T> {
         .map(|(_, v)| *v)
 }
 
-pub fn import(
+/// The pairs of a folder (or of `--color`/`--depth`) and what its layout says of the camera.
+struct Found {
+    layout: Layout,
+    pairs: Vec<Pair>,
+    partial: PartialK,
+    /// Ground-truth camera poses (TUM), by time in seconds.
+    poses: Vec<(f64, nalgebra::Isometry3<f64>)>,
+    /// Depth units per metre unless told otherwise.
+    default_scale: f64,
+}
+
+impl Default for Found {
+    fn default() -> Self {
+        Self {
+            layout: Layout::SinglePair,
+            pairs: Vec::new(),
+            partial: PartialK::default(),
+            poses: Vec::new(),
+            default_scale: 1000.0,
+        }
+    }
+}
+
+/// Finds the frame pairs: one pair from the flags, or a folder in one of the known layouts.
+fn find_pairs(
     dir: Option<&Path>,
-    out: &Path,
     opts: &FramesOptions,
     warnings: &mut Warnings,
-    progress: &mut dyn FnMut(usize, usize),
-) -> anyhow::Result<ImportReport> {
-    let mut partial = PartialK::default();
-    let mut poses: Vec<(f64, nalgebra::Isometry3<f64>)> = Vec::new();
-    let mut default_scale = 1000.0;
-    let (layout, pairs) = match (&opts.color, &opts.depth, dir) {
-        (Some(c), Some(d), _) => (
-            Layout::SinglePair,
-            vec![Pair {
+) -> anyhow::Result<Found> {
+    match (&opts.color, &opts.depth, dir) {
+        (Some(c), Some(d), _) => Ok(Found {
+            pairs: vec![Pair {
                 color: c.clone(),
                 depth: d.clone(),
                 time_ns: None,
             }],
-        ),
+            ..Found::default()
+        }),
         (Some(_), None, _) | (None, Some(_), _) => bail!("--color and --depth go together"),
         (None, None, None) => bail!("give a folder, or --color FILE --depth FILE"),
+        (None, None, Some(dir)) if !dir.is_dir() => bail!("{} is not a folder", dir.display()),
         (None, None, Some(dir)) => {
-            if !dir.is_dir() {
-                bail!("{} is not a folder", dir.display());
-            }
             if dir.join("rgb.txt").is_file() && dir.join("depth.txt").is_file() {
-                default_scale = 5000.0;
-                // TUM freiburg "ROS default" intrinsics unless told otherwise.
-                partial = PartialK {
-                    fx: Some(525.0),
-                    fy: Some(525.0),
-                    cx: Some(319.5),
-                    cy: Some(239.5),
-                    ..PartialK::default()
-                };
-                let rgb = tum_list(&dir.join("rgb.txt"), dir)?;
-                let mut depth = tum_list(&dir.join("depth.txt"), dir)?;
-                depth.sort_by(|a, b| a.0.total_cmp(&b.0));
-                if dir.join("groundtruth.txt").is_file() {
-                    poses = tum_poses(&dir.join("groundtruth.txt"))?;
-                }
-                let mut pairs = Vec::new();
-                let mut unpaired = 0;
-                let depth_idx: Vec<(f64, usize)> = depth
-                    .iter()
-                    .enumerate()
-                    .map(|(i, (t, _))| (*t, i))
-                    .collect();
-                for (t, c) in rgb {
-                    // TUM's own association tolerance: 20 ms.
-                    match nearest(&depth_idx, t, 0.02) {
-                        Some(i) => pairs.push(Pair {
-                            color: c,
-                            depth: depth[i].1.clone(),
-                            time_ns: Some((t * 1e9) as u64),
-                        }),
-                        None => unpaired += 1,
-                    }
-                }
-                if unpaired > 0 {
-                    warnings.warn(WarningStage::Import, WarningCode::UnpairedFrames, format!("{unpaired} color frames in {} have no depth frame within 20 ms; skipped", dir.display()));
-                }
-                (Layout::Tum, pairs)
+                tum_pairs(dir, warnings)
             } else if dir.join("camera_params.json").is_file() {
-                partial = parse_intrinsics_json(&dir.join("camera_params.json"))?;
-                let colors = sorted_files(dir, |n| {
-                    n.ends_with("-color.png") || n.ends_with("-color.jpg")
-                })?;
-                let mut pairs = Vec::new();
-                for c in colors {
-                    let name = c.file_name().and_then(|n| n.to_str()).unwrap_or_default();
-                    let stem = name.rsplit_once("-color").map(|x| x.0).unwrap_or_default();
-                    let d = dir.join(format!("{stem}-depth.png"));
-                    if d.is_file() {
-                        pairs.push(Pair {
-                            color: c,
-                            depth: d,
-                            time_ns: None,
-                        });
-                    } else {
-                        warnings.warn(
-                            WarningStage::Import,
-                            WarningCode::UnpairedFrames,
-                            format!("{name} has no {stem}-depth.png beside it; skipped"),
-                        );
-                    }
-                }
-                (Layout::Pairs, pairs)
+                numbered_pairs(dir, warnings)
             } else if dir.join("rgb").is_dir() && dir.join("depth").is_dir() {
-                for name in ["camera_intrinsics.json", "intrinsics.json", "camera.json"] {
-                    if dir.join(name).is_file() {
-                        partial = parse_intrinsics_json(&dir.join(name))?;
-                        break;
-                    }
-                }
-                let colors = sorted_files(&dir.join("rgb"), is_image)?;
-                let depths = sorted_files(&dir.join("depth"), |n| {
-                    n.to_ascii_lowercase().ends_with(".png")
-                })?;
-                let stem = |p: &PathBuf| {
-                    p.file_stem()
-                        .map(|s| s.to_string_lossy().into_owned())
-                        .unwrap_or_default()
-                };
-                let by_stem: BTreeMap<String, PathBuf> =
-                    depths.iter().map(|d| (stem(d), d.clone())).collect();
-                let mut pairs = Vec::new();
-                let same_count = colors.len() == depths.len();
-                for (i, c) in colors.iter().enumerate() {
-                    let d = by_stem
-                        .get(&stem(c))
-                        .cloned()
-                        .or_else(|| same_count.then(|| depths[i].clone()));
-                    match d {
-                        Some(d) => pairs.push(Pair {
-                            color: c.clone(),
-                            depth: d,
-                            time_ns: None,
-                        }),
-                        None => warnings.warn(
-                            WarningStage::Import,
-                            WarningCode::UnpairedFrames,
-                            format!(
-                                "{} has no depth frame of the same name; skipped",
-                                c.display()
-                            ),
-                        ),
-                    }
-                }
-                (Layout::PhysQuantAgent, pairs)
+                physquant_agent_pairs(dir, warnings)
             } else {
                 bail!(
                     "{} holds none of the known layouts: NNNNNN-color.png + NNNNNN-depth.png + \
@@ -418,18 +336,155 @@ pub fn import(
                 );
             }
         }
+    }
+}
+
+/// TUM RGB-D: `rgb.txt` and `depth.txt` associated within 20 ms, `groundtruth.txt` poses.
+fn tum_pairs(dir: &Path, warnings: &mut Warnings) -> anyhow::Result<Found> {
+    // TUM freiburg "ROS default" intrinsics unless told otherwise.
+    let partial = PartialK {
+        fx: Some(525.0),
+        fy: Some(525.0),
+        cx: Some(319.5),
+        cy: Some(239.5),
+        ..PartialK::default()
     };
-    if pairs.is_empty() {
-        bail!("no color/depth pair to import");
+    let rgb = tum_list(&dir.join("rgb.txt"), dir)?;
+    let mut depth = tum_list(&dir.join("depth.txt"), dir)?;
+    depth.sort_by(|a, b| a.0.total_cmp(&b.0));
+    let poses = if dir.join("groundtruth.txt").is_file() {
+        tum_poses(&dir.join("groundtruth.txt"))?
+    } else {
+        Vec::new()
+    };
+    let mut pairs = Vec::new();
+    let mut unpaired = 0;
+    let depth_idx: Vec<(f64, usize)> = depth
+        .iter()
+        .enumerate()
+        .map(|(i, (t, _))| (*t, i))
+        .collect();
+    for (t, c) in rgb {
+        // TUM's own association tolerance: 20 ms.
+        match nearest(&depth_idx, t, 0.02) {
+            Some(i) => pairs.push(Pair {
+                color: c,
+                depth: depth[i].1.clone(),
+                time_ns: Some((t * 1e9) as u64),
+            }),
+            None => unpaired += 1,
+        }
     }
-    let scale = opts
-        .depth_scale
-        .or(partial.depth_scale)
-        .unwrap_or(default_scale);
-    if !(scale.is_finite() && scale > 0.0) {
-        bail!("--depth-scale must be a positive number of depth units per metre");
+    if unpaired > 0 {
+        warnings.warn(
+            WarningStage::Import,
+            WarningCode::UnpairedFrames,
+            format!(
+                "{unpaired} color frames in {} have no depth frame within 20 ms; skipped",
+                dir.display()
+            ),
+        );
     }
-    let (w0, h0) = image_size(&pairs[0].color)?;
+    Ok(Found {
+        layout: Layout::Tum,
+        pairs,
+        partial,
+        poses,
+        default_scale: 5000.0,
+    })
+}
+
+/// `NNNNNN-color.png` + `NNNNNN-depth.png` + `camera_params.json`.
+fn numbered_pairs(dir: &Path, warnings: &mut Warnings) -> anyhow::Result<Found> {
+    let partial = parse_intrinsics_json(&dir.join("camera_params.json"))?;
+    let colors = sorted_files(dir, |n| {
+        n.ends_with("-color.png") || n.ends_with("-color.jpg")
+    })?;
+    let mut pairs = Vec::new();
+    for c in colors {
+        let name = c.file_name().and_then(|n| n.to_str()).unwrap_or_default();
+        let stem = name.rsplit_once("-color").map(|x| x.0).unwrap_or_default();
+        let d = dir.join(format!("{stem}-depth.png"));
+        if d.is_file() {
+            pairs.push(Pair {
+                color: c,
+                depth: d,
+                time_ns: None,
+            });
+        } else {
+            warnings.warn(
+                WarningStage::Import,
+                WarningCode::UnpairedFrames,
+                format!("{name} has no {stem}-depth.png beside it; skipped"),
+            );
+        }
+    }
+    Ok(Found {
+        layout: Layout::Pairs,
+        pairs,
+        partial,
+        ..Found::default()
+    })
+}
+
+/// The PhysQuantAgent layout: `rgb/` + `depth/` (matched by name, else by order) and an
+/// intrinsics file.
+fn physquant_agent_pairs(dir: &Path, warnings: &mut Warnings) -> anyhow::Result<Found> {
+    let mut partial = PartialK::default();
+    for name in ["camera_intrinsics.json", "intrinsics.json", "camera.json"] {
+        if dir.join(name).is_file() {
+            partial = parse_intrinsics_json(&dir.join(name))?;
+            break;
+        }
+    }
+    let colors = sorted_files(&dir.join("rgb"), is_image)?;
+    let depths = sorted_files(&dir.join("depth"), |n| {
+        n.to_ascii_lowercase().ends_with(".png")
+    })?;
+    let stem = |p: &PathBuf| {
+        p.file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_default()
+    };
+    let by_stem: BTreeMap<String, PathBuf> = depths.iter().map(|d| (stem(d), d.clone())).collect();
+    let mut pairs = Vec::new();
+    let same_count = colors.len() == depths.len();
+    for (i, c) in colors.iter().enumerate() {
+        let d = by_stem
+            .get(&stem(c))
+            .cloned()
+            .or_else(|| same_count.then(|| depths[i].clone()));
+        match d {
+            Some(d) => pairs.push(Pair {
+                color: c.clone(),
+                depth: d,
+                time_ns: None,
+            }),
+            None => warnings.warn(
+                WarningStage::Import,
+                WarningCode::UnpairedFrames,
+                format!(
+                    "{} has no depth frame of the same name; skipped",
+                    c.display()
+                ),
+            ),
+        }
+    }
+    Ok(Found {
+        layout: Layout::PhysQuantAgent,
+        pairs,
+        partial,
+        ..Found::default()
+    })
+}
+
+/// The color camera at the first frame's size: the flags over the folder's intrinsics file.
+fn color_intrinsics(
+    opts: &FramesOptions,
+    partial: &PartialK,
+    first: &Path,
+) -> anyhow::Result<Intrinsics> {
+    let (w0, h0) = image_size(first)?;
     let k = Intrinsics {
         width: partial.width.unwrap_or(w0),
         height: partial.height.unwrap_or(h0),
@@ -457,6 +512,34 @@ pub fn import(
     } else {
         k.scaled_to(w0, h0)
     };
+    Ok(color_k)
+}
+
+pub fn import(
+    dir: Option<&Path>,
+    out: &Path,
+    opts: &FramesOptions,
+    warnings: &mut Warnings,
+    progress: &mut dyn FnMut(usize, usize),
+) -> anyhow::Result<ImportReport> {
+    let Found {
+        layout,
+        pairs,
+        partial,
+        poses,
+        default_scale,
+    } = find_pairs(dir, opts, warnings)?;
+    if pairs.is_empty() {
+        bail!("no color/depth pair to import");
+    }
+    let scale = opts
+        .depth_scale
+        .or(partial.depth_scale)
+        .unwrap_or(default_scale);
+    if !(scale.is_finite() && scale > 0.0) {
+        bail!("--depth-scale must be a positive number of depth units per metre");
+    }
+    let color_k = color_intrinsics(opts, &partial, &pairs[0].color)?;
     let meta = CaptureMeta {
         object: opts.object.clone(),
         mass_kg: opts.mass_kg,
@@ -472,6 +555,7 @@ pub fn import(
     } else {
         DepthEncoding::Metres
     };
+    let (w0, h0) = (color_k.width, color_k.height);
     let mut w = CaptureWriter::create(out, &meta, encoding)?;
     let period = (1e9 / opts.fps.max(0.01)) as u64;
     for (i, p) in pairs.iter().enumerate() {

@@ -153,13 +153,18 @@ fn safe_name(name: &str) -> bool {
         && !name.contains('\\')
 }
 
-pub fn import(
-    path: &Path,
-    out: &Path,
-    opts: &R3dOptions,
-    warnings: &mut Warnings,
-    progress: &mut dyn FnMut(usize, usize),
-) -> anyhow::Result<R3dReport> {
+/// An opened Record3D export: its archive, metadata, global intrinsics and frame count.
+struct Archive {
+    zip: zip::ZipArchive<std::fs::File>,
+    meta: Metadata,
+    k_global: Intrinsics,
+    n_frames: usize,
+    fps: f64,
+}
+
+/// Opens the archive and checks its metadata (sizes, K, per-frame lists); forged entries are
+/// ignored with a warning.
+fn open_archive(path: &Path, warnings: &mut Warnings) -> anyhow::Result<Archive> {
     let file =
         std::fs::File::open(path).with_context(|| format!("cannot open {}", path.display()))?;
     let mut zip = zip::ZipArchive::new(file).with_context(|| {
@@ -261,6 +266,116 @@ pub fn import(
         );
     }
     let fps = meta.fps.filter(|f| *f > 0.0).unwrap_or(30.0);
+    Ok(Archive {
+        zip,
+        meta,
+        k_global,
+        n_frames,
+        fps,
+    })
+}
+
+/// Frame `i`: its JPEG as it is, its depth (low-confidence pixels invalid), its intrinsics
+/// and pose.
+fn import_frame(
+    a: &mut Archive,
+    i: usize,
+    opts: &R3dOptions,
+    w: &mut CaptureWriter,
+) -> anyhow::Result<()> {
+    let jpg_name = format!("rgbd/{i}.jpg");
+    let jpg = read_entry(&mut a.zip, &jpg_name, MAX_ENTRY_BYTES)?.context("missing")?;
+    if !jpg.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        bail!("{jpg_name} is not a JPEG");
+    }
+    let dims =
+        image::ImageReader::with_format(std::io::Cursor::new(&jpg), image::ImageFormat::Jpeg)
+            .into_dimensions()
+            .with_context(|| format!("{jpg_name} is not a readable JPEG"))?;
+    if dims != (a.meta.w, a.meta.h) {
+        bail!(
+            "{jpg_name} is {}x{} but the metadata says {}x{} (w x h)",
+            dims.0,
+            dims.1,
+            a.meta.w,
+            a.meta.h
+        );
+    }
+    let depth_name = format!("rgbd/{i}.depth");
+    let raw = read_entry(&mut a.zip, &depth_name, MAX_ENTRY_BYTES)?
+        .with_context(|| format!("{depth_name} is missing"))?;
+    let depth_len = a.meta.dw as usize * a.meta.dh as usize;
+    let bytes = lzfse(&raw, depth_len * 4, &depth_name)?;
+    let conf_name = format!("rgbd/{i}.conf");
+    let conf = match read_entry(&mut a.zip, &conf_name, MAX_ENTRY_BYTES)? {
+        Some(c) => Some(lzfse(&c, depth_len, &conf_name)?),
+        None => None,
+    };
+    let mut depth = DepthMap::new(a.meta.dw, a.meta.dh);
+    for (j, chunk) in bytes.chunks_exact(4).enumerate() {
+        let z = f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
+        let trusted = conf.as_ref().is_none_or(|c| c[j] >= opts.min_confidence);
+        depth.data[j] = if trusted {
+            crate::capture::decode::clean_depth(z)
+        } else {
+            0.0
+        };
+    }
+    let color_k = match a.meta.per_frame_intrinsic_coeffs.get(i) {
+        Some(c) if c.len() == 4 && c[0] > 0.0 && c[1] > 0.0 => Intrinsics {
+            width: a.meta.w,
+            height: a.meta.h,
+            fx: c[0],
+            fy: c[1],
+            cx: c[2],
+            cy: c[3],
+        },
+        Some(_) => bail!(
+            "perFrameIntrinsicCoeffs[{i}] is not [fx, fy, cx, cy] with positive focal lengths"
+        ),
+        None => a.k_global,
+    };
+    let depth_k = color_k.scaled_to(a.meta.dw, a.meta.dh);
+    let pose = match a.meta.poses.get(i) {
+        Some(p) if p.len() == 7 => {
+            let q = [p[0], p[1], p[2], p[3]];
+            let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
+            if !(n.is_finite() && (n - 1.0).abs() < 0.01) || p.iter().any(|v| !v.is_finite()) {
+                bail!("poses[{i}] is not a unit quaternion and a position");
+            }
+            Some(arkit_to_opencv(&isometry([p[4], p[5], p[6]], q)))
+        }
+        Some(_) => bail!("poses[{i}] has not 7 values (qx, qy, qz, qw, px, py, pz)"),
+        None => None,
+    };
+    let t = a
+        .meta
+        .frame_timestamps
+        .get(i)
+        .copied()
+        .filter(|t| t.is_finite() && *t >= 0.0)
+        .unwrap_or(i as f64 / a.fps);
+    w.frame(&FrameOut {
+        log_time_ns: (t * 1e9).round() as u64,
+        color: &jpg,
+        color_format: "jpeg",
+        color_k: &color_k,
+        depth: &depth,
+        depth_k: &depth_k,
+        world_from_camera: pose.as_ref(),
+    })
+}
+
+pub fn import(
+    path: &Path,
+    out: &Path,
+    opts: &R3dOptions,
+    warnings: &mut Warnings,
+    progress: &mut dyn FnMut(usize, usize),
+) -> anyhow::Result<R3dReport> {
+    let mut a = open_archive(path, warnings)?;
+    let n_frames = a.n_frames;
+    let per_frame = !a.meta.per_frame_intrinsic_coeffs.is_empty();
     let record = CaptureMeta {
         object: opts.object.clone(),
         mass_kg: opts.mass_kg,
@@ -274,94 +389,10 @@ pub fn import(
         ..CaptureMeta::default()
     };
     let mut w = CaptureWriter::create(out, &record, DepthEncoding::Metres)?;
-    let depth_len = meta.dw as usize * meta.dh as usize;
     let mut skipped = 0;
     for i in 0..n_frames {
         progress(i, n_frames);
-        let frame = (|| -> anyhow::Result<()> {
-            let jpg_name = format!("rgbd/{i}.jpg");
-            let jpg = read_entry(&mut zip, &jpg_name, MAX_ENTRY_BYTES)?.context("missing")?;
-            if !jpg.starts_with(&[0xFF, 0xD8, 0xFF]) {
-                bail!("{jpg_name} is not a JPEG");
-            }
-            let dims = image::ImageReader::with_format(
-                std::io::Cursor::new(&jpg),
-                image::ImageFormat::Jpeg,
-            )
-            .into_dimensions()
-            .with_context(|| format!("{jpg_name} is not a readable JPEG"))?;
-            if dims != (meta.w, meta.h) {
-                bail!(
-                    "{jpg_name} is {}x{} but the metadata says {}x{} (w x h)",
-                    dims.0,
-                    dims.1,
-                    meta.w,
-                    meta.h
-                );
-            }
-            let depth_name = format!("rgbd/{i}.depth");
-            let raw = read_entry(&mut zip, &depth_name, MAX_ENTRY_BYTES)?
-                .with_context(|| format!("{depth_name} is missing"))?;
-            let bytes = lzfse(&raw, depth_len * 4, &depth_name)?;
-            let conf_name = format!("rgbd/{i}.conf");
-            let conf = match read_entry(&mut zip, &conf_name, MAX_ENTRY_BYTES)? {
-                Some(c) => Some(lzfse(&c, depth_len, &conf_name)?),
-                None => None,
-            };
-            let mut depth = DepthMap::new(meta.dw, meta.dh);
-            for (j, chunk) in bytes.chunks_exact(4).enumerate() {
-                let z = f32::from_le_bytes([chunk[0], chunk[1], chunk[2], chunk[3]]);
-                let trusted = conf.as_ref().is_none_or(|c| c[j] >= opts.min_confidence);
-                depth.data[j] = if trusted {
-                    crate::capture::decode::clean_depth(z)
-                } else {
-                    0.0
-                };
-            }
-            let color_k = match meta.per_frame_intrinsic_coeffs.get(i) {
-                Some(c) if c.len() == 4 && c[0] > 0.0 && c[1] > 0.0 => Intrinsics {
-                    width: meta.w,
-                    height: meta.h,
-                    fx: c[0],
-                    fy: c[1],
-                    cx: c[2],
-                    cy: c[3],
-                },
-                Some(_) => bail!("perFrameIntrinsicCoeffs[{i}] is not [fx, fy, cx, cy] with positive focal lengths"),
-                None => k_global,
-            };
-            let depth_k = color_k.scaled_to(meta.dw, meta.dh);
-            let pose = match meta.poses.get(i) {
-                Some(p) if p.len() == 7 => {
-                    let q = [p[0], p[1], p[2], p[3]];
-                    let n = q.iter().map(|v| v * v).sum::<f64>().sqrt();
-                    if !(n.is_finite() && (n - 1.0).abs() < 0.01)
-                        || p.iter().any(|v| !v.is_finite())
-                    {
-                        bail!("poses[{i}] is not a unit quaternion and a position");
-                    }
-                    Some(arkit_to_opencv(&isometry([p[4], p[5], p[6]], q)))
-                }
-                Some(_) => bail!("poses[{i}] has not 7 values (qx, qy, qz, qw, px, py, pz)"),
-                None => None,
-            };
-            let t = meta
-                .frame_timestamps
-                .get(i)
-                .copied()
-                .filter(|t| t.is_finite() && *t >= 0.0)
-                .unwrap_or(i as f64 / fps);
-            w.frame(&FrameOut {
-                log_time_ns: (t * 1e9).round() as u64,
-                color: &jpg,
-                color_format: "jpeg",
-                color_k: &color_k,
-                depth: &depth,
-                depth_k: &depth_k,
-                world_from_camera: pose.as_ref(),
-            })
-        })();
-        if let Err(e) = frame {
+        if let Err(e) = import_frame(&mut a, i, opts, &mut w) {
             skipped += 1;
             warnings.warn(
                 WarningStage::Import,
@@ -380,10 +411,10 @@ pub fn import(
         out: out.display().to_string(),
         frames,
         skipped,
-        color: (meta.w, meta.h),
-        depth: (meta.dw, meta.dh),
+        color: (a.meta.w, a.meta.h),
+        depth: (a.meta.dw, a.meta.dh),
         per_frame_intrinsics: per_frame,
-        poses: !meta.poses.is_empty(),
+        poses: !a.meta.poses.is_empty(),
     })
 }
 

@@ -629,184 +629,217 @@ impl McapSource {
         for c in summary.channels.values() {
             self.channels.insert(c.id, Arc::new(c.clone()));
         }
-        let mut win = Window::new();
-        let mut pos = MAGIC.len() as u64;
-        let mut pending: Option<PendingChunk> = None;
-        let mut loose: Vec<(u64, u64, super::records::MessageHeader)> = Vec::new();
-        let mut ended = false;
-        loop {
-            if pos >= self.len {
-                break;
-            }
-            let head = match win.get(&self.backing, self.len, pos, 9) {
+        let mut st = Scan {
+            win: Window::new(),
+            pos: MAGIC.len() as u64,
+            pending: None,
+            loose: Vec::new(),
+            ended: false,
+        };
+        while st.pos < self.len {
+            let pos = st.pos;
+            let head = match st.win.get(&self.backing, self.len, pos, 9) {
                 Ok(h) => h,
                 Err(_) => {
-                    if let Some(mut p) = pending.take() {
+                    if let Some(mut p) = st.pending.take() {
                         p.index_damaged = true;
-                        self.finish_chunk(p, &mut win);
+                        self.finish_chunk(p, &mut st.win);
                     }
-                    self.cut_warning(pos, "a record header", &loose);
+                    self.cut_warning(pos, "a record header", &st.loose);
                     break;
                 }
             };
             let opcode = head[0];
             let rlen = u64::from_le_bytes(head[1..9].try_into().unwrap_or_default());
-            let body_at = pos + 9;
-            let available = self.len - body_at;
+            let available = self.len - (pos + 9);
             if opcode != op::MESSAGE_INDEX {
-                if let Some(p) = pending.take() {
-                    self.finish_chunk(p, &mut win);
+                if let Some(p) = st.pending.take() {
+                    self.finish_chunk(p, &mut st.win);
                 }
             }
             if rlen > available {
-                if let Some(mut p) = pending.take() {
-                    // The chunk's index records were cut: they no longer list all its messages.
-                    p.index_damaged = true;
-                    self.finish_chunk(p, &mut win);
+                match self.overlong_record(&mut st, summary, opcode, rlen, available)? {
+                    Flow::Next => continue,
+                    Flow::Stop => break,
                 }
-                if let Some(next) = summary.chunk_offsets.range(pos + 1..).next().copied() {
-                    self.warn(
-                        WarningCode::DamagedRecord,
-                        format!(
-                            "the {} record at byte {pos} claims {rlen} bytes, more than the file \
-                             holds; skipped to the next indexed chunk at byte {next}",
-                            op::name(opcode)
-                        ),
-                    );
-                    pos = next;
-                    continue;
-                }
-                if opcode == op::CHUNK {
-                    // A chunk cut off (or never closed): recover what it holds.
-                    if let Some(p) = self.open_chunk(pos, rlen, available, &mut win) {
-                        self.finish_chunk(p, &mut win);
-                    }
-                }
-                let recovered = self.messages.len() + loose.len();
-                if rlen >= UNCLOSED_LENGTH {
-                    if recovered == 0 {
-                        return Err(ReadError::Unclosed {
-                            path: self.path.clone(),
-                            record: op::name(opcode),
-                            offset: pos,
-                            length: rlen,
-                        });
-                    }
-                    self.warn(
-                        WarningCode::UnclosedRecord,
-                        format!(
-                            "the {} record at byte {pos} was never closed; {recovered} messages \
-                             before it were recovered",
-                            op::name(opcode)
-                        ),
-                    );
-                } else {
-                    self.warn(
-                        WarningCode::TruncatedFile,
-                        format!(
-                            "the file ends inside a {} record at byte {pos} ({} of {rlen} bytes \
-                             present): it was cut off; {recovered} messages before the cut were \
-                             recovered",
-                            op::name(opcode),
-                            available
-                        ),
-                    );
-                }
-                ended = true;
-                break;
             }
-            let end = body_at + rlen;
-            match opcode {
-                op::HEADER | op::SCHEMA | op::CHANNEL | op::METADATA => {
-                    let body = match win.get(&self.backing, self.len, body_at, rlen as usize) {
-                        Ok(b) => b.to_vec(),
-                        Err(e) => return Err(self.io(body_at, e)),
-                    };
-                    if let Err(e) = self.small_record(opcode, &body) {
-                        self.warn(
-                            WarningCode::DamagedRecord,
-                            format!(
-                                "the {} record at byte {pos} is damaged: {e}",
-                                op::name(opcode)
-                            ),
-                        );
-                    }
-                }
-                op::MESSAGE => {
-                    let n = (rlen as usize).min(MESSAGE_HEADER_LEN);
-                    let body = match win.get(&self.backing, self.len, body_at, n) {
-                        Ok(b) => b,
-                        Err(e) => return Err(self.io(body_at, e)),
-                    };
-                    match parse_message(body) {
-                        Ok((h, _)) => loose.push((pos, end, h)),
-                        Err(e) => self.warn(
-                            WarningCode::DamagedRecord,
-                            format!("the message record at byte {pos} is damaged: {e}"),
-                        ),
-                    }
-                }
-                op::CHUNK => {
-                    pending = self.open_chunk(pos, rlen, rlen, &mut win);
-                }
-                op::MESSAGE_INDEX => {
-                    if let Some(p) = pending.as_mut() {
-                        match win.get(&self.backing, self.len, body_at, rlen as usize) {
-                            Ok(body) => match parse_message_index(body) {
-                                Ok((channel, entries)) => {
-                                    p.indexes.push((channel, entries));
-                                }
-                                Err(_) => p.index_damaged = true,
-                            },
-                            Err(e) => return Err(self.io(body_at, e)),
-                        }
-                    }
-                }
-                op::ATTACHMENT => {
-                    let n = (rlen as usize).min(64 * 1024);
-                    let body = match win.get(&self.backing, self.len, body_at, n) {
-                        Ok(b) => b,
-                        Err(e) => return Err(self.io(body_at, e)),
-                    };
-                    match parse_attachment_header(body) {
-                        Ok(h) if (h.data_offset as u64).saturating_add(h.data_len) <= rlen => {
-                            self.attachments.push(AttachmentInfo {
-                                name: h.name,
-                                media_type: h.media_type,
-                                log_time: h.log_time,
-                                create_time: h.create_time,
-                                data_offset: body_at + h.data_offset as u64,
-                                data_len: h.data_len,
-                            })
-                        }
-                        Ok(_) => self.warn(
-                            WarningCode::DamagedRecord,
-                            format!("the attachment record at byte {pos} declares more data than it holds"),
-                        ),
-                        Err(e) => self.warn(
-                            WarningCode::DamagedRecord,
-                            format!("the attachment record at byte {pos} is damaged: {e}"),
-                        ),
-                    }
-                }
-                op::DATA_END | op::FOOTER => {
-                    ended = true;
-                }
-                _ => {}
-            }
-            pos = end;
-            if ended {
+            self.read_record(&mut st, opcode, rlen)?;
+            st.pos = pos + 9 + rlen;
+            if st.ended {
                 break;
             }
         }
-        if let Some(p) = pending.take() {
-            self.finish_chunk(p, &mut win);
+        self.finish_scan(st, summary);
+        Ok(())
+    }
+
+    /// A record that claims more bytes than the file holds: skip to the next indexed chunk, or
+    /// recover what a cut-off chunk holds and stop.
+    fn overlong_record(
+        &mut self,
+        st: &mut Scan,
+        summary: &SummaryInfo,
+        opcode: u8,
+        rlen: u64,
+        available: u64,
+    ) -> Result<Flow, ReadError> {
+        let pos = st.pos;
+        if let Some(mut p) = st.pending.take() {
+            // The chunk's index records were cut: they no longer list all its messages.
+            p.index_damaged = true;
+            self.finish_chunk(p, &mut st.win);
+        }
+        if let Some(next) = summary.chunk_offsets.range(pos + 1..).next().copied() {
+            self.warn(
+                WarningCode::DamagedRecord,
+                format!(
+                    "the {} record at byte {pos} claims {rlen} bytes, more than the file \
+                     holds; skipped to the next indexed chunk at byte {next}",
+                    op::name(opcode)
+                ),
+            );
+            st.pos = next;
+            return Ok(Flow::Next);
+        }
+        if opcode == op::CHUNK {
+            // A chunk cut off (or never closed): recover what it holds.
+            if let Some(p) = self.open_chunk(pos, rlen, available, &mut st.win) {
+                self.finish_chunk(p, &mut st.win);
+            }
+        }
+        let recovered = self.messages.len() + st.loose.len();
+        if rlen >= UNCLOSED_LENGTH {
+            if recovered == 0 {
+                return Err(ReadError::Unclosed {
+                    path: self.path.clone(),
+                    record: op::name(opcode),
+                    offset: pos,
+                    length: rlen,
+                });
+            }
+            self.warn(
+                WarningCode::UnclosedRecord,
+                format!(
+                    "the {} record at byte {pos} was never closed; {recovered} messages \
+                     before it were recovered",
+                    op::name(opcode)
+                ),
+            );
+        } else {
+            self.warn(
+                WarningCode::TruncatedFile,
+                format!(
+                    "the file ends inside a {} record at byte {pos} ({} of {rlen} bytes \
+                     present): it was cut off; {recovered} messages before the cut were \
+                     recovered",
+                    op::name(opcode),
+                    available
+                ),
+            );
+        }
+        st.ended = true;
+        Ok(Flow::Stop)
+    }
+
+    /// One record of the data section, at `st.pos`, of `rlen` bytes.
+    fn read_record(&mut self, st: &mut Scan, opcode: u8, rlen: u64) -> Result<(), ReadError> {
+        let pos = st.pos;
+        let body_at = pos + 9;
+        let end = body_at + rlen;
+        match opcode {
+            op::HEADER | op::SCHEMA | op::CHANNEL | op::METADATA => {
+                let body = match st.win.get(&self.backing, self.len, body_at, rlen as usize) {
+                    Ok(b) => b.to_vec(),
+                    Err(e) => return Err(self.io(body_at, e)),
+                };
+                if let Err(e) = self.small_record(opcode, &body) {
+                    self.warn(
+                        WarningCode::DamagedRecord,
+                        format!(
+                            "the {} record at byte {pos} is damaged: {e}",
+                            op::name(opcode)
+                        ),
+                    );
+                }
+            }
+            op::MESSAGE => {
+                let n = (rlen as usize).min(MESSAGE_HEADER_LEN);
+                let body = match st.win.get(&self.backing, self.len, body_at, n) {
+                    Ok(b) => b,
+                    Err(e) => return Err(self.io(body_at, e)),
+                };
+                match parse_message(body) {
+                    Ok((h, _)) => st.loose.push((pos, end, h)),
+                    Err(e) => self.warn(
+                        WarningCode::DamagedRecord,
+                        format!("the message record at byte {pos} is damaged: {e}"),
+                    ),
+                }
+            }
+            op::CHUNK => {
+                st.pending = self.open_chunk(pos, rlen, rlen, &mut st.win);
+            }
+            op::MESSAGE_INDEX => {
+                if let Some(p) = st.pending.as_mut() {
+                    match st.win.get(&self.backing, self.len, body_at, rlen as usize) {
+                        Ok(body) => match parse_message_index(body) {
+                            Ok((channel, entries)) => {
+                                p.indexes.push((channel, entries));
+                            }
+                            Err(_) => p.index_damaged = true,
+                        },
+                        Err(e) => return Err(self.io(body_at, e)),
+                    }
+                }
+            }
+            op::ATTACHMENT => {
+                let n = (rlen as usize).min(64 * 1024);
+                let body = match st.win.get(&self.backing, self.len, body_at, n) {
+                    Ok(b) => b,
+                    Err(e) => return Err(self.io(body_at, e)),
+                };
+                match parse_attachment_header(body) {
+                    Ok(h) if (h.data_offset as u64).saturating_add(h.data_len) <= rlen => {
+                        self.attachments.push(AttachmentInfo {
+                            name: h.name,
+                            media_type: h.media_type,
+                            log_time: h.log_time,
+                            create_time: h.create_time,
+                            data_offset: body_at + h.data_offset as u64,
+                            data_len: h.data_len,
+                        })
+                    }
+                    Ok(_) => self.warn(
+                        WarningCode::DamagedRecord,
+                        format!(
+                            "the attachment record at byte {pos} declares more data than it holds"
+                        ),
+                    ),
+                    Err(e) => self.warn(
+                        WarningCode::DamagedRecord,
+                        format!("the attachment record at byte {pos} is damaged: {e}"),
+                    ),
+                }
+            }
+            op::DATA_END | op::FOOTER => {
+                st.ended = true;
+            }
+            _ => {}
+        }
+        Ok(())
+    }
+
+    /// After the data section: the last chunk, warnings for a file cut in its summary or
+    /// data, and the messages outside chunks, in file order.
+    fn finish_scan(&mut self, mut st: Scan, summary: &SummaryInfo) {
+        if let Some(p) = st.pending.take() {
+            self.finish_chunk(p, &mut st.win);
         }
         let cut_reported = self
             .warnings
             .iter()
             .any(|w| w.code == WarningCode::TruncatedFile || w.code == WarningCode::UnclosedRecord);
-        if ended && !summary.complete && !cut_reported {
+        if st.ended && !summary.complete && !cut_reported {
             // All data is there, but the summary or footer after it was cut off.
             self.warn(
                 WarningCode::TruncatedFile,
@@ -817,8 +850,8 @@ impl McapSource {
                 ),
             );
         }
-        if !ended && !summary.complete && pos >= self.len {
-            let recovered = self.messages.len() + loose.len();
+        if !st.ended && !summary.complete && st.pos >= self.len {
+            let recovered = self.messages.len() + st.loose.len();
             self.warn(
                 WarningCode::TruncatedFile,
                 format!(
@@ -828,7 +861,7 @@ impl McapSource {
                 ),
             );
         }
-        for (offset, end, h) in loose {
+        for (offset, end, h) in st.loose {
             self.messages.push(MsgLoc {
                 channel_id: h.channel_id,
                 log_time: h.log_time,
@@ -841,7 +874,6 @@ impl McapSource {
             Place::File { offset } => (offset, 0),
             Place::Chunk { chunk, offset } => (self.chunks[chunk as usize].record_offset, offset),
         });
-        Ok(())
     }
 
     fn cut_warning(
@@ -1124,6 +1156,25 @@ struct SummaryInfo {
     schemas: BTreeMap<u16, SchemaRecord>,
     channels: BTreeMap<u16, ChannelRecord>,
     chunk_offsets: BTreeSet<u64>,
+}
+
+/// Where a scan of the data section is.
+struct Scan {
+    win: Window,
+    pos: u64,
+    /// The chunk whose message indexes may follow.
+    pending: Option<PendingChunk>,
+    /// Messages outside chunks: their record's offset and end, and header.
+    loose: Vec<(u64, u64, super::records::MessageHeader)>,
+    /// A data end, footer or cut was met.
+    ended: bool,
+}
+
+/// What a scan does after a damaged record.
+enum Flow {
+    /// Go on at `Scan::pos`.
+    Next,
+    Stop,
 }
 
 struct PendingChunk {

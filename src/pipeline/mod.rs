@@ -142,6 +142,35 @@ impl Clock {
         *self.0.entry(stage.to_owned()).or_default() += t.elapsed().as_millis() as u64;
         out
     }
+
+    /// The timings, with the model's time and the total.
+    fn finish(mut self, started: Instant, vlm_ms: u64) -> BTreeMap<String, u64> {
+        self.0.insert("vlm".into(), vlm_ms);
+        let total = started.elapsed().as_millis() as u64;
+        self.0.insert("total".into(), total);
+        self.0
+    }
+}
+
+/// What every stage may ask of the run: the capture's name, the object label, its metadata.
+pub struct RunInfo<'a> {
+    pub file: String,
+    /// `--object`, else the capture's metadata.
+    pub label: Option<String>,
+    pub meta: &'a CaptureMeta,
+}
+
+impl<'a> RunInfo<'a> {
+    fn of(source: &'a dyn FrameSource, settings: &ReplaySettings) -> Self {
+        Self {
+            file: source.name(),
+            label: settings
+                .object
+                .clone()
+                .or_else(|| source.meta().object.clone()),
+            meta: source.meta(),
+        }
+    }
 }
 
 /// Runs the pipeline: with `agent`, the model chooses the tools, grounds the target, draws the
@@ -153,23 +182,19 @@ pub fn run(
     agent: Option<&agent::Agent<'_>>,
     recorders: &mut [Box<dyn Recorder>],
 ) -> anyhow::Result<Replay> {
-    let started = Instant::now();
-    let mut clock = Clock::default();
+    let (started, mut clock, mut trace) =
+        (Instant::now(), Clock::default(), agent::Trace::default());
     let mut warnings = Warnings::new();
     warnings.extend(source.warnings().iter().cloned());
-    let file = source.name();
-    let label = settings
-        .object
-        .clone()
-        .or_else(|| source.meta().object.clone());
-    let mut trace = agent::Trace::default();
+    let run = RunInfo::of(source, settings);
+    let (file, label) = (&run.file, &run.label);
 
     let picks = clock.time("sample", || sample::sample(source, settings, &mut warnings))?;
-    let frames = clock.time("decode", || decode(source, &picks, &file, &mut warnings))?;
-    let (tools, tools_reason) = tools::choose(&settings.tools, agent, &frames, &label, &mut trace);
-    let hints = tools::frame_hints(agent, &tools, &frames, &settings.hint, &label, &mut trace);
+    let frames = clock.time("decode", || decode(source, &picks, file, &mut warnings))?;
+    let (tools, tools_reason) = tools::choose(&settings.tools, agent, &frames, label, &mut trace);
+    let hints = tools::frame_hints(agent, &tools, &frames, &settings.hint, label, &mut trace);
     let detections = clock.time("detect", || {
-        detect::detect(&frames, &hints, settings.seed, &file, &mut warnings)
+        detect::detect(&frames, &hints, settings.seed, file, &mut warnings)
     })?;
     let scales = clock.time("scale", || {
         scale::measure_frames(&frames, &detections, &mut warnings)
@@ -195,53 +220,25 @@ pub fn run(
         outputs: &outputs,
         fused: fused.as_ref(),
         tools: &tools,
-        label: &label,
+        label,
         max_side: settings.prompt_max_side,
     };
     let prompts = clock.time("prompt", || prompt::tool_images(&inputs, agent, &mut trace))?;
-    let answer = tools::ask_mass(agent, &frames, &prompts.images, &label, &mut trace)?;
+    let answer = tools::ask_mass(agent, &frames, &prompts.images, label, &mut trace)?;
     warnings.extend(trace.warnings.drain(..));
-    let stages = summary::Stages {
-        file: &file,
-        label: &label,
-        meta: source.meta(),
-        outputs: &outputs,
-        fused: fused.as_ref(),
-        estimate: estimate.as_ref(),
-        tools: prompts
-            .images
-            .iter()
-            .filter_map(|p| p.kind.tool())
-            .collect(),
-        tools_reason,
-        reference: prompts.reference,
-        answer: answer.as_ref(),
-        backend: agent.map(|a| a.backend()),
-    };
-    let mut summary = summary::build(&stages);
-    summary.warnings = warnings.into_vec();
-    let mut replay = Replay {
-        summary,
-        frames: outputs,
+    let outcome = summary::Outcome {
+        outputs,
         fused,
         estimate,
-        reference_frame: prompts.reference.map(|r| frames[r].index),
+        tools_reason,
+        warnings: warnings.into_vec(),
     };
+    let mut replay = summary::replay(&run, &frames, outcome, &prompts, answer.as_ref(), agent);
     clock.time("record", || {
-        record::run_outputs(
-            recorders,
-            &frames,
-            &replay,
-            &prompts,
-            &trace.exchanges,
-            &answer,
-        )
+        let exchanges = &trace.exchanges;
+        record::run_outputs(recorders, &frames, &replay, &prompts, exchanges, &answer)
     })?;
-    clock.0.insert("vlm".into(), trace.vlm_ms);
-    clock
-        .0
-        .insert("total".into(), started.elapsed().as_millis() as u64);
-    replay.summary.timings_ms = clock.0;
+    replay.summary.timings_ms = clock.finish(started, trace.vlm_ms);
     Ok(replay)
 }
 

@@ -6,12 +6,61 @@ use std::collections::BTreeMap;
 
 use crate::contracts::units::format_kg;
 use crate::contracts::{
-    Backend, CaptureMeta, Extent, FrameOutput, Fused, MassEstimate, ScaleResult, Size, Summary,
-    Tool,
+    Backend, CaptureMeta, Extent, FrameOutput, Fused, MassEstimate, RgbdFrame, ScaleResult, Size,
+    Summary, Tool, Warning,
 };
 use crate::geometry::median;
 
+use super::agent::Agent;
+use super::prompt::Prompts;
 use super::tools::Answered;
+use super::{Replay, RunInfo};
+
+/// What the stages gave, for the summary and the replay.
+pub struct Outcome {
+    pub outputs: Vec<FrameOutput>,
+    pub fused: Option<Fused>,
+    pub estimate: Option<MassEstimate>,
+    pub tools_reason: Option<String>,
+    pub warnings: Vec<Warning>,
+}
+
+/// The replay: the stages' outcome and the summary made from it.
+pub fn replay(
+    run: &RunInfo<'_>,
+    frames: &[RgbdFrame],
+    outcome: Outcome,
+    prompts: &Prompts,
+    answer: Option<&Answered>,
+    agent: Option<&Agent<'_>>,
+) -> Replay {
+    let stages = Stages {
+        file: &run.file,
+        label: &run.label,
+        meta: run.meta,
+        outputs: &outcome.outputs,
+        fused: outcome.fused.as_ref(),
+        estimate: outcome.estimate.as_ref(),
+        tools: prompts
+            .images
+            .iter()
+            .filter_map(|p| p.kind.tool())
+            .collect(),
+        tools_reason: outcome.tools_reason,
+        reference: prompts.reference,
+        answer,
+        backend: agent.map(|a| a.backend()),
+    };
+    let mut summary = build(&stages);
+    summary.warnings = outcome.warnings;
+    Replay {
+        summary,
+        frames: outcome.outputs,
+        fused: outcome.fused,
+        estimate: outcome.estimate,
+        reference_frame: prompts.reference.map(|r| frames[r].index),
+    }
+}
 
 /// What the summary is made of.
 pub struct Stages<'a> {

@@ -209,131 +209,145 @@ impl Object {
                 o.height_m = h;
                 o.bound_r = r;
             }
-            ShapeKind::Mug | ShapeKind::Glass => {
-                let (r_top, h) = (size_m[0] / 2.0, size_m[1]);
-                let r_bot = if kind == ShapeKind::Glass {
-                    0.88 * r_top
-                } else {
-                    r_top
-                };
-                let t = wall_m.clamp(0.0003, 0.4 * r_bot);
-                // Glasses have a heavy base; a mug's bottom is a little thicker than its wall.
-                let b =
-                    (if kind == ShapeKind::Glass { 2.5 } else { 1.4 } * t).clamp(0.002, 0.3 * h);
-                o.frustums.push(Frustum {
-                    z0: 0.0,
-                    z1: h,
-                    r0: r_bot,
-                    r1: r_top,
-                    part: Part::Body,
-                });
-                // The inner wall, parallel to the outer one.
-                let k = (r_top - r_bot) / h;
-                let ri_b = r_bot + k * b - t;
-                let ri_t = r_top - t;
-                o.frustums.push(Frustum {
-                    z0: b,
-                    z1: h,
-                    r0: ri_b,
-                    r1: ri_t,
-                    part: Part::Inside,
-                });
-                o.annuli.push(Annulus {
-                    z: h,
-                    r_in: ri_t,
-                    r_out: r_top,
-                    part: Part::Rim,
-                });
-                o.annuli.push(Annulus {
-                    z: b,
-                    r_in: 0.0,
-                    r_out: ri_b,
-                    part: Part::Inside,
-                });
-                let outer = frustum_volume(h, r_bot, r_top);
-                let cavity = frustum_volume(h - b, ri_b, ri_t);
-                o.outer_volume_m3 = outer;
-                o.material_volume_m3 = outer - cavity;
-                o.height_m = h;
-                o.bound_r = r_top;
-                if kind == ShapeKind::Mug {
-                    // A handle: half a torus of tube radius rt, as capsules along the arc.
-                    let rh = 0.32 * h;
-                    let rt = (0.075 * h).max(t);
-                    let centre = Vector3::new(r_top, 0.0, 0.52 * h);
-                    let n = 8;
-                    let point = |i: usize| {
-                        let a = -PI / 2.0 + PI * i as f64 / n as f64;
-                        centre + Vector3::new(rh * a.cos(), 0.0, rh * a.sin())
-                    };
-                    for i in 0..n {
-                        o.capsules.push(Capsule {
-                            a: point(i),
-                            b: point(i + 1),
-                            r: rt,
-                        });
-                    }
-                    // Half a torus, less the part buried in the wall (about one tube radius
-                    // at each end).
-                    let handle = PI * rt * rt * (PI * rh - 2.0 * rt).max(0.0);
-                    o.material_volume_m3 += handle;
-                    o.outer_volume_m3 += handle;
-                    o.bound_r = r_top + rh + rt;
-                }
-            }
-            ShapeKind::Bottle => {
-                let (r, h) = (size_m[0] / 2.0, size_m[1]);
-                let rn = 0.36 * r;
-                let rc = 1.18 * rn;
-                let t = wall_m.clamp(0.0002, 0.3 * rn);
-                // Outer profile: body, shoulder, neck; then a solid cap.
-                let profile = [(0.0, r), (0.62 * h, r), (0.80 * h, rn), (0.93 * h, rn)];
-                let mut outer = 0.0;
-                let mut inner = 0.0;
-                for w in profile.windows(2) {
-                    let ((z0, r0), (z1, r1)) = (w[0], w[1]);
-                    o.frustums.push(Frustum {
-                        z0,
-                        z1,
-                        r0,
-                        r1,
-                        part: Part::Body,
-                    });
-                    outer += frustum_volume(z1 - z0, r0, r1);
-                    let z0i = if z0 == 0.0 { t } else { z0 };
-                    if z1 > z0i {
-                        inner += frustum_volume(z1 - z0i, (r0 - t).max(0.0), (r1 - t).max(0.0));
-                    }
-                }
-                let (zc0, zc1) = (0.93 * h, h);
-                o.frustums.push(Frustum {
-                    z0: zc0,
-                    z1: zc1,
-                    r0: rc,
-                    r1: rc,
-                    part: Part::Cap,
-                });
-                o.annuli.push(Annulus {
-                    z: zc1,
-                    r_in: 0.0,
-                    r_out: rc,
-                    part: Part::Cap,
-                });
-                o.annuli.push(Annulus {
-                    z: zc0,
-                    r_in: rn,
-                    r_out: rc,
-                    part: Part::Cap,
-                });
-                let cap = PI * rc * rc * (zc1 - zc0);
-                // The cap is plastic like the body; its volume counts as material.
-                o.outer_volume_m3 = outer + cap;
-                o.material_volume_m3 = outer - inner + cap;
-                o.height_m = h;
-                o.bound_r = r;
-            }
+            ShapeKind::Mug | ShapeKind::Glass => o.add_cup(kind, size_m, wall_m),
+            ShapeKind::Bottle => o.add_bottle(size_m, wall_m),
         }
         Ok(o)
+    }
+
+    /// A mug or a glass: a frustum wall (a glass narrows to its heavy base) with its cavity,
+    /// rim and bottom; a mug gets a handle.
+    fn add_cup(&mut self, kind: ShapeKind, size_m: &[f64], wall_m: f64) {
+        let o = self;
+        let (r_top, h) = (size_m[0] / 2.0, size_m[1]);
+        let r_bot = if kind == ShapeKind::Glass {
+            0.88 * r_top
+        } else {
+            r_top
+        };
+        let t = wall_m.clamp(0.0003, 0.4 * r_bot);
+        // Glasses have a heavy base; a mug's bottom is a little thicker than its wall.
+        let b = (if kind == ShapeKind::Glass { 2.5 } else { 1.4 } * t).clamp(0.002, 0.3 * h);
+        o.frustums.push(Frustum {
+            z0: 0.0,
+            z1: h,
+            r0: r_bot,
+            r1: r_top,
+            part: Part::Body,
+        });
+        // The inner wall, parallel to the outer one.
+        let k = (r_top - r_bot) / h;
+        let ri_b = r_bot + k * b - t;
+        let ri_t = r_top - t;
+        o.frustums.push(Frustum {
+            z0: b,
+            z1: h,
+            r0: ri_b,
+            r1: ri_t,
+            part: Part::Inside,
+        });
+        o.annuli.push(Annulus {
+            z: h,
+            r_in: ri_t,
+            r_out: r_top,
+            part: Part::Rim,
+        });
+        o.annuli.push(Annulus {
+            z: b,
+            r_in: 0.0,
+            r_out: ri_b,
+            part: Part::Inside,
+        });
+        let outer = frustum_volume(h, r_bot, r_top);
+        let cavity = frustum_volume(h - b, ri_b, ri_t);
+        o.outer_volume_m3 = outer;
+        o.material_volume_m3 = outer - cavity;
+        o.height_m = h;
+        o.bound_r = r_top;
+        if kind == ShapeKind::Mug {
+            o.add_handle(r_top, h, t);
+        }
+    }
+
+    /// A mug's handle: half a torus of tube radius rt, as capsules along the arc.
+    fn add_handle(&mut self, r_top: f64, h: f64, t: f64) {
+        let o = self;
+        // A handle: half a torus of tube radius rt, as capsules along the arc.
+        let rh = 0.32 * h;
+        let rt = (0.075 * h).max(t);
+        let centre = Vector3::new(r_top, 0.0, 0.52 * h);
+        let n = 8;
+        let point = |i: usize| {
+            let a = -PI / 2.0 + PI * i as f64 / n as f64;
+            centre + Vector3::new(rh * a.cos(), 0.0, rh * a.sin())
+        };
+        for i in 0..n {
+            o.capsules.push(Capsule {
+                a: point(i),
+                b: point(i + 1),
+                r: rt,
+            });
+        }
+        // Half a torus, less the part buried in the wall (about one tube radius
+        // at each end).
+        let handle = PI * rt * rt * (PI * rh - 2.0 * rt).max(0.0);
+        o.material_volume_m3 += handle;
+        o.outer_volume_m3 += handle;
+        o.bound_r = r_top + rh + rt;
+    }
+
+    /// A bottle: body, shoulder and neck with a wall, and a solid cap.
+    fn add_bottle(&mut self, size_m: &[f64], wall_m: f64) {
+        let o = self;
+        let (r, h) = (size_m[0] / 2.0, size_m[1]);
+        let rn = 0.36 * r;
+        let rc = 1.18 * rn;
+        let t = wall_m.clamp(0.0002, 0.3 * rn);
+        // Outer profile: body, shoulder, neck; then a solid cap.
+        let profile = [(0.0, r), (0.62 * h, r), (0.80 * h, rn), (0.93 * h, rn)];
+        let mut outer = 0.0;
+        let mut inner = 0.0;
+        for w in profile.windows(2) {
+            let ((z0, r0), (z1, r1)) = (w[0], w[1]);
+            o.frustums.push(Frustum {
+                z0,
+                z1,
+                r0,
+                r1,
+                part: Part::Body,
+            });
+            outer += frustum_volume(z1 - z0, r0, r1);
+            let z0i = if z0 == 0.0 { t } else { z0 };
+            if z1 > z0i {
+                inner += frustum_volume(z1 - z0i, (r0 - t).max(0.0), (r1 - t).max(0.0));
+            }
+        }
+        let (zc0, zc1) = (0.93 * h, h);
+        o.frustums.push(Frustum {
+            z0: zc0,
+            z1: zc1,
+            r0: rc,
+            r1: rc,
+            part: Part::Cap,
+        });
+        o.annuli.push(Annulus {
+            z: zc1,
+            r_in: 0.0,
+            r_out: rc,
+            part: Part::Cap,
+        });
+        o.annuli.push(Annulus {
+            z: zc0,
+            r_in: rn,
+            r_out: rc,
+            part: Part::Cap,
+        });
+        let cap = PI * rc * rc * (zc1 - zc0);
+        // The cap is plastic like the body; its volume counts as material.
+        o.outer_volume_m3 = outer + cap;
+        o.material_volume_m3 = outer - inner + cap;
+        o.height_m = h;
+        o.bound_r = r;
     }
 
     /// Makes a solid box, cylinder or sphere a closed thin-walled shell of thickness `t` (a
