@@ -1,6 +1,6 @@
 //! The run file (`replay --results RUN.mcap`): the sampled input frames and their intrinsics
 //! and poses, copied from the capture on their own topics (so the run file replays alone),
-//! then one channel per stage output (DESIGN.md, "Result channels").
+//! then one channel per stage output (docs/contracts.md, "Result channels").
 
 use std::collections::BTreeMap;
 use std::path::Path;

@@ -5,6 +5,7 @@ mod common;
 
 mod architecture;
 mod cli;
+mod contracts_doc;
 mod damage;
 mod golden;
 mod import;

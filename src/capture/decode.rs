@@ -1,7 +1,7 @@
 //! Decoding the message types of a capture into neutral types: images (color or depth in
 //! metres), camera models and transforms. Pure functions over bytes; no I/O.
 //!
-//! Supported (DESIGN.md, "Captures"): ROS 2 CDR `sensor_msgs/msg/{Image, CompressedImage,
+//! Supported (docs/contracts.md, "Captures"): ROS 2 CDR `sensor_msgs/msg/{Image, CompressedImage,
 //! CameraInfo, JointState}`, `tf2_msgs/msg/TFMessage`, `geometry_msgs/msg/PoseStamped`, and the
 //! Foxglove `RawImage`, `CompressedImage`, `CameraCalibration`, `FrameTransform(s)` and
 //! `PoseInFrame` in protobuf and in JSON encoding.

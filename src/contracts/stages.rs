@@ -188,7 +188,7 @@ pub struct Size {
     pub height: f64,
 }
 
-/// The `replay --json` summary (DESIGN.md); unknown values are null, never absent.
+/// The `replay --json` summary (docs/contracts.md); unknown values are null, never absent.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Summary {
     pub capture: String,

@@ -1,4 +1,4 @@
-//! The Rerun adapter: entity paths (DESIGN.md, viewer contract), one log function per stage
+//! The Rerun adapter: entity paths (docs/contracts.md, the viewer), one log function per stage
 //! output, and the layout, built in code and embedded in every recording.
 //!
 //! Timelines are `frame` (the capture's color frame index) and `log_time` (the MCAP log time);
