@@ -66,5 +66,5 @@ fn main() {
     println!("  per stage (ms): {}", summary["timings_ms"]);
     println!("  peak RSS (largest of the 7 runs): {peak:.1} MB");
     println!("  outputs: .rrd {rrd_mb:.1} MB, run file {run_mb:.1} MB");
-    println!("goals: under 2 s wall, peak RSS under 500 MB");
+    println!("goals: at most 0.8 s wall (the floor is about 0.4 s: 15 JPEG decodes and the arithmetic on their depth), peak RSS under 300 MB");
 }

@@ -338,6 +338,12 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
     for r in recorders {
         r.finish()?;
     }
+    tracing::debug!(
+        "{} chunks of {} decompressed to read {} frames",
+        capture.source.chunk_decompressions(),
+        args.file.display(),
+        replay.frames.len()
+    );
     let rrd = match &sink {
         Sink::Save(p) => Some(p.as_path()),
         _ => None,

@@ -213,7 +213,12 @@ struct ChunkCache {
     entries: Vec<(u32, Bytes)>,
 }
 
-const CHUNK_CACHE_ENTRIES: usize = 2;
+/// Decompressed chunks kept: at least the last two read, up to eight while they fit in
+/// [`CHUNK_CACHE_BYTES`]. A frame's color, depth, camera models and poses often sit in two or
+/// three neighbouring chunks, and frames are decoded on several threads at once.
+const CHUNK_CACHE_MIN_ENTRIES: usize = 2;
+const CHUNK_CACHE_MAX_ENTRIES: usize = 8;
+const CHUNK_CACHE_BYTES: usize = 16 << 20;
 
 /// An opened MCAP file: its catalog and random access to its messages.
 pub struct McapSource {
@@ -233,6 +238,8 @@ pub struct McapSource {
     stats: ScanStats,
     cache: Mutex<ChunkCache>,
     failed_chunks: Mutex<BTreeSet<u32>>,
+    /// Chunks decompressed to read messages (each miss of the cache).
+    decompressions: std::sync::atomic::AtomicUsize,
 }
 
 impl std::fmt::Debug for McapSource {
@@ -344,6 +351,13 @@ impl McapSource {
         Some((min, max))
     }
 
+    /// How many chunks reads have decompressed so far (opening decompresses only chunks whose
+    /// message indexes are missing; see [`ScanStats`]).
+    pub fn chunk_decompressions(&self) -> usize {
+        self.decompressions
+            .load(std::sync::atomic::Ordering::Relaxed)
+    }
+
     /// Fetches one message.
     pub fn read(&self, loc: &MsgLoc) -> Result<Message, ReadError> {
         let (record, at) = match loc.place {
@@ -450,6 +464,8 @@ impl McapSource {
                 loc.record_offset
             )));
         }
+        self.decompressions
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
         let data = match self.decompress(loc) {
             Ok(d) => d,
             Err(detail) => {
@@ -464,10 +480,13 @@ impl McapSource {
             }
         };
         let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
-        if cache.entries.len() >= CHUNK_CACHE_ENTRIES {
+        cache.entries.push((chunk, data.clone()));
+        while cache.entries.len() > CHUNK_CACHE_MAX_ENTRIES
+            || (cache.entries.len() > CHUNK_CACHE_MIN_ENTRIES
+                && cache.entries.iter().map(|e| e.1.len()).sum::<usize>() > CHUNK_CACHE_BYTES)
+        {
             cache.entries.remove(0);
         }
-        cache.entries.push((chunk, data.clone()));
         Ok(data)
     }
 
@@ -497,6 +516,7 @@ impl McapSource {
             warnings: Vec::new(),
             stats: ScanStats::default(),
             cache: Mutex::new(ChunkCache::default()),
+            decompressions: std::sync::atomic::AtomicUsize::new(0),
             failed_chunks: Mutex::new(BTreeSet::new()),
         };
         if len < MAGIC.len() as u64 {
@@ -1236,6 +1256,9 @@ fn record_in(buf: &Bytes, pos: usize) -> Option<(u8, Bytes)> {
     Some((head[0], buf.slice(start..end)))
 }
 
+/// The most a chunk's output buffer is given up front.
+const PREALLOCATE_MAX_BYTES: u64 = 32 << 20;
+
 /// Decompresses a chunk's records, checking size and CRC. For a chunk cut off by the end of the
 /// file (`complete == false`) it returns whatever prefix decompresses.
 pub(crate) fn decompress_chunk(
@@ -1248,10 +1271,16 @@ pub(crate) fn decompress_chunk(
     } else {
         MAX_CHUNK_BYTES
     };
+    // The output's room, reserved once from the declared size (growing a buffer through a
+    // megabyte-sized chunk costs more than decompressing it), but never from a size the raw
+    // bytes could not plausibly hold: a damaged header must not make a large allocation.
+    let room = limit
+        .min(raw.len() as u64 * 16 + (1 << 16))
+        .min(PREALLOCATE_MAX_BYTES) as usize;
     let out = match header.compression.as_str() {
         "" => raw,
         "zstd" => {
-            let mut out = Vec::new();
+            let mut out = Vec::with_capacity(room);
             let res = zstd::stream::read::Decoder::new(&raw[..])
                 .and_then(|d| d.take(limit + 1).read_to_end(&mut out));
             match res {
@@ -1261,7 +1290,7 @@ pub(crate) fn decompress_chunk(
             }
         }
         "lz4" => {
-            let mut out = Vec::new();
+            let mut out = Vec::with_capacity(room);
             let res = lz4_flex::frame::FrameDecoder::new(&raw[..])
                 .take(limit + 1)
                 .read_to_end(&mut out);

@@ -7,6 +7,7 @@
 //! target's close neighbours the sharpest is preferred (a cheap proxy: the compressed size of
 //! a JPEG/PNG frame, or the gradient energy of a raw one; motion blur lowers both).
 
+use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
 
 use super::{FrameSource, ReplaySettings};
@@ -146,8 +147,10 @@ pub fn sample(
         None => {
             let times: Vec<u64> = (0..n).map(|i| source.log_time_ns(i)).collect();
             let targets = targets(n, stride_for(&times), settings.frames);
-            let candidates: Vec<Vec<Candidate>> =
-                targets.iter().map(|&t| neighbourhood(source, t)).collect();
+            let candidates: Vec<Vec<Candidate>> = targets
+                .par_iter()
+                .map(|&t| neighbourhood(source, t))
+                .collect();
             let choices = choose(&targets, &candidates);
             if choices.len() < targets.len() {
                 warnings.push(Warning::new(
