@@ -72,10 +72,18 @@ fn measure(scenario: &str, file: &Path) -> Measured {
     }
 }
 
-fn median_of(scenario: &str, file: &Path, runs: usize) -> Measured {
+/// The median run of `runs` (by time), with the fastest and slowest times and the highest
+/// peak memory of them all.
+fn median_of(scenario: &str, file: &Path, runs: usize) -> (Measured, String) {
     let mut all: Vec<Measured> = (0..runs).map(|_| measure(scenario, file)).collect();
     all.sort_by(|a, b| a.seconds.total_cmp(&b.seconds));
-    all.swap_remove(runs / 2)
+    let spread = format!(
+        "median of {runs}, {:.3}-{:.3} s, max peak {:.1} MB",
+        all[0].seconds,
+        all[runs - 1].seconds,
+        all.iter().map(|m| m.peak_rss_mb).fold(0.0, f64::max)
+    );
+    (all.swap_remove(runs / 2), spread)
 }
 
 fn main() {
@@ -99,28 +107,28 @@ fn main() {
     println!("  {} ({:.0} MB)", base.display(), size(&base));
     println!("  {} ({:.0} MB)", long.display(), size(&long));
 
-    let full = median_of("decode_all", &base, 1);
+    let (full, spread) = median_of("decode_all", &base, 3);
     println!(
-        "full decode, 450 frames:        {:7.2} s  {:6.1} frames/s  peak RSS {:6.1} MB",
+        "full decode, 450 frames:        {:7.2} s  {:6.1} frames/s  peak RSS {:6.1} MB  ({spread})",
         full.seconds,
         full.frames / full.seconds,
         full.peak_rss_mb
     );
-    let full_long = median_of("decode_all", &long, 1);
+    let (full_long, spread) = median_of("decode_all", &long, 3);
     println!(
-        "full decode, 1800 frames:       {:7.2} s  {:6.1} frames/s  peak RSS {:6.1} MB",
+        "full decode, 1800 frames:       {:7.2} s  {:6.1} frames/s  peak RSS {:6.1} MB  ({spread})",
         full_long.seconds,
         full_long.frames / full_long.seconds,
         full_long.peak_rss_mb
     );
-    let s450 = median_of("sample15", &base, 5);
+    let (s450, spread) = median_of("sample15", &base, 5);
     println!(
-        "sample 15 frames of 450:        {:7.3} s  (open {:.3} s)  peak RSS {:6.1} MB",
+        "sample 15 frames of 450:        {:7.3} s  (open {:.3} s)  peak RSS {:6.1} MB  ({spread})",
         s450.seconds, s450.open_seconds, s450.peak_rss_mb
     );
-    let s1800 = median_of("sample15", &long, 5);
+    let (s1800, spread) = median_of("sample15", &long, 5);
     println!(
-        "sample 15 frames of 1800:       {:7.3} s  (open {:.3} s)  peak RSS {:6.1} MB",
+        "sample 15 frames of 1800:       {:7.3} s  (open {:.3} s)  peak RSS {:6.1} MB  ({spread})",
         s1800.seconds, s1800.open_seconds, s1800.peak_rss_mb
     );
     println!(

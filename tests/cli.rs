@@ -61,8 +61,12 @@ fn broken_files_are_errors_naming_the_file() {
     ]);
     assert_eq!(out.status.code(), Some(1));
     let err = text(&out.stderr);
+    // What is wrong, not only which file: a missing fixture would name the file too.
     assert!(
-        err.starts_with("error: ") && err.contains("chunk_not_closed.mcap"),
+        err.starts_with("error: ")
+            && err.contains("the chunk record at byte 39 was never closed")
+            && err.contains("the writer did not finish this file")
+            && err.contains("chunk_not_closed.mcap"),
         "{err}"
     );
     assert!(out.stdout.is_empty());

@@ -109,21 +109,22 @@ fn a_file_cut_anywhere_keeps_every_message_before_the_cut() {
             .iter()
             .map(|l| src.read(l).unwrap().data.to_vec())
             .collect();
-        for cut in positions(full.len(), 60, 11) {
+        for cut in positions(full.len(), 60, 11).into_iter().chain([0, 4]) {
             let name = format!("{rel} cut at {cut}");
             let bytes = full[..cut].to_vec();
             let limit = 64 << 20;
             let mut result = None;
             let peak = peak_during(|| result = Some(read_everything(&name, bytes)));
             assert!(peak < limit, "{name}: peak allocation {peak} bytes");
+            let must = all.iter().filter(|l| l.record_end as usize <= cut).count();
             match result.unwrap() {
                 Err(e) => {
-                    // Only a cut inside the magic, or before any message in a file whose
-                    // first chunk was never closed, may fail outright.
+                    // Only a cut inside the magic may fail outright; anywhere else the
+                    // messages before the cut are recovered.
                     let msg = e.to_string();
                     assert!(
-                        cut < 8 || msg.contains("never closed") || msg.contains("not an MCAP"),
-                        "{name}: {msg}"
+                        cut < 8 && msg.contains("not an MCAP"),
+                        "{name} ({must} messages before the cut): {msg}"
                     );
                     assert!(
                         msg.contains(rel),
@@ -139,7 +140,6 @@ fn a_file_cut_anywhere_keeps_every_message_before_the_cut() {
                         "{name}: no truncation warning: {:?}",
                         cut_src.warnings()
                     );
-                    let must = all.iter().filter(|l| l.record_end as usize <= cut).count();
                     assert!(
                         got.len() >= must,
                         "{name}: {} messages recovered, {must} lie before the cut",
@@ -301,4 +301,72 @@ fn a_cut_inside_message_indexes_keeps_every_message_of_the_chunk() {
         "{}",
         w.message
     );
+}
+
+/// A large capture of incompressible payloads between 256 KiB and 3 MiB, written the way
+/// physquant writes every file (zstd chunks of about 1 MiB, message indexes, a summary).
+fn large_capture(path: &std::path::Path) -> (usize, usize) {
+    let mut out = physquant::mcapio::McapOut::create(path).unwrap();
+    let ch = out
+        .raw_channel("/camera/color/image_raw", None, "raw", &Default::default())
+        .unwrap();
+    let mut state = 0x9e37_79b9_7f4a_7c15_u64;
+    let mut next = move || {
+        state ^= state << 13;
+        state ^= state >> 7;
+        state ^= state << 17;
+        state
+    };
+    let (mut total, mut largest) = (0, 0);
+    for i in 0..48u64 {
+        let len = 256 * 1024 + (next() % (3 * 1024 * 1024 - 256 * 1024)) as usize;
+        let data: Vec<u8> = (0..len.div_ceil(8))
+            .flat_map(|_| next().to_le_bytes())
+            .take(len)
+            .collect();
+        out.write_raw(ch, 1_000_000_000 + i * 33_000_000, &data)
+            .unwrap();
+        total += len;
+        largest = largest.max(len);
+    }
+    out.finish().unwrap();
+    (total, largest)
+}
+
+#[test]
+fn opening_decompresses_nothing_and_a_streaming_read_is_bounded_by_the_cache() {
+    let tmp = crate::common::TempDir::new("large-capture");
+    let path = tmp.join("large.mcap");
+    let (total, largest) = large_capture(&path);
+    assert!(total > 60 << 20, "{total} bytes of payload");
+    let mut src = None;
+    let open_peak = peak_during(|| src = Some(McapSource::open(&path).unwrap()));
+    let src = src.unwrap();
+    // Positions come from the message indexes: nothing was decompressed to find them.
+    assert_eq!(src.messages().len(), 48);
+    assert_eq!(src.stats().chunks_decompressed, 0, "{:?}", src.stats());
+    assert!(src.stats().chunks_indexed >= 24, "{:?}", src.stats());
+    assert_eq!(src.chunk_decompressions(), 0);
+    assert!(open_peak < 1 << 20, "opening took {open_peak} bytes");
+    // Reading every message in order holds the cache (at least two chunks, at most 16 MiB
+    // beyond those) and the chunk being decompressed, never the file.
+    let mut seen = 0;
+    let read_peak = peak_during(|| {
+        for loc in src.messages() {
+            let m = src.read(loc).unwrap();
+            seen += m.data.len();
+        }
+    });
+    assert_eq!(seen, total);
+    assert!(src.chunk_decompressions() >= 24);
+    let chunk = largest + (1 << 20);
+    let bound = (16 << 20) + 3 * chunk;
+    assert!(
+        read_peak < bound as isize,
+        "reading {} MiB took {} MiB at peak (bound {} MiB)",
+        total >> 20,
+        read_peak >> 20,
+        bound >> 20
+    );
+    assert!(read_peak < total as isize / 2, "{read_peak} of {total}");
 }

@@ -223,7 +223,12 @@ fn r3d_bad_input_gives_clear_errors_or_skips_with_warnings() {
     let err = import_r3d(&tmp.join("huge.r3d"), &out, &opts)
         .0
         .unwrap_err();
-    assert!(format!("{err:#}").contains("dw"), "{err:#}");
+    // The limit itself, not the shorter-data check that would also fire for this file.
+    let text = format!("{err:#}");
+    assert!(
+        text.contains("`dw` = 4000000000") && text.contains("between 1 and 16384"),
+        "{text}"
+    );
     // One depth blob of the wrong size: that frame is skipped with a warning.
     let mut s = spec(64, 48, 16, 12);
     s.frames[1].depth.truncate(100);
@@ -232,20 +237,29 @@ fn r3d_bad_input_gives_clear_errors_or_skips_with_warnings() {
     assert_eq!(r.unwrap().frames, 2);
     let msg = &w.as_slice()[0].message;
     assert!(msg.contains("rgbd/1.depth") && msg.contains("768"), "{msg}");
-    // Damaged LZFSE data: a clear per-frame error, never a panic.
-    for flip in [0usize, 7, 20, 50] {
-        let mut s = spec(64, 48, 16, 12);
-        let raw: Vec<u8> = s.frames[0]
-            .depth
-            .iter()
-            .flat_map(|d| d.to_le_bytes())
-            .collect();
-        let mut z = crate::common::r3d::lzfse(&raw);
-        let at = flip % z.len();
-        z[at] ^= 0xA5;
-        s.frames[0].depth_blob = Some(z);
+    // A damaged depth entry in the archive (a flip on disk or in transfer): the zip's CRC of
+    // the entry catches it, and the frame is skipped with a warning naming it, wherever the
+    // flip lands in its LZFSE data. (LZFSE itself has no checksum: a blob that was already
+    // damaged when the archive was written decodes to other values unnoticed.)
+    let s = spec(64, 48, 16, 12);
+    let raw: Vec<u8> = s.frames[0]
+        .depth
+        .iter()
+        .flat_map(|d| d.to_le_bytes())
+        .collect();
+    let blob = crate::common::r3d::lzfse(&raw);
+    write_r3d(&tmp.join("reference.r3d"), &s);
+    let archive = std::fs::read(tmp.join("reference.r3d")).unwrap();
+    let at_blob = archive
+        .windows(blob.len())
+        .position(|w| w == blob.as_slice())
+        .expect("the depth entry is stored as it is");
+    for flip in [0usize, 7, 20, 50, 100, 200, 400] {
+        let at = at_blob + flip % blob.len();
+        let mut bytes = archive.clone();
+        bytes[at] ^= 0xA5;
         let path = tmp.join(format!("flip{flip}.r3d"));
-        write_r3d(&path, &s);
+        std::fs::write(&path, bytes).unwrap();
         let (r, w) = import_r3d(&path, &out, &opts);
         let frames = r.unwrap().frames;
         let named = w.as_slice().iter().any(|w| {
@@ -253,8 +267,8 @@ fn r3d_bad_input_gives_clear_errors_or_skips_with_warnings() {
                 && w.message.contains("rgbd/0.depth")
         });
         assert!(
-            (frames == 2 && named) || (frames == 3 && w.is_empty()),
-            "flip at {at}: {frames} frames, {:?}",
+            frames == 2 && named,
+            "flip at byte {flip} of the depth data: {frames} frames, {:?}",
             w.as_slice()
         );
     }
@@ -265,14 +279,29 @@ fn r3d_bad_input_gives_clear_errors_or_skips_with_warnings() {
     write_r3d(&tmp.join("sub.r3d"), &s);
     let (r, w) = import_r3d(&tmp.join("sub.r3d"), &out, &opts);
     r.unwrap();
-    assert_eq!(
-        w.as_slice()
-            .iter()
-            .filter(|w| w.code == physquant::contracts::WarningCode::UnsafeEntry)
-            .count(),
-        2
+    // Each such entry is named in its warning, and the import is the same as without them.
+    let unsafe_named: Vec<&str> = w
+        .as_slice()
+        .iter()
+        .filter(|w| w.code == physquant::contracts::WarningCode::UnsafeEntry)
+        .map(|w| w.message.as_str())
+        .collect();
+    assert_eq!(unsafe_named.len(), 2, "{unsafe_named:?}");
+    assert!(
+        unsafe_named[0].contains("\"../evil.txt\""),
+        "{unsafe_named:?}"
     );
-    assert!(!tmp.path().parent().unwrap().join("evil.txt").exists());
+    assert!(
+        unsafe_named[1].contains("\"/tmp/absolute.txt\""),
+        "{unsafe_named:?}"
+    );
+    let imported = physquant::mcapio::McapSource::open(&out).unwrap();
+    assert_eq!(
+        imported.messages().len(),
+        3 * 5,
+        "three frames, nothing more"
+    );
+    assert!(imported.attachments().is_empty());
     // Through the CLI: exit 1 and the file named.
     let o = Command::new(crate::common::bin())
         .args(["import", "r3d"])
@@ -321,13 +350,16 @@ fn the_tabletop_folder_imports_nine_pairs_with_its_intrinsics() {
             "--json",
         ],
     );
-    assert!(
-        matches!(o.status.code(), Some(0 | 3)),
+    // A labelled box that stands clear: nothing to warn about, exit 0.
+    assert_eq!(
+        o.status.code(),
+        Some(0),
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
     let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
     assert!(s["mass_kg"].as_f64().unwrap() > 0.0);
+    assert_eq!(s["warnings"], serde_json::json!([]));
 }
 
 #[test]
@@ -376,11 +408,21 @@ fn the_tum_pair_imports_with_depth_in_metres() {
             "--json",
         ],
     );
-    assert!(
-        matches!(o.status.code(), Some(0 | 3)),
+    // No label: the generic prior, a warning saying so, and exit code 3.
+    assert_eq!(
+        o.status.code(),
+        Some(3),
         "{}",
         String::from_utf8_lossy(&o.stderr)
     );
+    let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+    let codes: Vec<&str> = s["warnings"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter_map(|w| w["code"].as_str())
+        .collect();
+    assert!(codes.contains(&"no_object_label"), "{codes:?}");
 }
 
 #[test]

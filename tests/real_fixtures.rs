@@ -61,17 +61,22 @@ fn rosbags_rs_camera_info_decodes_and_bad_images_fail_one_by_one() {
         assert_eq!(cam.distortion_model, "plumb_bob");
         assert_eq!(cam.distortion, vec![0.1, -0.2, 0.001, 0.002, 0.0]);
     }
-    for loc in src.channel_messages(topic("/test/sensor_msgs/image")) {
+    let images = src.channel_messages(topic("/test/sensor_msgs/image"));
+    assert_eq!(images.len(), 2);
+    for loc in images {
         let m = src.read(loc).unwrap();
         let err = decode::decode_image(MessageKind::RosImage, &m.data).unwrap_err();
         assert!(err.contains("921600") && err.contains("has 30"), "{err}");
     }
-    for loc in src.channel_messages(topic("/test/sensor_msgs/compressed_image")) {
+    let jpegs = src.channel_messages(topic("/test/sensor_msgs/compressed_image"));
+    assert_eq!(jpegs.len(), 2);
+    for loc in jpegs {
         let m = src.read(loc).unwrap();
         let err = decode::decode_image(MessageKind::RosCompressedImage, &m.data).unwrap_err();
         assert!(err.contains("10 bytes"), "{err}");
     }
-    // The rest of the file still reads: every message, and every decodable type decodes.
+    // The rest of the file still reads: every message (94 topics, two messages each).
+    assert_eq!(src.messages().len(), 188);
     for loc in src.messages() {
         src.read(loc).expect("every message reads");
     }

@@ -193,11 +193,12 @@ fn the_json_summary_has_every_contract_key() {
     );
     assert!(tmp.join("box.rrd").is_file());
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
-    for key in [
+    // Every key is there; a geometry run of a capture with ground truth knows all of them but
+    // the model's name and reasoning, which are null (never absent).
+    let known = [
         "capture",
         "object",
         "backend",
-        "model",
         "frames_used",
         "tools",
         "tools_reason",
@@ -211,8 +212,26 @@ fn the_json_summary_has_every_contract_key() {
         "parsed",
         "warnings",
         "timings_ms",
-    ] {
-        assert!(v.get(key).is_some(), "key {key} is missing from {v}");
+        "true_mass_kg",
+        "mnre",
+        "geometry_mass_kg",
+    ];
+    for key in known {
+        let value = v
+            .get(key)
+            .unwrap_or_else(|| panic!("key {key} is missing from {v}"));
+        assert!(!value.is_null(), "key {key} is null in {v}");
+    }
+    for key in ["model", "reasoning"] {
+        assert!(v.get(key).is_some_and(|x| x.is_null()), "key {key}: {v}");
+    }
+    assert_eq!(v["true_mass_kg"], 0.15);
+    assert_eq!(v["geometry_mass_kg"], v["mass_kg"]);
+    for axis in ["x", "y"] {
+        assert!(v["extent_m"][axis].as_f64().is_some(), "{v}");
+    }
+    for side in ["length", "width", "height"] {
+        assert!(v["size_m"][side].as_f64().is_some(), "{v}");
     }
     assert_eq!(v["backend"], "geometry");
     assert!(v["model"].is_null());
@@ -287,10 +306,38 @@ fn realsense_capture_with_an_roi_gives_plausible_extents() {
         (0.05..0.9).contains(&size.width) && (0.1..0.9).contains(&size.height),
         "{size:?}"
     );
-    let e = s.extent_m.unwrap();
+    // An independent measure: the ROI's metric size at the median depth inside it, from the
+    // color camera's own focal lengths. The paper's image-plane lengths of the target lie
+    // within the box (grown by the detection's margin); the depth camera's focal length (390
+    // px against the color camera's 613) would make them 1.57 times too long.
+    let cap = Capture::open(&path, &CaptureOptions::default()).unwrap();
+    let f = cap.load_frame(0).unwrap();
+    let depth = f.depth_in_color();
+    let roi = [215u32, 262, 362, 445];
+    let mut zs: Vec<f64> = (roi[1]..roi[3])
+        .flat_map(|v| (roi[0]..roi[2]).map(move |u| (u, v)))
+        .map(|(u, v)| depth.get(u, v) as f64)
+        .filter(|z| *z > 0.0)
+        .collect();
+    let z = physquant::geometry::median(&mut zs).unwrap();
+    let roi_w = (roi[2] - roi[0]) as f64 * z / f.color_k.fx;
+    let roi_h = (roi[3] - roi[1]) as f64 * z / f.color_k.fy;
+    let r = pipeline::run(&cap, &settings, None, &mut []).unwrap();
+    let sc = r.frames[0].scale.as_ref().unwrap();
+    let (lx, ly) = (sc.literal_x_m.unwrap(), sc.literal_y_m.unwrap());
     assert!(
-        (0.1..1.0).contains(&e.x.unwrap()) && (0.1..1.0).contains(&e.y.unwrap()),
-        "{e:?}"
+        (0.75 * roi_w..1.25 * roi_w).contains(&lx) && (0.75 * roi_h..1.25 * roi_h).contains(&ly),
+        "image-plane lengths {lx:.3} x {ly:.3} m against the ROI's {roi_w:.3} x {roi_h:.3} m at \
+         {z:.3} m"
+    );
+    // The extents add the depth between the extreme points (the backpack leans away: its
+    // left edge is 35 cm deeper than its right): longer, but not by the wrong focal length's
+    // factor on top.
+    let e = s.extent_m.unwrap();
+    let (x, y) = (e.x.unwrap(), e.y.unwrap());
+    assert!(
+        (lx..1.8 * lx).contains(&x) && (ly..1.8 * ly).contains(&y),
+        "extents {x:.3} x {y:.3} m against image-plane lengths {lx:.3} x {ly:.3} m"
     );
     let b = s.bbox_px.unwrap();
     assert!(
@@ -351,4 +398,29 @@ fn tabletop_frames_replay_with_an_roi_to_plausible_sizes() {
     );
     assert!((0.06..0.11).contains(&z.height), "{z:?}");
     assert_eq!(cup.frames_used, vec![0]);
+}
+
+#[test]
+fn the_readme_headline_holds() {
+    // README: `cargo run --release -- replay recordings/mug.mcap` prints the estimate, "about
+    // 0.34 kg for a 0.36 kg mug".
+    let readme =
+        std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
+    assert!(
+        readme.contains("about 0.34 kg for a 0.36 kg mug"),
+        "the README's headline changed: update this test with it"
+    );
+    let tmp = crate::common::TempDir::new("headline");
+    let mug = Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/mug.mcap");
+    let out = crate::common::run_in(tmp.path(), &["replay", mug.to_str().unwrap()]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert_eq!(out.status.code(), Some(0), "{stdout}");
+    let first = stdout.lines().next().unwrap_or_default();
+    let kg: f64 = first
+        .strip_prefix("mug: ")
+        .and_then(|r| r.split(' ').next())
+        .and_then(|v| v.parse().ok())
+        .unwrap_or_else(|| panic!("not the estimate line: {first:?}"));
+    assert!((kg - 0.34).abs() < 0.015, "{first}");
+    assert!(stdout.contains("ground truth 0.360 kg"), "{stdout}");
 }

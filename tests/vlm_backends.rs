@@ -286,6 +286,101 @@ fn a_500_that_never_recovers_fails_after_the_bounded_retries() {
 }
 
 #[test]
+fn a_dropped_connection_is_retried_and_the_record_counts_the_attempts() {
+    let server = Server::start(|_, n| {
+        if n < 2 {
+            Response::hang_up()
+        } else {
+            Response::json(chat_completion("m", "Answer: 0.3 kg", None))
+        }
+    });
+    let a = agent(settings(
+        Backend::Openai,
+        format!("{}/v1", server.url()),
+        "m",
+    ));
+    let (reply, ex) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
+    assert_eq!(server.requests().len(), 3, "two hang-ups, then the answer");
+    assert_eq!(ex.attempts, 3);
+    assert!(ex.error.is_none());
+}
+
+#[test]
+fn a_server_that_keeps_hanging_up_fails_naming_the_attempts() {
+    let server = Server::start(|_, _| Response::hang_up());
+    let a = agent(settings(
+        Backend::Openai,
+        format!("{}/v1", server.url()),
+        "m",
+    ));
+    let (reply, ex) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    let err = reply.unwrap_err().to_string();
+    assert!(
+        err.starts_with(&format!(
+            "cannot reach {}/v1/chat/completions",
+            server.url()
+        )) && err.ends_with("(after 3 attempts)"),
+        "{err}"
+    );
+    // The URL once, not again in the transport's own words.
+    assert_eq!(err.matches(&server.url()).count(), 1, "{err}");
+    assert_eq!(server.requests().len(), 3, "1 attempt + max_retries 2");
+    assert_eq!(ex.attempts, 3);
+    assert_eq!(ex.error.as_deref(), Some(err.as_str()));
+}
+
+#[test]
+fn retries_stop_at_the_time_budget() {
+    // The server asks for 5 s, the budget is 1 s: give up at once instead of sleeping.
+    let server = Server::start(|_, _| {
+        Response::status(429, "{\"error\": \"slow down\"}").with_header("retry-after", "5")
+    });
+    let mut s = settings(Backend::Openai, format!("{}/v1", server.url()), "m");
+    s.connection.http.max_retries = 10;
+    s.connection.http.retry_budget = Duration::from_secs(1);
+    let a = agent(s);
+    let t = Instant::now();
+    let (reply, ex) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    let took = t.elapsed();
+    assert!(reply.unwrap_err().to_string().contains("HTTP 429"));
+    assert_eq!(server.requests().len(), 1);
+    assert_eq!(ex.attempts, 1);
+    assert!(took < Duration::from_millis(900), "gave up after {took:?}");
+
+    // Backoff alone (200 ms doubling, with jitter) spends the budget within a few retries,
+    // far short of max_retries, and never sleeps past the budget.
+    let server = Server::start(|_, _| Response::status(503, "{\"error\": \"loading\"}"));
+    let mut s = settings(Backend::Openai, format!("{}/v1", server.url()), "m");
+    s.connection.http.max_retries = 10;
+    s.connection.http.retry_budget = Duration::from_secs(1);
+    s.connection.http.backoff = Duration::from_millis(200);
+    let a = agent(s);
+    let t = Instant::now();
+    let (reply, ex) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    let took = t.elapsed();
+    let err = reply.unwrap_err().to_string();
+    assert!(err.contains("HTTP 503"), "{err}");
+    let n = server.requests().len() as u32;
+    assert!((2..=4).contains(&n), "{n} attempts");
+    assert_eq!(ex.attempts, n);
+    assert!(err.ends_with(&format!("(after {n} attempts)")), "{err}");
+    assert!(took < Duration::from_millis(1300), "gave up after {took:?}");
+}
+
+#[test]
 fn a_reply_slower_than_the_timeout_is_a_timeout_error() {
     let server = Server::start(|_, _| {
         Response::json(chat_completion("m", "Answer: 1 kg", None)).delayed(Duration::from_secs(3))
@@ -325,8 +420,12 @@ fn a_key_echoed_in_an_error_is_redacted() {
         &a,
         Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
     );
+    // The error as the client returns it, word for word: the body it quotes is redacted.
     let err = reply.unwrap_err().to_string();
-    // The error value itself may hold the body; everything that leaves the client is redacted.
+    assert!(
+        err.contains("Incorrect API key provided: [redacted]"),
+        "{err}"
+    );
     let recorded = serde_json::to_string(&ex).unwrap();
     assert_no_key("the exchange record", &recorded);
     assert!(
@@ -334,7 +433,7 @@ fn a_key_echoed_in_an_error_is_redacted() {
         "{:?}",
         ex.error
     );
-    assert_no_key("the error message", &ApiKey::new(KEY.into()).redact(&err));
+    assert_no_key("the error message", &err);
     assert_eq!(server.requests().len(), 1, "a 401 is not retried");
 }
 
@@ -392,9 +491,20 @@ fn gemini_keeps_thoughts_and_the_signature_and_sends_them_back_verbatim() {
         .find_map(|p| p.get("inline_data"))
         .expect("an inline_data image");
     assert_eq!(inline["mime_type"], "image/jpeg");
-    assert!(base64::engine::general_purpose::STANDARD
+    // The very bytes handed to the agent, not merely some valid base64.
+    let sent = base64::engine::general_purpose::STANDARD
         .decode(inline["data"].as_str().unwrap())
-        .is_ok());
+        .unwrap();
+    let given = match jpeg_part("frame 0") {
+        Part::Image(i) => i.bytes,
+        Part::Text(_) => unreachable!(),
+    };
+    assert!(
+        sent == given,
+        "the JPEG sent ({} bytes) is not the one given ({} bytes)",
+        sent.len(),
+        given.len()
+    );
 }
 
 #[test]
@@ -476,9 +586,24 @@ fn ollama_sends_raw_base64_images_and_a_format_schema() {
     assert_eq!(body["format"]["type"], "object");
     let img = body["messages"][0]["images"][0].as_str().unwrap();
     assert!(!img.starts_with("data:"), "raw base64, no data URL");
-    assert!(base64::engine::general_purpose::STANDARD
+    // The frame itself (up to JPEG loss), not merely some valid base64.
+    let bytes = base64::engine::general_purpose::STANDARD
         .decode(img)
-        .is_ok());
+        .unwrap();
+    let sent = image::load_from_memory(&bytes).unwrap().to_rgb8();
+    assert_eq!(
+        sent.dimensions(),
+        (320, 240),
+        "half size, as for every backend"
+    );
+    let half = image::imageops::resize(&f, 320, 240, image::imageops::FilterType::Triangle);
+    let diff: u64 = sent
+        .pixels()
+        .zip(half.pixels())
+        .flat_map(|(a, b)| a.0.iter().zip(b.0).map(|(x, y)| x.abs_diff(y) as u64))
+        .sum();
+    let mean = diff as f64 / (3 * 320 * 240) as f64;
+    assert!(mean < 3.0, "mean difference {mean:.2} per channel");
 }
 
 fn ground(h: &Harness) -> Option<[f64; 4]> {

@@ -137,10 +137,12 @@ fn a_vlm_replay_gives_the_servers_mass_and_its_run_file_replays_without_the_serv
         first["tools_reason"],
         "One mug; its size needs a metric reference."
     );
-    assert!(
-        first["geometry_mass_kg"].as_f64().unwrap() > 0.1,
-        "the geometry estimate is kept beside"
+    // The geometry estimate is kept beside, and it is the mug's (0.36 kg) within 20%.
+    let (g, t) = (
+        first["geometry_mass_kg"].as_f64().unwrap(),
+        first["true_mass_kg"].as_f64().unwrap(),
     );
+    assert!((g / t).min(t / g) > 0.8, "geometry {g} kg, truth {t} kg");
     let frames = first["frames_used"].as_array().unwrap().len();
     assert!(frames >= 10, "{first:#}");
 
@@ -238,10 +240,21 @@ fn a_vlm_replay_gives_the_servers_mass_and_its_run_file_replays_without_the_serv
     ] {
         assert!(!contains(&bytes, KEY), "the key is in {what}");
     }
-    for f in ["vlm.rrd", "again.rrd", "third.rrd", "run.mcap"] {
-        let bytes = std::fs::read(tmp.join(f)).unwrap();
-        assert!(!contains(&bytes, KEY), "the key is in {f}");
+    // The recordings, decoded (their chunks are LZ4-compressed on disk): the search sees the
+    // model's answer in each, and the key in none.
+    for f in ["vlm.rrd", "again.rrd", "third.rrd"] {
+        let (buffers, _) = viewer_buffers(crate::common::decode_rrd(&tmp.join(f)));
+        let found = |s: &str| buffers.iter().any(|b| contains(b, s));
+        assert!(
+            found("Answer: 0.35 kg"),
+            "{f}: the search does not see the answer"
+        );
+        assert!(!found(KEY), "the key is in {f}");
     }
+    assert!(!contains(
+        &std::fs::read(tmp.join("run.mcap")).unwrap(),
+        KEY
+    ));
     let run = physquant::mcapio::McapSource::open(tmp.join("run.mcap")).unwrap();
     let mut vlm_records = 0;
     let mut texts = 0;
@@ -304,6 +317,47 @@ fn a_missing_key_is_a_clear_error_before_any_work() {
         !tmp.join("mug.rrd").exists(),
         "work started before the key was checked"
     );
+}
+
+#[test]
+fn a_key_echoed_by_the_server_never_reaches_the_terminal() {
+    // The server refuses the key and quotes it back, as OpenAI's 401 does.
+    let server = Server::start(|_, _| {
+        Response::status(
+            401,
+            &format!(
+                "{{\"error\": {{\"message\": \"Incorrect API key provided: {KEY}.\", \"type\": \"invalid_request_error\", \"code\": \"invalid_api_key\"}}}}"
+            ),
+        )
+    });
+    let tmp = crate::common::TempDir::new("vlm-echo");
+    let out = physquant(
+        &[
+            "vlm",
+            "ping",
+            "--backend",
+            "openai",
+            "--base-url",
+            &format!("{}/v1", server.url()),
+            "--model",
+            MODEL,
+            "--api-key-env",
+            "OPENAI_API_KEY",
+        ],
+        tmp.path(),
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{stderr}");
+    // The error the command prints, as it prints it.
+    assert!(
+        stderr.contains("HTTP 401") && stderr.contains("Incorrect API key provided: [redacted]"),
+        "{stderr}"
+    );
+    assert!(
+        !contains(&out.stderr, KEY),
+        "the key is in stderr: {stderr}"
+    );
+    assert!(!contains(&out.stdout, KEY), "the key is in stdout");
 }
 
 #[test]

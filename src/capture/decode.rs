@@ -873,7 +873,19 @@ mod tests {
 
     #[test]
     fn absurd_sizes_are_rejected() {
-        assert!(raw_image(100_000, 2, "rgb8", 300_000, false, &[]).is_err());
-        assert!(raw_image(0, 2, "rgb8", 0, false, &[]).is_err());
+        // The limit itself, not the data being short (the data here is long enough for the
+        // image it claims to be but for its side).
+        let data = vec![0u8; 300_000 * 2];
+        let err = |w, h, step| match raw_image(w, h, "rgb8", step, false, &data) {
+            Ok(_) => panic!("{w}x{h} decoded"),
+            Err(e) => e,
+        };
+        let e = err(100_000, 2, 300_000);
+        assert!(e.contains("beyond the 16384-pixel limit"), "{e}");
+        let e = err(0, 2, 0);
+        assert!(e.contains("no pixels"), "{e}");
+        // Just inside the limit, it decodes.
+        let row = 16_384 * 3;
+        assert!(raw_image(16_384, 1, "rgb8", row as u32, false, &vec![0u8; row]).is_ok());
     }
 }

@@ -84,7 +84,8 @@ impl Gemini {
             seed,
         )
         .await?;
-        let reply = parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail })?;
+        let reply =
+            parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail }.after(attempts))?;
         Ok((reply, attempts))
     }
 }

@@ -67,9 +67,12 @@ impl GroundingDino {
         let preds = v
             .get("predictions")
             .and_then(Value::as_array)
-            .ok_or_else(|| VlmError::Protocol {
-                url: url.clone(),
-                detail: "no `predictions` array".into(),
+            .ok_or_else(|| {
+                VlmError::Protocol {
+                    url: url.clone(),
+                    detail: "no `predictions` array".into(),
+                }
+                .after(attempts)
             })?;
         let mut best: Option<DinoBox> = None;
         for p in preds {

@@ -36,6 +36,32 @@ pub enum VlmError {
     Protocol { url: String, detail: String },
     #[error("{0}")]
     Recorded(String),
+    /// The last error of a call that was tried more than once.
+    #[error("{last} (after {attempts} attempts)")]
+    Retried { attempts: u32, last: Box<VlmError> },
+}
+
+impl VlmError {
+    /// `self` as the outcome of a call that took `attempts` attempts.
+    pub fn after(self, attempts: u32) -> Self {
+        match self {
+            e @ VlmError::Retried { .. } => e,
+            e if attempts > 1 => VlmError::Retried {
+                attempts,
+                last: Box::new(e),
+            },
+            e => e,
+        }
+    }
+
+    /// The attempts the call took: none when it could not be sent, one unless it was retried.
+    pub fn attempts(&self) -> u32 {
+        match self {
+            VlmError::Retried { attempts, .. } => *attempts,
+            VlmError::Config(_) => 0,
+            _ => 1,
+        }
+    }
 }
 
 /// An API key: never printed, never serialized.
@@ -145,13 +171,19 @@ pub async fn post_json(
                                 detail: key.redact(&e.to_string()),
                             }
                         };
-                        return Err(err);
+                        return Err(err.after(attempt));
                     }
                 };
                 if (200..300).contains(&status) {
-                    let v = serde_json::from_str(&text).map_err(|e| VlmError::Protocol {
-                        url: url.to_owned(),
-                        detail: format!("not JSON ({e}): {}", key.redact(&truncate(&text, 300))),
+                    let v = serde_json::from_str(&text).map_err(|e| {
+                        VlmError::Protocol {
+                            url: url.to_owned(),
+                            detail: format!(
+                                "not JSON ({e}): {}",
+                                key.redact(&truncate(&text, 300))
+                            ),
+                        }
+                        .after(attempt)
                     })?;
                     return Ok((v, attempt));
                 }
@@ -175,19 +207,19 @@ pub async fn post_json(
                 None,
                 VlmError::Connect {
                     url: url.to_owned(),
-                    detail: key.redact(&error_chain(&e)),
+                    detail: key.redact(&error_chain(&e.without_url())),
                 },
             ),
         };
         if !retryable || attempt > settings.max_retries {
-            return Err(err);
+            return Err(err.after(attempt));
         }
         // Exponential backoff with jitter (half to full), or the server's Retry-After.
         let base = settings.backoff.as_secs_f64() * 2f64.powi(attempt as i32 - 1);
         let wait =
             retry_after.unwrap_or_else(|| Duration::from_secs_f64(base * (0.5 + 0.5 * rng.f64())));
         if started.elapsed() + wait > settings.retry_budget {
-            return Err(err);
+            return Err(err.after(attempt));
         }
         tracing::info!(
             "{url}: {err}; retrying in {:.2} s (attempt {})",
@@ -254,7 +286,10 @@ pub fn record(
             .unwrap_or_default(),
         raw_turn: reply.and_then(|r| r.raw_turn.clone()),
         latency_ms: started.elapsed().as_millis() as u64,
-        attempts: result.as_ref().map(|(_, a)| *a).unwrap_or(0),
+        attempts: match result {
+            Ok((_, a)) => *a,
+            Err(e) => e.attempts(),
+        },
         usage: reply.map(|r| r.usage.clone()).unwrap_or_default(),
         error: result.as_ref().err().map(|e| redact(&e.to_string())),
     }

@@ -78,7 +78,8 @@ impl Ollama {
             seed,
         )
         .await?;
-        let reply = parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail })?;
+        let reply =
+            parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail }.after(attempts))?;
         Ok((reply, attempts))
     }
 }

@@ -82,7 +82,7 @@ impl OpenAi {
         )
         .await?;
         Ok((
-            parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail })?,
+            parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail }.after(attempts))?,
             attempts,
         ))
     }

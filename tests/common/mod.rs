@@ -55,3 +55,12 @@ pub fn run_in(dir: &Path, args: &[&str]) -> std::process::Output {
         .output()
         .expect("run physquant")
 }
+
+/// Every message of a `.rrd` file, decoded.
+pub fn decode_rrd(path: &Path) -> Vec<rerun::log::LogMsg> {
+    let file = std::fs::File::open(path).unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    rerun::external::re_log_encoding::DecoderApp::decode_eager(std::io::BufReader::new(file))
+        .unwrap_or_else(|e| panic!("{} is not a readable recording: {e}", path.display()))
+        .map(|m| m.unwrap_or_else(|e| panic!("{}: {e}", path.display())))
+        .collect()
+}

@@ -50,6 +50,9 @@ pub struct Response {
     pub body: String,
     /// Wait this long before answering.
     pub delay: Duration,
+    /// Close the connection after reading the request, without answering (a server that
+    /// restarts or a proxy that drops the connection).
+    pub hang_up: bool,
 }
 
 impl Response {
@@ -59,6 +62,7 @@ impl Response {
             headers: vec![("content-type".into(), "application/json".into())],
             body: value.to_string(),
             delay: Duration::ZERO,
+            hang_up: false,
         }
     }
 
@@ -68,12 +72,21 @@ impl Response {
             headers: vec![("content-type".into(), "application/json".into())],
             body: body.to_owned(),
             delay: Duration::ZERO,
+            hang_up: false,
         }
     }
 
     pub fn with_header(mut self, k: &str, v: &str) -> Self {
         self.headers.push((k.into(), v.into()));
         self
+    }
+
+    /// No answer at all: the connection is closed once the request has been read.
+    pub fn hang_up() -> Self {
+        Self {
+            hang_up: true,
+            ..Self::status(200, "")
+        }
     }
 
     pub fn delayed(mut self, d: Duration) -> Self {
@@ -196,6 +209,10 @@ fn serve(
     requests.lock().unwrap().push(req.clone());
     let resp = handler(&req, n);
     std::thread::sleep(resp.delay);
+    if resp.hang_up {
+        stream.shutdown(std::net::Shutdown::Both).ok();
+        return;
+    }
     let reason = match resp.status {
         200 => "OK",
         429 => "Too Many Requests",
