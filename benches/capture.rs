@@ -5,7 +5,7 @@
 //! times). Each measurement runs in a fresh child process so that its peak resident memory
 //! (VmHWM) is its own:
 //! - full decode of every frame (frames per second),
-//! - sampling the paper's 15 frames (every 30th) from each capture: open, catalog, read, decode.
+//! - sampling the paper's 15 frames (spread evenly) from each capture: open, catalog, read, decode.
 
 use std::path::Path;
 use std::process::Command;
@@ -23,8 +23,7 @@ fn child(scenario: &str, file: &Path) {
     let opened = t.elapsed().as_secs_f64();
     let (frames, ok) = match scenario {
         "sample15" => {
-            let times: Vec<u64> = cap.pairs.iter().map(|p| p.color.log_time).collect();
-            let idx = sample::targets(cap.frame_count(), sample::stride_for(&times), None);
+            let idx = sample::targets(cap.frame_count(), None);
             let frames = cap.load_frames(&idx);
             let ok = frames.iter().filter(|f| f.is_ok()).count();
             (idx.len(), ok)

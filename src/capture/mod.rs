@@ -789,10 +789,6 @@ impl crate::pipeline::FrameSource for Capture {
         self.pairs.len()
     }
 
-    fn log_time_ns(&self, pair: usize) -> u64 {
-        self.pairs.get(pair).map(|p| p.color.log_time).unwrap_or(0)
-    }
-
     fn has_depth(&self, pair: usize) -> bool {
         self.pairs.get(pair).is_some_and(|p| p.depth.is_some())
     }

@@ -32,7 +32,7 @@ pub struct ReplayArgs {
     /// Target point in color pixels.
     #[arg(long, value_name = "U,V", value_parser = args::point)]
     pub point: Option<[f64; 2]>,
-    /// Use N evenly spaced frames (default: one per second of capture, at most 15).
+    /// Use N evenly spaced frames (default: the paper's 15, spread over the capture).
     #[arg(long, value_name = "N", value_parser = args::frame_count)]
     pub frames: Option<usize>,
     /// Prompt tools: auto, none, or a comma list of object_detection, scale_estimation,

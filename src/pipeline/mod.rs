@@ -32,7 +32,6 @@ pub trait FrameSource: Sync {
     fn name(&self) -> String;
     /// Number of color frames.
     fn frame_count(&self) -> usize;
-    fn log_time_ns(&self, pair: usize) -> u64;
     /// Whether the color frame has a depth partner.
     fn has_depth(&self, pair: usize) -> bool;
     /// Higher is sharper; None when it cannot be measured.
@@ -96,7 +95,7 @@ pub struct ReplaySettings {
     /// Object label (`--object`; else the capture's metadata).
     pub object: Option<String>,
     pub hint: TargetHint,
-    /// `--frames N`: evenly spaced instead of the paper's one per second.
+    /// `--frames N` evenly spaced frames instead of the paper's 15.
     pub frames: Option<usize>,
     /// Use exactly these color frames (a run file's own frames).
     pub fixed_frames: Option<Vec<usize>>,

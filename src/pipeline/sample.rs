@@ -1,11 +1,12 @@
 //! Stage 1 of the replay: which frames to use.
 //!
-//! The paper samples every 30th frame of a 30 fps video (15 frames from 15 s), that is one
-//! frame per second of capture: the default stride is the capture's frame rate (30 at 30 fps),
-//! so a keyframe capture at 1 fps uses every frame. `--frames N` spreads N frames evenly
-//! instead. Frames without a depth partner are skipped, and among a
-//! target's close neighbours the sharpest is preferred (a cheap proxy: the compressed size of
-//! a JPEG/PNG frame, or the gradient energy of a raw one; motion blur lowers both).
+//! The paper samples every 30th frame of a 15 s 30 fps video, 15 frames. physquant keeps the
+//! paper's count, not its stride: 15 frames spread evenly over the whole capture, first and
+//! last included (fewer only when the capture has fewer), so a 3 s capture still gives 15
+//! views instead of three. `--frames N` spreads N frames instead. Frames without a depth
+//! partner are skipped, and among a target's close neighbours the sharpest is preferred (a
+//! cheap proxy: the compressed size of a JPEG/PNG frame, or the gradient energy of a raw one;
+//! motion blur lowers both).
 
 use rayon::prelude::*;
 use serde::{Deserialize, Serialize};
@@ -13,9 +14,8 @@ use serde::{Deserialize, Serialize};
 use super::{FrameSource, ReplaySettings};
 use crate::contracts::{Warning, WarningCode, WarningStage, Warnings};
 
-/// The paper's stride and cap.
-pub const PAPER_STRIDE: usize = 30;
-pub const PAPER_MAX_FRAMES: usize = 15;
+/// The paper's frame count.
+pub const PAPER_FRAMES: usize = 15;
 
 /// How many frames to look at either side of a target when preferring a sharp one.
 pub const NEIGHBOURS: usize = 2;
@@ -24,46 +24,21 @@ pub const NEIGHBOURS: usize = 2;
 /// differences are the view changing, not blur.
 pub const SHARPER_BY: f64 = 1.15;
 
-/// The default stride: one frame per second, from the median spacing of the color log times
-/// (30 when the rate cannot be measured).
-pub fn stride_for(log_times_ns: &[u64]) -> usize {
-    let mut dts: Vec<u64> = log_times_ns
-        .windows(2)
-        .map(|w| w[1].saturating_sub(w[0]))
-        .filter(|d| *d > 0)
-        .collect();
-    if dts.is_empty() {
-        return PAPER_STRIDE;
-    }
-    dts.sort_unstable();
-    let median = dts[dts.len() / 2] as f64;
-    ((1e9 / median).round() as usize).clamp(1, 1000)
-}
-
-/// Target frame indices before the depth and sharpness checks: every `stride`-th frame up to
-/// 15 by default, or `frames` evenly spaced.
-pub fn targets(frame_count: usize, stride: usize, frames: Option<usize>) -> Vec<usize> {
+/// Target frame indices before the depth and sharpness checks: `frames` (15 by default)
+/// evenly spaced over the capture, first and last included; one frame is the middle one.
+pub fn targets(frame_count: usize, frames: Option<usize>) -> Vec<usize> {
     if frame_count == 0 {
         return Vec::new();
     }
-    match frames {
-        None => (0..frame_count)
-            .step_by(stride.max(1))
-            .take(PAPER_MAX_FRAMES)
-            .collect(),
-        Some(n) => {
-            let n = n.clamp(1, frame_count);
-            if n == 1 {
-                return vec![frame_count / 2];
-            }
-            // Evenly spaced over the whole capture, first and last included.
-            let mut v: Vec<usize> = (0..n)
-                .map(|i| ((i as f64 * (frame_count - 1) as f64) / (n - 1) as f64).round() as usize)
-                .collect();
-            v.dedup();
-            v
-        }
+    let n = frames.unwrap_or(PAPER_FRAMES).clamp(1, frame_count);
+    if n == 1 {
+        return vec![frame_count / 2];
     }
+    let mut v: Vec<usize> = (0..n)
+        .map(|i| ((i as f64 * (frame_count - 1) as f64) / (n - 1) as f64).round() as usize)
+        .collect();
+    v.dedup();
+    v
 }
 
 /// A candidate frame near a target.
@@ -145,8 +120,7 @@ pub fn sample(
             })
             .collect(),
         None => {
-            let times: Vec<u64> = (0..n).map(|i| source.log_time_ns(i)).collect();
-            let targets = targets(n, stride_for(&times), settings.frames);
+            let targets = targets(n, settings.frames);
             let candidates: Vec<Vec<Candidate>> = targets
                 .par_iter()
                 .map(|&t| neighbourhood(source, t))
@@ -194,28 +168,27 @@ mod tests {
     use super::*;
 
     #[test]
-    fn paper_default_is_every_30th_up_to_15() {
-        let t30: Vec<u64> = (0..450).map(|i| i * 33_333_333).collect();
-        assert_eq!(stride_for(&t30), 30);
-        assert_eq!(
-            targets(450, 30, None),
-            (0..15).map(|i| i * 30).collect::<Vec<_>>()
+    fn the_default_is_the_papers_fifteen_spread_over_the_capture() {
+        let t = targets(450, None);
+        assert_eq!(t.len(), 15);
+        assert_eq!((t[0], t[14]), (0, 449));
+        // Even spacing: every gap is 32 frames, give or take the rounding.
+        assert!(
+            t.windows(2).all(|w| (31..=33).contains(&(w[1] - w[0]))),
+            "{t:?}"
         );
-        assert_eq!(targets(100, 30, None), vec![0, 30, 60, 90]);
-    }
-
-    #[test]
-    fn a_keyframe_capture_uses_one_frame_per_second() {
-        let t1: Vec<u64> = (0..20).map(|i| i * 1_000_000_000).collect();
-        assert_eq!(stride_for(&t1), 1);
-        assert_eq!(targets(20, 1, None).len(), 15);
-        assert_eq!(stride_for(&[5, 5]), 30);
+        // A 3 s capture gets 15 views too, not three.
+        assert_eq!(targets(90, None).len(), 15);
+        // Fewer only when the capture has fewer.
+        assert_eq!(targets(7, None), (0..7).collect::<Vec<_>>());
     }
 
     #[test]
     fn evenly_spaced_includes_both_ends() {
-        assert_eq!(targets(100, 30, Some(5)), vec![0, 25, 50, 74, 99]);
-        assert_eq!(targets(3, 30, Some(10)), vec![0, 1, 2]);
+        assert_eq!(targets(100, Some(5)), vec![0, 25, 50, 74, 99]);
+        assert_eq!(targets(3, Some(10)), vec![0, 1, 2]);
+        assert_eq!(targets(9, Some(1)), vec![4]);
+        assert!(targets(0, None).is_empty());
     }
 
     #[test]
