@@ -4,6 +4,7 @@
 //! at integer coordinates. nalgebra lives here; nothing here does I/O.
 
 pub mod hull;
+pub mod maxflow;
 pub mod plane;
 pub mod raster;
 pub mod voxel;
