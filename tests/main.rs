@@ -13,6 +13,7 @@ mod mcap_conformance;
 mod real_fixtures;
 mod recordings;
 mod replay;
+mod segmentation;
 mod viewer;
 mod vlm_backends;
 mod vlm_replay;

@@ -24,6 +24,8 @@ named_enum! {
         ColorParallax = "color_parallax",
         /// The user's (or a model's) box itself: depth showed nothing there.
         Roi = "roi",
+        /// The graph cut of color and depth inside the user's box or around the user's point.
+        BoxCut = "box_cut",
     }
 }
 

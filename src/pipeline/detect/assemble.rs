@@ -3,7 +3,8 @@
 
 use nalgebra::Vector3;
 
-use super::segment::{DepthView, Segmentation};
+use super::grabcut::{self, Prompt, Support};
+use super::segment::{min_height, DepthView, Segmentation};
 use super::FrameHint;
 use crate::contracts::{
     Detection, DetectionSource, RgbdFrame, TargetHint, Warning, WarningCode, WarningStage,
@@ -140,8 +141,9 @@ pub struct Found {
 }
 
 /// Builds a frame's detection from its segmentation, the chosen component, the color cue and
-/// the hint: a component (clipped to the box when there is one), the cue's silhouette, the box
-/// itself when nothing stands out of the plane inside it, or nothing.
+/// the hint: with a box or a point, the graph cut of color and depth there ([`grabcut`]);
+/// else a component, the cue's silhouette, the box itself when nothing can be cut out of it,
+/// or nothing.
 pub fn assemble(
     f: &RgbdFrame,
     seg: Option<&Segmentation>,
@@ -152,7 +154,12 @@ pub fn assemble(
     let view = DepthView::of(f);
     let hint = &h.hint;
     let mut warnings = Vec::new();
+    let cut = seg.and_then(|s| {
+        let prompt = prompt(s, pick, hint, f)?;
+        cut_detection(f, s, &prompt, h.box_from, &view)
+    });
     let det = match (seg, pick) {
+        _ if cut.is_some() => cut,
         (Some(s), Some(i)) => Some(from_component(s, i, &view, hint, h.box_from)),
         (Some(s), None) if cue.is_some() => {
             let mask = cue.unwrap_or_default();
@@ -225,11 +232,13 @@ pub fn assemble(
         }
     };
     let detection = det.map(|mut d| {
-        d.mask_color = PlacedMask::from_mask(&if d.source == DetectionSource::Roi {
-            rect_mask(f.color_k.width, f.color_k.height, &d.bbox_px)
-        } else {
-            mask_to_color(&d.mask, &view)
-        });
+        if d.mask_color.width == 0 {
+            d.mask_color = PlacedMask::from_mask(&if d.source == DetectionSource::Roi {
+                rect_mask(f.color_k.width, f.color_k.height, &d.bbox_px)
+            } else {
+                mask_to_color(&d.mask, &view)
+            });
+        }
         if d.partial {
             warnings.push(
                 Warning::new(
@@ -287,4 +296,115 @@ fn from_component(
         mask,
         mask_color: PlacedMask::default(),
     }
+}
+
+/// What the graph cut is asked: the box (and, with a point, the point as a seed inside the
+/// box of the component under it, or a box a fifth of the image wide around it).
+fn prompt(
+    s: &Segmentation,
+    pick: Option<usize>,
+    hint: &TargetHint,
+    f: &RgbdFrame,
+) -> Option<Prompt> {
+    if let Some(r) = hint.roi {
+        return Some(Prompt {
+            roi: r,
+            seeds: hint.point.map(|p| vec![(p[0], p[1])]).unwrap_or_default(),
+        });
+    }
+    let p = hint.point?;
+    let (iw, ih) = (f.color_k.width as f64, f.color_k.height as f64);
+    let holds = |b: &[f64; 4]| p[0] >= b[0] && p[0] <= b[2] && p[1] >= b[1] && p[1] <= b[3];
+    let roi = match pick.map(|i| s.components[i].bbox_px).filter(holds) {
+        Some(b) => {
+            let (mw, mh) = (0.2 * (b[2] - b[0]) + 4.0, 0.2 * (b[3] - b[1]) + 4.0);
+            [b[0] - mw, b[1] - mh, b[2] + mw, b[3] + mh]
+        }
+        None => {
+            let half = 0.1 * iw.max(ih);
+            [p[0] - half, p[1] - half, p[0] + half, p[1] + half]
+        }
+    };
+    Some(Prompt {
+        roi: [
+            roi[0].max(0.0),
+            roi[1].max(0.0),
+            roi[2].min(iw),
+            roi[3].min(ih),
+        ],
+        seeds: vec![(p[0], p[1])],
+    })
+}
+
+/// The graph cut's object as a detection: its color mask, the depth pixels that fall in it,
+/// its box. None when the cut finds nothing.
+fn cut_detection(
+    f: &RgbdFrame,
+    s: &Segmentation,
+    prompt: &Prompt,
+    box_from: Option<DetectionSource>,
+    view: &DepthView<'_>,
+) -> Option<Detection> {
+    let support = Support {
+        plane: s.plane,
+        threshold_m: s.plane_threshold_m,
+        min_height_m: min_height(s.plane_threshold_m),
+    };
+    let colour = grabcut::cut(f, &support, prompt)?;
+    let mask = color_to_depth_grid(&colour, view);
+    let b = colour.bbox()?;
+    let standing = s.labels.iter().filter(|l| **l != 0).count();
+    let ours = s
+        .labels
+        .iter()
+        .zip(&mask.data)
+        .filter(|(l, m)| **l != 0 && **m)
+        .count();
+    Some(Detection {
+        bbox_px: [b[0] as f64, b[1] as f64, b[2] as f64, b[3] as f64],
+        score: if standing == 0 {
+            1.0
+        } else {
+            ours as f64 / standing as f64
+        },
+        source: box_from.unwrap_or(DetectionSource::BoxCut),
+        partial: colour.touches_border(),
+        plane: s.plane,
+        plane_threshold_m: s.plane_threshold_m,
+        components: s.components.len(),
+        mask,
+        mask_color: PlacedMask::from_mask(&colour),
+    })
+}
+
+/// The depth pixels whose color pixel (through their 3D point, or their ray when they have no
+/// depth and the cameras share an optical centre) lies in a color mask.
+pub fn color_to_depth_grid(colour: &Mask, view: &DepthView<'_>) -> Mask {
+    let (w, h) = (view.depth.width, view.depth.height);
+    let shared_centre = view.color_from_depth.translation.vector.norm() < 1e-9;
+    let mut m = Mask::new(w, h);
+    for v in 0..h {
+        for u in 0..w {
+            let px = match view.point(u, v) {
+                Some((_, px)) => Some(px),
+                None if shared_centre => {
+                    let dir = view.color_from_depth.rotation
+                        * Vector3::new(
+                            (u as f64 - view.depth_k.cx) / view.depth_k.fx,
+                            (v as f64 - view.depth_k.cy) / view.depth_k.fy,
+                            1.0,
+                        );
+                    view.color_k.project(&dir)
+                }
+                None => None,
+            };
+            if let Some((x, y)) = px {
+                let (x, y) = (x.round(), y.round());
+                if x >= 0.0 && y >= 0.0 && x < colour.width as f64 && y < colour.height as f64 {
+                    m.data[v as usize * w as usize + u as usize] = colour.get(x as u32, y as u32);
+                }
+            }
+        }
+    }
+    m
 }

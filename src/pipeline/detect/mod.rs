@@ -9,6 +9,8 @@
 
 pub mod assemble;
 pub mod choose;
+pub mod gmm;
+pub mod grabcut;
 pub mod parallax;
 pub mod segment;
 

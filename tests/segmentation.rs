@@ -1,0 +1,381 @@
+//! Target segmentation on real cluttered frames: the ten single-view RealSense frames of
+//! ../shared/fixtures/real_dev against their reference masks (projected from the source's own
+//! segmented object clouds), with the truth box as the prompt and with it grown by 15%.
+
+use physquant::capture::{Capture, CaptureOptions};
+use physquant::contracts::{TargetHint, Warnings};
+use physquant::geometry::Mask;
+use physquant::pipeline::detect::{self, FrameHint};
+
+pub struct Case {
+    pub file: String,
+    pub roi: [f64; 4],
+}
+
+/// The single-view captures of the development set with their truth boxes.
+pub fn cases() -> Vec<Case> {
+    let dir = crate::common::fixtures().join("real_dev");
+    let truth: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(dir.join("truth.json")).unwrap()).unwrap();
+    truth["captures"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .filter(|c| {
+            dir.join("masks")
+                .join(mask_name(c["file"].as_str().unwrap()))
+                .exists()
+        })
+        .map(|c| {
+            let r: Vec<f64> = c["roi"]
+                .as_array()
+                .unwrap()
+                .iter()
+                .map(|v| v.as_f64().unwrap())
+                .collect();
+            Case {
+                file: c["file"].as_str().unwrap().to_owned(),
+                roi: [r[0], r[1], r[2], r[3]],
+            }
+        })
+        .collect()
+}
+
+fn mask_name(file: &str) -> String {
+    file.replace(".mcap", ".png")
+}
+
+fn reference(file: &str) -> Mask {
+    let path = crate::common::fixtures()
+        .join("real_dev/masks")
+        .join(mask_name(file));
+    let img = image::open(&path).unwrap().to_luma8();
+    Mask {
+        width: img.width(),
+        height: img.height(),
+        data: img.pixels().map(|p| p.0[0] > 127).collect(),
+    }
+}
+
+/// Share of `a` inside `b`.
+pub fn within(a: &Mask, b: &Mask) -> f64 {
+    let inter = a
+        .data
+        .iter()
+        .zip(&b.data)
+        .filter(|(x, y)| **x && **y)
+        .count();
+    inter as f64 / a.count().max(1) as f64
+}
+
+pub fn iou(a: &Mask, b: &Mask) -> f64 {
+    assert_eq!((a.width, a.height), (b.width, b.height));
+    let inter = a
+        .data
+        .iter()
+        .zip(&b.data)
+        .filter(|(x, y)| **x && **y)
+        .count();
+    let union = a
+        .data
+        .iter()
+        .zip(&b.data)
+        .filter(|(x, y)| **x || **y)
+        .count();
+    inter as f64 / union.max(1) as f64
+}
+
+fn fill_holes(m: &Mask) -> Mask {
+    let inverse = Mask {
+        width: m.width,
+        height: m.height,
+        data: m.data.iter().map(|b| !b).collect(),
+    };
+    let mut out = m.clone();
+    for c in physquant::geometry::raster::components(&inverse) {
+        let edge = c.iter().any(|&i| {
+            let (x, y) = (i as u32 % m.width, i as u32 / m.width);
+            x == 0 || y == 0 || x + 1 == m.width || y + 1 == m.height
+        });
+        if !edge {
+            for i in c {
+                out.data[i] = true;
+            }
+        }
+    }
+    out
+}
+
+fn grown(r: [f64; 4], by: f64) -> [f64; 4] {
+    let (mw, mh) = ((r[2] - r[0]) * by, (r[3] - r[1]) * by);
+    [r[0] - mw, r[1] - mh, r[2] + mw, r[3] + mh]
+}
+
+/// Writes the frame with the mask (green), the reference (red outline) and the box (blue) to
+/// `$PHYSQUANT_TEST_ARTIFACTS/NAME.png` when that variable is set, for looking at failures.
+fn artifact(name: &str, frame: &image::RgbImage, mask: &Mask, truth: &Mask, roi: [f64; 4]) {
+    let Some(dir) = std::env::var_os("PHYSQUANT_TEST_ARTIFACTS") else {
+        return;
+    };
+    let mut img = frame.clone();
+    for (i, p) in img.pixels_mut().enumerate() {
+        let (x, y) = (i as u32 % mask.width, i as u32 / mask.width);
+        if mask.data[i] {
+            p.0 = [p.0[0] / 2, p.0[1] / 2 + 127, p.0[2] / 2];
+        }
+        let edge = truth.data[i]
+            && (x == 0
+                || y == 0
+                || !truth.get(x - 1, y)
+                || !truth.get(x, y - 1)
+                || x + 1 >= truth.width
+                || y + 1 >= truth.height
+                || !truth.get(x + 1, y)
+                || !truth.get(x, y + 1));
+        if edge {
+            p.0 = [255, 0, 0];
+        }
+        let on_box = |v: f64, lo: f64, hi: f64| (v - lo).abs() < 1.0 || (v - hi).abs() < 1.0;
+        let (fx, fy) = (x as f64, y as f64);
+        if (on_box(fx, roi[0], roi[2]) && fy >= roi[1] && fy <= roi[3])
+            || (on_box(fy, roi[1], roi[3]) && fx >= roi[0] && fx <= roi[2])
+        {
+            p.0 = [0, 80, 255];
+        }
+    }
+    let path = std::path::Path::new(&dir).join(format!("{name}.png"));
+    img.save(&path).unwrap();
+    // The box's surroundings, three times enlarged, where a pixel's difference shows.
+    let (x0, y0) = (
+        (roi[0] - 10.0).max(0.0) as u32,
+        (roi[1] - 10.0).max(0.0) as u32,
+    );
+    let (x1, y1) = (
+        ((roi[2] + 10.0) as u32).min(img.width()),
+        ((roi[3] + 10.0) as u32).min(img.height()),
+    );
+    let crop = image::imageops::crop_imm(&img, x0, y0, x1 - x0, y1 - y0).to_image();
+    let big = image::imageops::resize(
+        &crop,
+        3 * crop.width(),
+        3 * crop.height(),
+        image::imageops::FilterType::Nearest,
+    );
+    big.save(std::path::Path::new(&dir).join(format!("{name}-zoom.png")))
+        .unwrap();
+}
+
+/// The target's color mask in the capture's first frame with `roi` as the prompt.
+fn segment(file: &str, roi: [f64; 4]) -> (Mask, image::RgbImage) {
+    let path = crate::common::fixtures().join("real_dev").join(file);
+    let cap = Capture::open(&path, &CaptureOptions::default()).unwrap();
+    let frame = cap.load_frame(0).unwrap();
+    let hints = [FrameHint {
+        hint: TargetHint {
+            roi: Some(roi),
+            point: None,
+        },
+        box_from: None,
+    }];
+    let mut w = Warnings::new();
+    let d = detect::detect(std::slice::from_ref(&frame), &hints, 7, file, &mut w)
+        .unwrap()
+        .remove(0)
+        .expect("a detection");
+    (d.mask_color.full(), frame.color)
+}
+
+#[test]
+fn the_target_mask_matches_the_reference_on_ten_real_frames() {
+    let cases = cases();
+    assert_eq!(cases.len(), 10);
+    let mut report = String::new();
+    let mut worst: f64 = 1.0;
+    for c in &cases {
+        let truth = reference(&c.file);
+        let name = c.file.trim_end_matches(".mcap");
+        let (m, frame) = segment(&c.file, c.roi);
+        artifact(name, &frame, &m, &truth, c.roi);
+        let tight = iou(&m, &truth);
+        let (precision, recall) = (within(&m, &truth), within(&truth, &m));
+        let filled = fill_holes(&truth);
+        let outside = m
+            .data
+            .iter()
+            .zip(&filled.data)
+            .filter(|(a, b)| **a && !**b)
+            .count();
+        let in_holes = m
+            .data
+            .iter()
+            .zip(&filled.data)
+            .zip(&truth.data)
+            .filter(|((a, f), t)| **a && **f && !**t)
+            .count();
+        let missed = truth
+            .data
+            .iter()
+            .zip(&m.data)
+            .filter(|(t, a)| **t && !**a)
+            .count();
+        eprintln!(
+            "{}: ours {} truth {} fp-outside {outside} fp-in-holes {in_holes} fn {missed}",
+            c.file,
+            m.count(),
+            truth.count()
+        );
+        let g = grown(c.roi, 0.15);
+        let (m, _) = segment(&c.file, g);
+        artifact(&format!("{name}-grown"), &frame, &m, &truth, g);
+        let loose = iou(&m, &truth);
+        report.push_str(&format!(
+            "{:16} IoU {tight:.3} (truth box; precision {precision:.3}, recall {recall:.3}), \
+             {loose:.3} (grown 15%)\n",
+            c.file
+        ));
+        worst = worst.min(tight).min(loose);
+    }
+    eprintln!("{report}");
+    assert!(worst >= 0.8, "{report}");
+}
+
+/// A box drawn by hand around one object of a cluttered real frame, with pixels that must be
+/// in the mask (on the object) and pixels that must not (on a neighbour inside the box).
+struct Clutter {
+    name: &'static str,
+    roi: [f64; 4],
+    on: &'static [(u32, u32)],
+    off: &'static [(u32, u32)],
+}
+
+/// Frame 0 of the UnseenObjectClustering tabletop demo: YCB objects standing close together.
+const TABLETOP: &[Clutter] = &[
+    Clutter {
+        name: "cracker_box",
+        roi: [415.0, 152.0, 590.0, 330.0],
+        on: &[(480, 240), (560, 200)],
+        off: &[(540, 345), (600, 360)],
+    },
+    Clutter {
+        name: "soup_can",
+        roi: [500.0, 316.0, 582.0, 408.0],
+        on: &[(540, 370)],
+        off: &[(520, 308), (470, 300)],
+    },
+    Clutter {
+        name: "mug",
+        roi: [268.0, 208.0, 352.0, 290.0],
+        on: &[(295, 250)],
+        off: &[(360, 200)],
+    },
+    Clutter {
+        name: "blue_cup",
+        roi: [170.0, 145.0, 238.0, 238.0],
+        on: &[(205, 200)],
+        off: &[(175, 262)],
+    },
+    Clutter {
+        name: "drill",
+        roi: [310.0, 95.0, 425.0, 220.0],
+        on: &[(350, 170), (370, 125)],
+        off: &[(300, 120)],
+    },
+    Clutter {
+        name: "mustard",
+        roi: [254.0, 44.0, 316.0, 158.0],
+        on: &[(285, 110)],
+        off: &[(325, 110)],
+    },
+    Clutter {
+        name: "white_bowl",
+        roi: [358.0, 318.0, 486.0, 432.0],
+        on: &[(375, 370), (420, 330)],
+        off: &[(505, 360)],
+    },
+    Clutter {
+        name: "teal_bowl",
+        roi: [165.0, 310.0, 302.0, 436.0],
+        on: &[(175, 370), (290, 360)],
+        off: &[(160, 290)],
+    },
+    Clutter {
+        name: "spam",
+        roi: [25.0, 262.0, 120.0, 352.0],
+        on: &[(70, 300)],
+        off: &[(130, 300)],
+    },
+    Clutter {
+        name: "pepper",
+        roi: [152.0, 230.0, 197.0, 296.0],
+        on: &[(175, 265)],
+        off: &[(205, 200)],
+    },
+];
+
+#[test]
+fn in_clutter_the_box_gets_its_own_object_and_not_its_neighbours() {
+    let tmp = crate::common::TempDir::new("clutter");
+    let out = tmp.join("tabletop.mcap");
+    let dir = crate::common::fixtures().join("rgbd_frames/uoc_tabletop");
+    let opts = physquant::import::frames::FramesOptions {
+        fps: 30.0,
+        ..Default::default()
+    };
+    physquant::import::frames::import(
+        Some(&dir),
+        &out,
+        &opts,
+        &mut Warnings::new(),
+        &mut |_, _| {},
+    )
+    .unwrap();
+    let cap = Capture::open(&out, &CaptureOptions::default()).unwrap();
+    let frame = cap.load_frame(0).unwrap();
+    let mut failures = Vec::new();
+    for c in TABLETOP {
+        for (tag, roi) in [("", c.roi), ("-grown", grown(c.roi, 0.15))] {
+            let hints = [FrameHint {
+                hint: TargetHint {
+                    roi: Some(roi),
+                    point: None,
+                },
+                box_from: None,
+            }];
+            let d = detect::detect(
+                std::slice::from_ref(&frame),
+                &hints,
+                7,
+                "tabletop",
+                &mut Warnings::new(),
+            )
+            .unwrap()
+            .remove(0)
+            .expect("a detection");
+            let m = d.mask_color.full();
+            artifact(
+                &format!("tabletop-{}{tag}", c.name),
+                &frame.color,
+                &m,
+                &Mask::new(m.width, m.height),
+                roi,
+            );
+            for &(x, y) in c.on {
+                if !m.get(x, y) {
+                    failures.push(format!(
+                        "{}{tag}: ({x}, {y}) is on the object but not in its mask",
+                        c.name
+                    ));
+                }
+            }
+            for &(x, y) in c.off {
+                if m.get(x, y) {
+                    failures.push(format!(
+                        "{}{tag}: ({x}, {y}) is a neighbour but in the mask",
+                        c.name
+                    ));
+                }
+            }
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
