@@ -403,11 +403,11 @@ fn tabletop_frames_replay_with_an_roi_to_plausible_sizes() {
 #[test]
 fn the_readme_headline_holds() {
     // README: `cargo run --release -- replay recordings/mug.mcap` prints the estimate, "about
-    // 0.34 kg for a 0.36 kg mug".
+    // 0.38 kg for a 0.36 kg mug".
     let readme =
         std::fs::read_to_string(Path::new(env!("CARGO_MANIFEST_DIR")).join("README.md")).unwrap();
     assert!(
-        readme.contains("about 0.34 kg for a 0.36 kg mug"),
+        readme.contains("about 0.38 kg for a 0.36 kg mug"),
         "the README's headline changed: update this test with it"
     );
     let tmp = crate::common::TempDir::new("headline");
@@ -421,6 +421,6 @@ fn the_readme_headline_holds() {
         .and_then(|r| r.split(' ').next())
         .and_then(|v| v.parse().ok())
         .unwrap_or_else(|| panic!("not the estimate line: {first:?}"));
-    assert!((kg - 0.34).abs() < 0.015, "{first}");
+    assert!((kg - 0.38).abs() < 0.015, "{first}");
     assert!(stdout.contains("ground truth 0.360 kg"), "{stdout}");
 }

@@ -17,7 +17,7 @@ pub use capture::CaptureMeta;
 pub use frame::{EncodedImage, ImageFormat, RgbdFrame, SourceMessage};
 pub use stages::{
     DepthSource, Detection, DetectionSource, Extent, ExtremePoint, FrameOutput, FuseMethod, Fused,
-    MassEstimate, ScaleMethod, ScaleResult, ShapePrior, Size, Summary,
+    MassEstimate, Primitive, PrimitiveKind, ScaleMethod, ScaleResult, Size, Summary,
 };
 pub use warning::{Warning, WarningCode, WarningStage, Warnings};
 

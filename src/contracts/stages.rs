@@ -61,12 +61,32 @@ named_enum! {
 }
 
 named_enum! {
-    /// The shape a single view's volume assumes.
-    pub enum ShapePrior {
+    /// The primitive fitted to a single view's visible surface.
+    pub enum PrimitiveKind {
+        /// An oriented box standing on the support plane.
         Box = "box",
-        Cylinder = "cylinder",
-        Rounded = "rounded",
+        UprightCylinder = "upright_cylinder",
+        /// A cylinder lying on the plane, its axis along the first extent.
+        LyingCylinder = "lying_cylinder",
+        /// A sphere (or, with unequal extents, an ellipsoid) resting on the plane.
+        Sphere = "sphere",
+        /// The footprint's convex hull raised to the height: only what is seen.
+        Hull = "hull",
     }
+}
+
+/// A single view's fitted primitive, in the frame of the support plane it stands on.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Primitive {
+    pub kind: PrimitiveKind,
+    /// RMS distance of the visible points to the primitive's surface.
+    pub residual_m: f64,
+    /// Centre of the footprint on the plane, in the plane's (camera or world) frame.
+    pub base_centre_m: [f64; 3],
+    /// Unit axes: the first extent's direction, across it, and up (the plane's normal).
+    pub axes: [[f64; 3]; 3],
+    /// Full lengths along the axes.
+    pub extents_m: [f64; 3],
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -105,8 +125,10 @@ pub struct ScaleResult {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Fused {
     pub method: FuseMethod,
-    /// For single views: the shape the volume assumes.
-    pub shape_prior: Option<ShapePrior>,
+    /// For single views: the primitive whose volume is used.
+    pub primitive: Option<Primitive>,
+    /// Outer surface area of the envelope (for the container walls of the mass model).
+    pub surface_m2: f64,
     /// Enclosed volume (cavities filled).
     pub volume_m3: f64,
     /// The carved volume before filling (multi-view only).
@@ -203,6 +225,8 @@ pub struct Summary {
     pub bbox_px: Option<[f64; 4]>,
     pub extent_m: Option<Extent>,
     pub size_m: Option<Size>,
+    /// A single view's fitted primitive (null when views were fused).
+    pub primitive: Option<Primitive>,
     pub volume_m3: Option<f64>,
     pub mass_kg: Option<f64>,
     pub mass_interval_kg: Option<[f64; 2]>,

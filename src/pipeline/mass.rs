@@ -1,20 +1,32 @@
-//! Stage 5 (`geometry` backend): mass = enclosed volume × effective density.
+//! Stage 5 (`geometry` backend): the mass from the fused envelope and what the label says
+//! the object is.
 //!
-//! The effective density of a household object is its material's density times a fill
-//! factor: the share of its enclosed volume that is material (a mug is about 28% ceramic, a
-//! cracker box about 12% crackers). Priors are keyed by the object label (`--object` or the
-//! capture's metadata); the best match is the longest key whose words all appear in order in
-//! the label. An unknown label gets a generic prior, a wide interval and a warning.
+//! A label is read as container + contents + material ([`read_label`]): "sugar box" is a
+//! paperboard box full of sugar, "soup can" a steel can of soup, "bleach cleanser bottle" a
+//! plastic bottle of liquid, "plastic bowl" a thin plastic shell. Words such as empty, full,
+//! plastic, glass, ceramic, wooden and metal override the defaults; food and household
+//! products are filled by default. Then:
+//! - a container: its walls (outer surface × wall thickness × wall density) plus its contents
+//!   (the inner volume × fill × the contents' bulk density);
+//! - a vessel (bowl, cup, mug, plate, vase) or an empty container: its walls alone, open at
+//!   the top where it is open;
+//! - anything else: the envelope × a density prior of the table below ([`PRIORS`]): the
+//!   material's density times a fill factor, the best match the longest key whose words all
+//!   appear in order in the label.
+//!
+//! An unknown label gets a generic prior, a wide interval and a warning. No value here is
+//! derived from the masses of a benchmark object set.
 //!
 //! Sources: material densities are handbook values (Engineering ToolBox, "Densities of
 //! Solids" and "Density of Selected Solids"; wood from the USDA Wood Handbook, FPL-GTR-282,
 //! table 5-3a; produce from published measurements that apples float and potatoes sink in
-//! water). Fill factors are computed in each entry's comment from a typical product's mass
-//! and envelope dimensions (manufacturer specifications or regulation sizes where they
-//! exist: ITTF ball 2.7 g/40 mm, ITF tennis ball 57 g/6.7 cm, USGA golf ball 45.9 g/42.7 mm,
-//! LEGO 2x4 brick 2.3 g).
+//! water). Fill factors of the table are computed in each entry's comment from a typical
+//! product's mass and envelope dimensions (manufacturer specifications or regulation sizes
+//! where they exist: ITTF ball 2.7 g/40 mm, ITF tennis ball 57 g/6.7 cm, USGA golf ball
+//! 45.9 g/42.7 mm, LEGO 2x4 brick 2.3 g). Wall thicknesses and contents' bulk densities are
+//! cited at [`CONTAINERS`], [`WALLS`] and [`CONTENTS`].
 
-use super::fuse::{single_view_volumes, FuseFrame};
+use super::fuse::{single_view_shapes, FuseFrame};
 use crate::contracts::{Fused, MassEstimate, Warning, WarningCode, WarningStage, Warnings};
 
 /// A density prior.
@@ -163,6 +175,287 @@ pub const GENERIC: Prior = Prior {
 /// Relative uncertainty of the measured volume (combined with the prior's spread).
 pub const VOLUME_SPREAD: f64 = 1.12;
 
+/// A wall material: density and the usual wall thickness of containers and vessels made of it.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Wall {
+    pub words: &'static [&'static str],
+    pub name: &'static str,
+    pub density_kg_m3: f64,
+    /// Wall of a container (box, bottle, can) of this material, metres.
+    pub container_m: f64,
+    /// Wall of a vessel (bowl, cup, plate) of this material, metres.
+    pub vessel_m: f64,
+}
+
+/// Wall materials. Densities: Engineering ToolBox (paperboard 700, PE/PET 950–1380, glass
+/// 2500, steel 7850, aluminium 2700, stoneware 2300, PP 905, wood 600 per the USDA Wood
+/// Handbook). Thicknesses: folding cartons are 0.35–0.6 mm board (ECMA/Pro Carton
+/// guidance); blow-moulded PE/PET bottles 0.3–1 mm; glass bottles and jars 2–4 mm;
+/// tinplate food cans 0.15–0.3 mm; aluminium drink cans ~0.1 mm; ceramic tableware 4–6 mm;
+/// plastic tableware 1.5–2.5 mm; paper cups ~0.4 mm; stainless bowls ~0.8 mm.
+#[rustfmt::skip]
+pub const WALLS: &[Wall] = &[
+    Wall { words: &["cardboard", "paperboard", "paper", "carton"], name: "paperboard", density_kg_m3: 700.0, container_m: 0.0005, vessel_m: 0.0004 },
+    Wall { words: &["plastic", "pet", "hdpe", "polyethylene", "polypropylene", "acrylic"], name: "plastic", density_kg_m3: 1000.0, container_m: 0.0006, vessel_m: 0.002 },
+    Wall { words: &["glass"], name: "glass", density_kg_m3: 2500.0, container_m: 0.003, vessel_m: 0.003 },
+    Wall { words: &["steel", "metal", "tin", "iron", "stainless"], name: "steel", density_kg_m3: 7850.0, container_m: 0.00025, vessel_m: 0.0008 },
+    Wall { words: &["aluminium", "aluminum"], name: "aluminium", density_kg_m3: 2700.0, container_m: 0.0001, vessel_m: 0.001 },
+    Wall { words: &["ceramic", "porcelain", "stoneware", "earthenware", "china"], name: "ceramic", density_kg_m3: 2300.0, container_m: 0.005, vessel_m: 0.005 },
+    Wall { words: &["wooden", "wood", "bamboo"], name: "wood", density_kg_m3: 600.0, container_m: 0.005, vessel_m: 0.006 },
+];
+
+fn wall(name: &str) -> Wall {
+    *WALLS
+        .iter()
+        .find(|w| w.name == name)
+        .expect("a listed wall")
+}
+
+/// A container: what it is made of by default, and the share of its inner volume its
+/// contents usually take (the headspace left by filling; powders settle).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Container {
+    pub words: &'static [&'static str],
+    pub name: &'static str,
+    pub wall: &'static str,
+    pub fill: f64,
+}
+
+/// Containers. Fill: liquids are filled to leave 5–10% headspace; dry goods settle in
+/// their boxes and bags to about 85–90% (packaging slack-fill guidance, 21 CFR 100.100);
+/// cans are filled to within a few millimetres of the lid.
+#[rustfmt::skip]
+pub const CONTAINERS: &[Container] = &[
+    Container { words: &["box", "carton", "package", "pack"], name: "box", wall: "paperboard", fill: 0.88 },
+    Container { words: &["bottle", "jug", "flask"], name: "bottle", wall: "plastic", fill: 0.92 },
+    Container { words: &["can", "tin"], name: "can", wall: "steel", fill: 0.95 },
+    Container { words: &["jar"], name: "jar", wall: "glass", fill: 0.92 },
+    Container { words: &["bag", "pouch", "sachet"], name: "bag", wall: "plastic", fill: 0.85 },
+    Container { words: &["tub", "canister", "container", "shaker", "tube"], name: "tub", wall: "plastic", fill: 0.88 },
+];
+
+/// Contents, by their bulk density (the mass of a filled volume, voids between pieces
+/// included).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Contents {
+    pub words: &'static [&'static str],
+    pub name: &'static str,
+    pub density_kg_m3: f64,
+    /// The container that holds it when the label names none ("mustard" → a bottle).
+    pub usual: &'static str,
+    /// Multiplicative uncertainty of the bulk density.
+    pub spread: f64,
+}
+
+/// Bulk densities: granulated sugar 800–880, table salt 1150–1250, wheat flour ~590, raw
+/// rice 750–850, ground coffee 330–450, breakfast cereal flakes 100–200, dry pasta 400–500,
+/// nuts 500–600, crackers and biscuits stacked in sleeves 200–350 (baked cracker pieces are
+/// 0.3–0.45 g/cm³), potato chips 60–100 (Engineering ToolBox, "Bulk Density – Food
+/// Products"; FAO/INFOODS Density Database v2). Liquids: water 1000; juice and soft drinks
+/// 1030–1050; milk 1030; vegetable oil 920; vinegar 1010; liquid soap, shampoo and dish
+/// detergent 1010–1050; household bleach (5–8% hypochlorite) 1080–1110; prepared mustard
+/// 1050–1100; ketchup 1100–1150; mayonnaise ~910; honey ~1420; syrup ~1330; soups and
+/// canned vegetables in brine 1020–1060 (FAO/INFOODS; manufacturers' safety data sheets).
+#[rustfmt::skip]
+pub const CONTENTS: &[Contents] = &[
+    Contents { words: &["sugar"], name: "granulated sugar", density_kg_m3: 850.0, usual: "box", spread: 1.1 },
+    Contents { words: &["salt"], name: "salt", density_kg_m3: 1200.0, usual: "tub", spread: 1.1 },
+    Contents { words: &["flour"], name: "flour", density_kg_m3: 590.0, usual: "bag", spread: 1.15 },
+    Contents { words: &["rice"], name: "rice", density_kg_m3: 800.0, usual: "bag", spread: 1.1 },
+    Contents { words: &["coffee"], name: "ground coffee", density_kg_m3: 400.0, usual: "can", spread: 1.2 },
+    Contents { words: &["cereal", "cornflakes", "flakes", "oats", "oatmeal"], name: "cereal", density_kg_m3: 150.0, usual: "box", spread: 1.4 },
+    Contents { words: &["pasta", "spaghetti", "macaroni"], name: "dry pasta", density_kg_m3: 450.0, usual: "box", spread: 1.25 },
+    Contents { words: &["nut", "nuts", "cashews", "peanuts", "almonds"], name: "nuts", density_kg_m3: 550.0, usual: "can", spread: 1.2 },
+    Contents { words: &["cracker", "crackers", "cookie", "cookies", "biscuit", "biscuits", "wafer", "wafers"], name: "crackers", density_kg_m3: 270.0, usual: "box", spread: 1.35 },
+    Contents { words: &["chips", "crisps"], name: "potato chips", density_kg_m3: 80.0, usual: "bag", spread: 1.4 },
+    Contents { words: &["water"], name: "water", density_kg_m3: 1000.0, usual: "bottle", spread: 1.05 },
+    Contents { words: &["juice", "soda", "cola", "lemonade", "beer", "drink", "beverage"], name: "beverage", density_kg_m3: 1040.0, usual: "bottle", spread: 1.05 },
+    Contents { words: &["milk"], name: "milk", density_kg_m3: 1030.0, usual: "carton", spread: 1.05 },
+    Contents { words: &["oil"], name: "vegetable oil", density_kg_m3: 920.0, usual: "bottle", spread: 1.05 },
+    Contents { words: &["vinegar"], name: "vinegar", density_kg_m3: 1010.0, usual: "bottle", spread: 1.05 },
+    Contents { words: &["bleach", "cleanser", "cleaner", "detergent", "soap", "shampoo", "conditioner", "lotion"], name: "household liquid", density_kg_m3: 1060.0, usual: "bottle", spread: 1.1 },
+    Contents { words: &["mustard"], name: "prepared mustard", density_kg_m3: 1075.0, usual: "bottle", spread: 1.08 },
+    Contents { words: &["ketchup", "sauce", "dressing"], name: "sauce", density_kg_m3: 1100.0, usual: "bottle", spread: 1.08 },
+    Contents { words: &["mayonnaise", "mayo"], name: "mayonnaise", density_kg_m3: 910.0, usual: "jar", spread: 1.05 },
+    Contents { words: &["honey"], name: "honey", density_kg_m3: 1420.0, usual: "jar", spread: 1.05 },
+    Contents { words: &["syrup"], name: "syrup", density_kg_m3: 1330.0, usual: "bottle", spread: 1.08 },
+    Contents { words: &["soup", "beans", "tomatoes", "corn", "peas", "tuna", "meat", "spam"], name: "canned food", density_kg_m3: 1040.0, usual: "can", spread: 1.1 },
+    Contents { words: &["jelly", "jam", "gelatin", "pudding"], name: "jam or jelly", density_kg_m3: 1300.0, usual: "jar", spread: 1.15 },
+    Contents { words: &["pepper", "spice", "cinnamon", "paprika"], name: "ground spice", density_kg_m3: 500.0, usual: "tub", spread: 1.3 },
+];
+
+/// Vessels: open shells whose mass is their walls (the envelope's cavity counts in the
+/// envelope, not in the mass). Material: ceramic unless the label says otherwise.
+const VESSELS: &[&str] = &[
+    "bowl", "mug", "cup", "plate", "vase", "pot", "dish", "teacup",
+];
+
+/// What a label says the object is.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Reading {
+    pub container: Option<Container>,
+    pub contents: Option<Contents>,
+    /// A wall material the label names ("plastic", "glass").
+    pub material: Option<Wall>,
+    /// An open vessel ("bowl", "mug").
+    pub vessel: Option<&'static str>,
+    pub empty: bool,
+    pub full: bool,
+}
+
+/// Reads a label as container + contents + material.
+pub fn read_label(label: &str) -> Reading {
+    let ws = words(label);
+    let has = |list: &[&str]| {
+        ws.iter()
+            .any(|w| list.iter().any(|k| words(k).first() == Some(w)))
+    };
+    let mut r = Reading {
+        empty: has(&["empty"]),
+        full: has(&["full", "filled"]),
+        ..Reading::default()
+    };
+    // The last container word is the head noun ("sugar box", "box of sugar" both name a box).
+    for w in &ws {
+        if let Some(c) = CONTAINERS
+            .iter()
+            .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
+        {
+            r.container = Some(*c);
+        }
+        if let Some(c) = CONTENTS
+            .iter()
+            .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
+        {
+            r.contents.get_or_insert(*c);
+        }
+        if let Some(m) = WALLS
+            .iter()
+            .find(|m| m.words.iter().any(|k| words(k)[0] == *w))
+        {
+            // "tin" names a can; its material is steel either way.
+            r.material.get_or_insert(*m);
+        }
+        if let Some(v) = VESSELS.iter().find(|v| **v == w) {
+            r.vessel = Some(v);
+        }
+    }
+    // "glass" alone is a drinking glass, a vessel.
+    if r.vessel.is_none()
+        && r.container.is_none()
+        && r.contents.is_none()
+        && ws.iter().any(|w| w == "glass" || w == "tumbler")
+    {
+        r.vessel = Some("glass");
+    }
+    if r.container.is_none() && !r.empty {
+        if let Some(c) = r.contents {
+            r.container = CONTAINERS
+                .iter()
+                .find(|k| k.name == c.usual || k.words.contains(&c.usual))
+                .copied();
+        }
+    }
+    r
+}
+
+/// An envelope to estimate from: its volume, outer surface and height.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Envelope {
+    pub volume_m3: f64,
+    pub surface_m2: f64,
+    pub height_m: f64,
+}
+
+/// The mass of a container or vessel the label describes, or None when the label names
+/// neither (the table's priors apply).
+fn walls_and_contents(label: &str, env: &Envelope) -> Option<MassEstimate> {
+    let r = read_label(label);
+    let vessel = r.vessel.filter(|_| r.contents.is_none() || r.empty);
+    if vessel.is_none() && (r.container.is_none() || (r.contents.is_none() && !r.empty)) {
+        // Neither a vessel nor a container whose contents are known: the table's priors
+        // ("box", "bottle", "can" of unknown contents) apply.
+        return None;
+    }
+    let default_wall = match (vessel, r.container) {
+        (Some("glass"), _) => wall("glass"),
+        (Some(_), _) => wall("ceramic"),
+        (None, Some(c)) => wall(c.wall),
+        (None, None) => return None,
+    };
+    let material = r.material.unwrap_or(default_wall);
+    let (thickness, open_top) = match vessel {
+        Some(_) => (material.vessel_m, true),
+        None => (material.container_m, false),
+    };
+    let top = if open_top {
+        env.volume_m3 / env.height_m.max(1e-6)
+    } else {
+        0.0
+    };
+    let wall_volume = ((env.surface_m2 - top).max(0.0) * thickness).min(env.volume_m3);
+    let wall_kg = wall_volume * material.density_kg_m3;
+    let filled = vessel.is_none() && !r.empty;
+    let contents = r.contents.filter(|_| filled);
+    let fill = match (contents, r.container) {
+        (Some(_), Some(c)) if !r.full => c.fill,
+        (Some(_), _) => 1.0,
+        _ => 0.0,
+    };
+    let (rho, contents_kg) = match contents {
+        Some(c) => (
+            c.density_kg_m3,
+            (env.volume_m3 - wall_volume) * fill * c.density_kg_m3,
+        ),
+        None => (0.0, 0.0),
+    };
+    let mass = wall_kg + contents_kg;
+    let spread = contents.map(|c| c.spread).unwrap_or(1.3);
+    let what = match (contents, vessel, r.container) {
+        (Some(c), _, Some(k)) => format!(
+            "{} in a {} {} ({:.1} mm walls)",
+            c.name,
+            material.name,
+            k.name,
+            thickness * 1000.0
+        ),
+        (None, Some(v), _) => format!(
+            "a {} {v} ({:.1} mm walls)",
+            material.name,
+            thickness * 1000.0
+        ),
+        (_, _, Some(k)) => format!(
+            "an empty {} {} ({:.1} mm walls)",
+            material.name,
+            k.name,
+            thickness * 1000.0
+        ),
+        _ => material.name.to_owned(),
+    };
+    let spread = (spread.ln().powi(2) + 1.2f64.ln().powi(2) + VOLUME_SPREAD.ln().powi(2))
+        .sqrt()
+        .exp();
+    Some(MassEstimate {
+        mass_kg: mass,
+        interval_kg: [mass / spread, mass * spread],
+        volume_m3: env.volume_m3,
+        material: what,
+        density_kg_m3: if contents.is_some() {
+            rho
+        } else {
+            material.density_kg_m3
+        },
+        fill: if contents.is_some() {
+            fill
+        } else {
+            wall_volume / env.volume_m3.max(1e-12)
+        },
+        effective_density_kg_m3: mass / env.volume_m3.max(1e-12),
+        prior_key: None,
+        label: Some(label.to_owned()),
+    })
+}
+
 fn words(s: &str) -> Vec<String> {
     s.to_lowercase()
         .split(|c: char| !c.is_alphanumeric())
@@ -208,7 +501,13 @@ pub fn prior_for(label: &str) -> (Prior, Option<&'static str>) {
     }
 }
 
-pub fn estimate(label: Option<&str>, volume_m3: f64) -> MassEstimate {
+/// The mass of an envelope: a container's walls and contents or a vessel's walls when the
+/// label describes one, else the envelope × the label's density prior.
+pub fn estimate(label: Option<&str>, env: &Envelope) -> MassEstimate {
+    if let Some(e) = label.and_then(|l| walls_and_contents(l, env)) {
+        return e;
+    }
+    let volume_m3 = env.volume_m3;
     let (prior, key) = label.map(prior_for).unwrap_or((GENERIC, None));
     let rho = prior.effective_density();
     let mass = volume_m3 * rho;
@@ -228,6 +527,12 @@ pub fn estimate(label: Option<&str>, volume_m3: f64) -> MassEstimate {
     }
 }
 
+/// Whether any rule understands the label.
+fn understood(label: &str) -> bool {
+    let r = read_label(label);
+    r.container.is_some() || r.vessel.is_some() || prior_for(label).1.is_some()
+}
+
 /// The warning for a label no prior understands (or no label at all).
 pub fn label_warning(label: Option<&str>) -> Option<Warning> {
     match label {
@@ -237,7 +542,7 @@ pub fn label_warning(label: Option<&str>) -> Option<Warning> {
             "no object label (--object, or `object` in the capture's metadata): the generic \
              density prior is used",
         )),
-        Some(l) if prior_for(l).1.is_none() => Some(Warning::new(
+        Some(l) if !understood(l) => Some(Warning::new(
             WarningStage::Mass,
             WarningCode::UnknownObjectLabel,
             format!(
@@ -245,6 +550,16 @@ pub fn label_warning(label: Option<&str>) -> Option<Warning> {
             ),
         )),
         _ => None,
+    }
+}
+
+impl Envelope {
+    pub fn of(f: &Fused) -> Self {
+        Self {
+            volume_m3: f.volume_m3,
+            surface_m2: f.surface_m2,
+            height_m: f.height_m,
+        }
     }
 }
 
@@ -257,10 +572,10 @@ pub fn stage(
     warnings: &mut Warnings,
 ) -> (Option<MassEstimate>, Vec<(usize, f64)>) {
     warnings.extend(label_warning(label));
-    let estimate = fused.map(|f| estimate(label, f.volume_m3));
-    let singles = single_view_volumes(contributions)
+    let estimate = fused.map(|f| estimate(label, &Envelope::of(f)));
+    let singles = single_view_shapes(contributions, label)
         .into_iter()
-        .map(|(frame, volume)| (frame, self::estimate(label, volume).mass_kg))
+        .map(|(frame, f)| (frame, self::estimate(label, &Envelope::of(&f)).mass_kg))
         .collect();
     (estimate, singles)
 }
@@ -294,12 +609,80 @@ mod tests {
         assert_eq!(prior_for("spaceship").1, None);
     }
 
+    fn cube(volume: f64) -> Envelope {
+        let side = volume.cbrt();
+        Envelope {
+            volume_m3: volume,
+            surface_m2: 6.0 * side * side,
+            height_m: side,
+        }
+    }
+
+    fn boxed(l: f64, w: f64, h: f64) -> Envelope {
+        Envelope {
+            volume_m3: l * w * h,
+            surface_m2: 2.0 * (l * w + l * h + w * h),
+            height_m: h,
+        }
+    }
+
+    #[test]
+    fn labels_read_as_container_contents_and_material() {
+        let r = read_label("sugar box");
+        assert_eq!(r.container.unwrap().name, "box");
+        assert_eq!(r.contents.unwrap().name, "granulated sugar");
+        let r = read_label("bleach cleanser bottle");
+        assert_eq!(
+            (r.container.unwrap().name, r.contents.unwrap().name),
+            ("bottle", "household liquid")
+        );
+        let r = read_label("soup can");
+        assert_eq!(
+            (r.container.unwrap().wall, r.contents.unwrap().name),
+            ("steel", "canned food")
+        );
+        let r = read_label("plastic bowl");
+        assert_eq!(
+            (r.vessel, r.material.unwrap().name),
+            (Some("bowl"), "plastic")
+        );
+        // Contents alone bring their usual container.
+        assert_eq!(read_label("mustard").container.unwrap().name, "bottle");
+        assert!(read_label("empty sugar box").empty);
+        assert_eq!(read_label("box of crackers").container.unwrap().name, "box");
+    }
+
+    #[test]
+    fn a_sugar_box_weighs_as_a_box_of_sugar_and_an_empty_one_as_cardboard() {
+        let env = boxed(0.09, 0.045, 0.175);
+        let full = estimate(Some("sugar box"), &env).mass_kg;
+        // 0.71 L × 0.88 × 850 kg/m³ ≈ 0.53 kg of sugar, plus about 25 g of board.
+        assert!((0.5..0.6).contains(&full), "{full}");
+        let empty = estimate(Some("empty sugar box"), &env).mass_kg;
+        assert!((0.015..0.04).contains(&empty), "{empty}");
+    }
+
+    #[test]
+    fn materials_override_the_vessels_default() {
+        let bowl = Envelope {
+            volume_m3: std::f64::consts::PI / 4.0 * 0.15 * 0.15 * 0.07,
+            surface_m2: std::f64::consts::PI * (0.075 * 0.075 * 2.0 + 0.15 * 0.07),
+            height_m: 0.07,
+        };
+        let ceramic = estimate(Some("bowl"), &bowl).mass_kg;
+        let plastic = estimate(Some("plastic bowl"), &bowl).mass_kg;
+        assert!((0.35..0.8).contains(&ceramic), "{ceramic}");
+        assert!((0.05..0.15).contains(&plastic), "{plastic}");
+        let steel = estimate(Some("soup can"), &boxed(0.066, 0.066, 0.1)).mass_kg;
+        assert!((0.35..0.5).contains(&steel), "{steel}");
+    }
+
     #[test]
     fn mass_and_interval() {
-        let e = estimate(Some("apple"), 1e-4);
+        let e = estimate(Some("apple"), &cube(1e-4));
         assert!((e.mass_kg - 0.084).abs() < 1e-9);
         assert!(e.interval_kg[0] < 0.084 && e.interval_kg[1] > 0.084);
-        let g = estimate(Some("gizmo"), 1e-4);
+        let g = estimate(Some("gizmo"), &cube(1e-4));
         assert!(g.prior_key.is_none());
         assert!(g.interval_kg[1] / g.interval_kg[0] > 8.0);
     }

@@ -203,7 +203,9 @@ pub fn run(
         record::frames(recorders, &frames, &outputs, label.as_deref())
     })?;
     let contributions = fuse::contributions(&frames, &outputs);
-    let fused = clock.time("fuse", || fuse::fuse_stage(&contributions, &mut warnings));
+    let fused = clock.time("fuse", || {
+        fuse::fuse_stage(&contributions, label.as_deref(), &mut warnings)
+    });
     let (estimate, singles) = clock.time("mass", || {
         mass::stage(
             label.as_deref(),

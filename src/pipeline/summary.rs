@@ -173,6 +173,7 @@ pub fn build(s: &Stages<'_>) -> Summary {
             width: f.width_m,
             height: f.height_m,
         }),
+        primitive: s.fused.and_then(|f| f.primitive.clone()),
         volume_m3: s.fused.map(|f| f.volume_m3),
         mass_kg,
         mass_interval_kg: interval,

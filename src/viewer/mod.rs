@@ -560,7 +560,14 @@ pub fn estimate_markdown(replay: &Replay) -> String {
             f.volume_m3,
             f.method.name().replace('_', " "),
             f.views,
-            f.shape_prior.as_ref().map(|p| format!(", {p} prior")).unwrap_or_default(),
+            f.primitive
+                .as_ref()
+                .map(|p| format!(
+                    ", fitted {} with a residual of {:.1} mm",
+                    p.kind.name().replace('_', " "),
+                    p.residual_m * 1000.0
+                ))
+                .unwrap_or_default(),
             length_text(f.length_m),
             length_text(f.width_m),
             length_text(f.height_m),

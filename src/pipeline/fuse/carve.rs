@@ -67,7 +67,8 @@ pub fn carve(frames: &[&FuseFrame<'_>]) -> Result<Fused, String> {
         } else {
             FuseMethod::VoxelCarving
         },
-        shape_prior: None,
+        primitive: None,
+        surface_m2: super::envelope_area(length, width, height, volume),
         volume_m3: volume,
         carved_volume_m3: Some(carved),
         length_m: length,

@@ -12,6 +12,7 @@
 //! rounded) gives the volume.
 
 pub mod carve;
+pub mod primitive;
 pub mod single;
 pub mod size;
 
@@ -37,7 +38,7 @@ pub struct FuseFrame<'a> {
 }
 
 /// Combines the frames; `min_views` posed frames are needed for carving.
-pub fn fuse(frames: &[FuseFrame<'_>]) -> Result<Fused, String> {
+pub fn fuse(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fused, String> {
     let posed: Vec<&FuseFrame<'_>> = frames
         .iter()
         .filter(|f| f.world_from_camera.is_some())
@@ -45,7 +46,7 @@ pub fn fuse(frames: &[FuseFrame<'_>]) -> Result<Fused, String> {
     if posed.len() >= 3 {
         carve::carve(&posed)
     } else {
-        single::single_view(frames)
+        single::single_view(frames, label)
     }
 }
 
@@ -73,8 +74,12 @@ pub fn contributions<'a>(
 
 /// The stage: all contributions combined, with a warning for each frame left out and for a
 /// fusion that gives no volume.
-pub fn fuse_stage(contributions: &[FuseFrame<'_>], warnings: &mut Warnings) -> Option<Fused> {
-    match fuse(contributions) {
+pub fn fuse_stage(
+    contributions: &[FuseFrame<'_>],
+    label: Option<&str>,
+    warnings: &mut Warnings,
+) -> Option<Fused> {
+    match fuse(contributions, label) {
         Ok(f) => {
             for d in &f.dropped_frames {
                 warnings.push(
@@ -102,9 +107,20 @@ pub fn fuse_stage(contributions: &[FuseFrame<'_>], warnings: &mut Warnings) -> O
     }
 }
 
+/// Outer surface of an envelope of these extents and volume: a box's, scaled by the volume's
+/// share of the box to the power 2/3 (exact for boxes, within 5% for cylinders and spheres).
+pub fn envelope_area(length: f64, width: f64, height: f64, volume: f64) -> f64 {
+    let v_box = (length * width * height).max(1e-12);
+    2.0 * (length * width + length * height + width * height)
+        * (volume / v_box).min(1.0).powf(2.0 / 3.0)
+}
+
 /// Each frame alone, through the single-view fusion (frames whose depth passes through the
-/// object are left out): its frame number and enclosed volume.
-pub fn single_view_volumes(contributions: &[FuseFrame<'_>]) -> Vec<(usize, f64)> {
+/// object are left out): its frame number and shape.
+pub fn single_view_shapes(
+    contributions: &[FuseFrame<'_>],
+    label: Option<&str>,
+) -> Vec<(usize, Fused)> {
     contributions
         .par_iter()
         .filter(|fr| !fr.through_object)
@@ -113,8 +129,8 @@ pub fn single_view_volumes(contributions: &[FuseFrame<'_>]) -> Vec<(usize, f64)>
                 world_from_camera: None,
                 ..*fr
             };
-            let single = fuse(std::slice::from_ref(&one)).ok()?;
-            Some((fr.frame, single.volume_m3))
+            let single = fuse(std::slice::from_ref(&one), label).ok()?;
+            Some((fr.frame, single))
         })
         .collect()
 }

@@ -1,16 +1,16 @@
-//! One view, without poses: the object's points in the support-plane frame give its
-//! footprint and height, and a shape prior chosen from the footprint (box, cylinder or
-//! rounded) gives the volume.
+//! One view, without poses: the object's points in the support-plane frame, and the
+//! primitive that best explains them (see [`super::primitive`]) for the hidden side and the
+//! volume.
 
 use nalgebra::Vector3;
 
-use super::size::robust_size;
+use super::primitive::{choose, fit_all, hint_from_label, Fit};
 use super::FuseFrame;
-use crate::contracts::{FuseMethod, Fused, ShapePrior};
-use crate::geometry::{convex_hull, min_area_rect, polygon_area, OrientedRect, Plane, VoxelGrid};
+use crate::contracts::{FuseMethod, Fused, Primitive};
+use crate::geometry::VoxelGrid;
 
-/// Single view: footprint and height from the visible points, volume from a shape prior.
-pub fn single_view(frames: &[FuseFrame<'_>]) -> Result<Fused, String> {
+/// Single view: the fitted primitive's extents and volume.
+pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fused, String> {
     let f = frames
         .iter()
         .filter(|f| !f.through_object)
@@ -37,58 +37,42 @@ pub fn single_view(frames: &[FuseFrame<'_>]) -> Result<Fused, String> {
             }
         }
     }
-    if pts.len() < 10 {
+    if pts.len() < 30 {
         return Err("too few object points with depth in any frame".into());
     }
     let origin = plane.project(&pts[0]);
-    let ab: Vec<[f64; 2]> = pts
-        .iter()
-        .map(|p| [(p - origin).dot(&u0), (p - origin).dot(&v0)])
-        .collect();
-    let mut hs: Vec<f64> = pts.iter().map(|p| plane.distance(p)).collect();
-    hs.sort_by(f64::total_cmp);
-    let rect = min_area_rect(&ab).ok_or("no footprint")?;
-    // Robust extents along the footprint's axes, as for fused views.
-    let e1 = u0 * rect.axis[0] + v0 * rect.axis[1];
+    let to_plane = |p: &Vector3<f64>| {
+        [
+            (p - origin).dot(&u0),
+            (p - origin).dot(&v0),
+            plane.distance(p),
+        ]
+    };
+    let local: Vec<[f64; 3]> = pts.iter().map(to_plane).collect();
+    let camera = to_plane(&Vector3::zeros());
+    let fits = fit_all(&local, camera);
+    let fit =
+        choose(&fits, label.and_then(hint_from_label)).ok_or("no primitive fits the points")?;
+    let (c, s) = (fit.angle.cos(), fit.angle.sin());
+    let e1 = u0 * c + v0 * s;
     let e2 = n.cross(&e1);
-    let frame = VoxelGrid {
-        origin: [origin.x, origin.y, origin.z],
-        axes: [[e1.x, e1.y, e1.z], [e2.x, e2.y, e2.z], [n.x, n.y, n.z]],
-        voxel_m: 1.0,
-        dims: [0, 0, 0],
-        occupied: Vec::new(),
-    };
-    let (length, width, height) =
-        robust_size(&frame, &pts).unwrap_or((rect.length, rect.width, hs[(hs.len() * 98) / 100]));
-    let rect = OrientedRect {
-        length,
-        width,
-        ..rect
-    };
-    let hull = convex_hull(&ab);
-    let fill = polygon_area(&hull) / (rect.length * rect.width).max(1e-12);
-    let flat_top = hs.iter().filter(|h| **h > 0.9 * height).count() as f64 / hs.len() as f64;
-    let (prior, volume) = if fill > 0.9 {
-        (ShapePrior::Box, rect.length * rect.width * height)
-    } else if flat_top > 0.12 {
-        (
-            ShapePrior::Cylinder,
-            std::f64::consts::PI / 4.0 * rect.length * rect.width * height,
-        )
-    } else {
-        (
-            ShapePrior::Rounded,
-            std::f64::consts::PI / 6.0 * rect.length * rect.width * height,
-        )
-    };
-    let grid = prior_grid(prior, &plane, origin, &u0, &v0, &rect, height);
+    let base = origin + u0 * fit.centre[0] + v0 * fit.centre[1];
+    let [a, b, height] = fit.extents;
+    let grid = primitive_grid(&fit, origin, &u0, &v0, &n);
     Ok(Fused {
         method: FuseMethod::SingleView,
-        shape_prior: Some(prior),
-        volume_m3: volume,
+        primitive: Some(Primitive {
+            kind: fit.kind,
+            residual_m: fit.residual_m,
+            base_centre_m: [base.x, base.y, base.z],
+            axes: [e1, e2, n].map(|v| [v.x, v.y, v.z]),
+            extents_m: fit.extents,
+        }),
+        surface_m2: fit.surface_m2,
+        volume_m3: fit.volume_m3,
         carved_volume_m3: None,
-        length_m: rect.length,
-        width_m: rect.width,
+        length_m: a.max(b),
+        width_m: a.min(b),
         height_m: height,
         voxel_m: None,
         views: 1,
@@ -103,39 +87,47 @@ pub fn single_view(frames: &[FuseFrame<'_>]) -> Result<Fused, String> {
     })
 }
 
-/// A voxel grid of the prior shape, for the cross-section images of a single view.
-fn prior_grid(
-    prior: ShapePrior,
-    plane: &Plane,
+/// A voxel grid of the fitted primitive, for the cross-section images of a single view.
+fn primitive_grid(
+    fit: &Fit,
     origin: Vector3<f64>,
     u0: &Vector3<f64>,
     v0: &Vector3<f64>,
-    rect: &OrientedRect,
-    height: f64,
+    n: &Vector3<f64>,
 ) -> VoxelGrid {
-    let n = plane.n();
-    let e1 = u0 * rect.axis[0] + v0 * rect.axis[1];
+    let (c, s) = (fit.angle.cos(), fit.angle.sin());
+    let e1 = u0 * c + v0 * s;
     let e2 = n.cross(&e1);
-    let voxel = (rect.length.max(height) / 48.0).max(1e-4);
+    let [l, w, h] = fit.extents;
+    // The hull's footprint is not centred on the fit's axes: bound it.
+    let (mut lo, mut hi) = ([-l / 2.0, -w / 2.0], [l / 2.0, w / 2.0]);
+    for p in &fit.hull {
+        let (dx, dy) = (p[0] - fit.centre[0], p[1] - fit.centre[1]);
+        let q = [c * dx + s * dy, -s * dx + c * dy];
+        for a in 0..2 {
+            lo[a] = lo[a].min(q[a]);
+            hi[a] = hi[a].max(q[a]);
+        }
+    }
+    let span = [hi[0] - lo[0], hi[1] - lo[1]];
+    let voxel = (span[0].max(span[1]).max(h) / 48.0).max(1e-4);
     let dims = [
-        (rect.length / voxel).ceil().max(1.0) as usize,
-        (rect.width / voxel).ceil().max(1.0) as usize,
-        (height / voxel).ceil().max(1.0) as usize,
+        (span[0] / voxel).ceil().max(1.0) as usize,
+        (span[1] / voxel).ceil().max(1.0) as usize,
+        (h / voxel).ceil().max(1.0) as usize,
     ];
-    let centre = origin + u0 * rect.centre[0] + v0 * rect.centre[1];
-    let corner = centre - e1 * (rect.length / 2.0) - e2 * (rect.width / 2.0);
+    let centre = origin + u0 * fit.centre[0] + v0 * fit.centre[1];
+    let corner = centre + e1 * lo[0] + e2 * lo[1];
     let mut occupied = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
     for k in 0..dims[2] {
         for j in 0..dims[1] {
             for i in 0..dims[0] {
-                let x = ((i as f64 + 0.5) / dims[0] as f64) * 2.0 - 1.0;
-                let y = ((j as f64 + 0.5) / dims[1] as f64) * 2.0 - 1.0;
-                let z = ((k as f64 + 0.5) / dims[2] as f64) * 2.0 - 1.0;
-                occupied.push(match prior {
-                    ShapePrior::Box => true,
-                    ShapePrior::Cylinder => x * x + y * y <= 1.0,
-                    ShapePrior::Rounded => x * x + y * y + z * z <= 1.0,
-                });
+                let p = corner
+                    + e1 * ((i as f64 + 0.5) * voxel)
+                    + e2 * ((j as f64 + 0.5) * voxel)
+                    + n * ((k as f64 + 0.5) * voxel);
+                let d = p - origin;
+                occupied.push(fit.contains([d.dot(u0), d.dot(v0), d.dot(n)]));
             }
         }
     }

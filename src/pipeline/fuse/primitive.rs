@@ -1,0 +1,797 @@
+//! Primitives fitted to one view's visible surface, with the support plane as a constraint:
+//! an oriented box standing on the plane, an upright cylinder, a cylinder lying on the plane,
+//! a sphere resting on it, and a free hull (the footprint's convex hull raised to the height).
+//!
+//! A single view sees the front of an object; a fitted primitive says what is behind it. A
+//! cylinder's radius follows from the curvature of the visible arc, a sphere's from its cap,
+//! a box's depth from its top face; the free hull takes only what is seen. The fits work in
+//! the support plane's frame: `x`, `y` on the plane, `z` the height above it.
+//!
+//! Each fit's residual is the RMS distance of the points to its surface. The best fit is the
+//! one with the smallest residual, a label that names a shape (a can, a ball, a box) lowering
+//! the residual of that shape by a third; a fit that does not explain the points to within
+//! [`ACCEPT_M`] or [`ACCEPT_REL`] of the object's size leaves the free hull.
+
+use crate::contracts::PrimitiveKind;
+use crate::geometry::{convex_hull, polygon_area};
+
+/// A fit explains the points when its residual is below this many metres …
+pub const ACCEPT_M: f64 = 0.004;
+/// … or below this share of the largest extent.
+pub const ACCEPT_REL: f64 = 0.04;
+/// Residual factor of the shape the label names.
+const HINT_FACTOR: f64 = 2.0 / 3.0;
+/// Points used for the fits (an even subsample of the visible ones).
+const MAX_POINTS: usize = 6000;
+
+/// One fit, in the support plane's frame.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Fit {
+    pub kind: PrimitiveKind,
+    /// RMS distance of the points to the surface, metres.
+    pub residual_m: f64,
+    /// Centre of the footprint on the plane (x, y).
+    pub centre: [f64; 2],
+    /// Direction of the first extent on the plane, radians from x.
+    pub angle: f64,
+    /// Extents along `angle`, across it, and up (metres): the full lengths.
+    pub extents: [f64; 3],
+    pub volume_m3: f64,
+    pub surface_m2: f64,
+    /// The free hull's footprint polygon (x, y), for the hull only.
+    pub hull: Vec<[f64; 2]>,
+}
+
+impl Fit {
+    /// Whether a point of the plane frame lies inside the primitive.
+    pub fn contains(&self, p: [f64; 3]) -> bool {
+        let [x, y, z] = self.local(p);
+        let [l, w, h] = self.extents;
+        if z < 0.0 || z > h {
+            return false;
+        }
+        match self.kind {
+            PrimitiveKind::Box => x.abs() <= l / 2.0 && y.abs() <= w / 2.0,
+            PrimitiveKind::UprightCylinder => {
+                (x / (l / 2.0)).powi(2) + (y / (w / 2.0)).powi(2) <= 1.0
+            }
+            PrimitiveKind::LyingCylinder => {
+                x.abs() <= l / 2.0
+                    && (y / (w / 2.0)).powi(2) + ((z - h / 2.0) / (h / 2.0)).powi(2) <= 1.0
+            }
+            PrimitiveKind::Sphere => {
+                (x / (l / 2.0)).powi(2)
+                    + (y / (w / 2.0)).powi(2)
+                    + ((z - h / 2.0) / (h / 2.0)).powi(2)
+                    <= 1.0
+            }
+            PrimitiveKind::Hull => inside_polygon(&self.hull, [p[0], p[1]]),
+        }
+    }
+
+    /// A point in the fit's own frame: centred on the footprint, x along `angle`.
+    fn local(&self, p: [f64; 3]) -> [f64; 3] {
+        let (c, s) = (self.angle.cos(), self.angle.sin());
+        let (dx, dy) = (p[0] - self.centre[0], p[1] - self.centre[1]);
+        [c * dx + s * dy, -s * dx + c * dy, p[2]]
+    }
+}
+
+/// All fits to `points` (plane frame, z up) seen from `camera` (plane frame), best first.
+/// Empty when there are too few points.
+pub fn fit_all(points: &[[f64; 3]], camera: [f64; 3]) -> Vec<Fit> {
+    let step = points.len().div_ceil(MAX_POINTS).max(1);
+    let pts: Vec<[f64; 3]> = points.iter().step_by(step).copied().collect();
+    if pts.len() < 30 {
+        return Vec::new();
+    }
+    let bx = fit_box(&pts);
+    let mut fits = vec![bx.clone(), fit_hull(&pts, &bx)];
+    fits.extend(fit_upright_cylinder(&pts, camera, &bx));
+    fits.extend(fit_lying_cylinder(&pts, camera, &bx));
+    fits.extend(fit_sphere(&pts, camera, &bx));
+    fits.retain(|f| f.residual_m.is_finite() && f.volume_m3 > 0.0);
+    fits.sort_by(|a, b| a.residual_m.total_cmp(&b.residual_m));
+    fits
+}
+
+/// The shape a label names, if any ("soup can" → upright cylinder, "ball" → sphere).
+pub fn hint_from_label(label: &str) -> Option<PrimitiveKind> {
+    let l = label.to_lowercase();
+    let has = |words: &[&str]| {
+        l.split(|c: char| !c.is_alphanumeric()).any(|w| {
+            words
+                .iter()
+                .any(|k| w == *k || w.strip_suffix('s') == Some(k))
+        })
+    };
+    if has(&[
+        "ball",
+        "sphere",
+        "orange",
+        "apple",
+        "globe",
+        "melon",
+        "grapefruit",
+    ]) {
+        Some(PrimitiveKind::Sphere)
+    } else if has(&[
+        "can", "tin", "jar", "mug", "cup", "glass", "tumbler", "canister", "shaker", "bottle",
+        "jug", "vase",
+    ]) {
+        Some(PrimitiveKind::UprightCylinder)
+    } else if has(&[
+        "box", "carton", "book", "brick", "block", "cube", "package", "case",
+    ]) {
+        Some(PrimitiveKind::Box)
+    } else {
+        None
+    }
+}
+
+/// The fit to use: the smallest residual after the label's hint, the free hull when none
+/// explains the points.
+pub fn choose(fits: &[Fit], hint: Option<PrimitiveKind>) -> Option<Fit> {
+    let score = |f: &Fit| {
+        if Some(f.kind) == hint {
+            f.residual_m * HINT_FACTOR
+        } else {
+            f.residual_m
+        }
+    };
+    let best = fits
+        .iter()
+        .filter(|f| f.kind != PrimitiveKind::Hull)
+        .min_by(|a, b| score(a).total_cmp(&score(b)))?;
+    let size = best.extents.iter().fold(0.0f64, |a, b| a.max(*b));
+    if score(best) <= ACCEPT_M.max(ACCEPT_REL * size) {
+        Some(best.clone())
+    } else {
+        fits.iter().find(|f| f.kind == PrimitiveKind::Hull).cloned()
+    }
+}
+
+fn quantile(v: &mut [f64], q: f64) -> f64 {
+    let n = ((v.len() - 1) as f64 * q).round() as usize;
+    *v.select_nth_unstable_by(n, f64::total_cmp).1
+}
+
+/// Robust extents of the points along `angle` and across it: (lo, hi) of each.
+fn extents_at(pts: &[[f64; 3]], angle: f64, buf: &mut Vec<f64>) -> [[f64; 2]; 2] {
+    let (c, s) = (angle.cos(), angle.sin());
+    let mut out = [[0.0; 2]; 2];
+    for (axis, o) in out.iter_mut().enumerate() {
+        buf.clear();
+        buf.extend(pts.iter().map(|p| {
+            if axis == 0 {
+                c * p[0] + s * p[1]
+            } else {
+                -s * p[0] + c * p[1]
+            }
+        }));
+        *o = [quantile(buf, 0.01), quantile(buf, 0.99)];
+    }
+    out
+}
+
+/// An oriented box standing on the plane: the orientation of least footprint area, the
+/// robust extents along it, the height of the top.
+fn fit_box(pts: &[[f64; 3]]) -> Fit {
+    let mut buf = Vec::with_capacity(pts.len());
+    let area = |e: [[f64; 2]; 2]| (e[0][1] - e[0][0]) * (e[1][1] - e[1][0]);
+    let mut best = (0.0, extents_at(pts, 0.0, &mut buf));
+    for step in 1..30 {
+        let a = (step as f64 * 3.0).to_radians();
+        let e = extents_at(pts, a, &mut buf);
+        if area(e) < area(best.1) {
+            best = (a, e);
+        }
+    }
+    let coarse = best.0;
+    for step in -15..=15 {
+        let a = coarse + (step as f64 * 0.2).to_radians();
+        let e = extents_at(pts, a, &mut buf);
+        if area(e) < area(best.1) {
+            best = (a, e);
+        }
+    }
+    let (angle, e) = best;
+    let mut zs: Vec<f64> = pts.iter().map(|p| p[2]).collect();
+    let h = quantile(&mut zs, 0.99).max(1e-4);
+    let (l, w) = (e[0][1] - e[0][0], e[1][1] - e[1][0]);
+    let (mx, my) = ((e[0][0] + e[0][1]) / 2.0, (e[1][0] + e[1][1]) / 2.0);
+    let (c, s) = (angle.cos(), angle.sin());
+    let mut fit = Fit {
+        kind: PrimitiveKind::Box,
+        residual_m: 0.0,
+        centre: [c * mx - s * my, s * mx + c * my],
+        angle,
+        extents: [l, w, h],
+        volume_m3: l * w * h,
+        surface_m2: 2.0 * (l * w + l * h + w * h),
+        hull: Vec::new(),
+    };
+    fit.residual_m = rms(pts, |p| {
+        let [x, y, z] = fit.local(p);
+        let d = [x.abs() - l / 2.0, y.abs() - w / 2.0, z - h];
+        let outside = d.iter().map(|v| v.max(0.0).powi(2)).sum::<f64>().sqrt();
+        if outside > 0.0 {
+            outside
+        } else {
+            -d[0].max(d[1]).max(d[2])
+        }
+    });
+    fit
+}
+
+/// The footprint's convex hull raised to the box's height: what is seen, nothing more.
+fn fit_hull(pts: &[[f64; 3]], bx: &Fit) -> Fit {
+    let xy: Vec<[f64; 2]> = pts.iter().map(|p| [p[0], p[1]]).collect();
+    let hull = convex_hull(&xy);
+    let h = bx.extents[2];
+    let area = polygon_area(&hull);
+    let perimeter: f64 = (0..hull.len())
+        .map(|i| {
+            let (a, b) = (hull[i], hull[(i + 1) % hull.len()]);
+            ((a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2)).sqrt()
+        })
+        .sum();
+    let mut fit = Fit {
+        kind: PrimitiveKind::Hull,
+        volume_m3: area * h,
+        surface_m2: 2.0 * area + perimeter * h,
+        hull,
+        ..bx.clone()
+    };
+    fit.residual_m = rms(pts, |p| {
+        let d_edge = polygon_edge_distance(&fit.hull, [p[0], p[1]]);
+        let top = (p[2] - h).abs();
+        if inside_polygon(&fit.hull, [p[0], p[1]]) {
+            d_edge.min(top)
+        } else {
+            d_edge
+        }
+    });
+    fit
+}
+
+/// Least squares by Levenberg–Marquardt with a numeric Jacobian: the parameters minimising
+/// the sum of squared `residual(params, point)`, or None when no finite solution is found.
+fn levenberg_marquardt<const N: usize, P>(
+    start: [f64; N],
+    points: &[P],
+    residual: impl Fn(&[f64; N], &P) -> f64,
+) -> Option<[f64; N]> {
+    let cost = |q: &[f64; N]| points.iter().map(|p| residual(q, p).powi(2)).sum::<f64>();
+    let (mut q, mut lambda) = (start, 1e-3);
+    let mut current = cost(&q);
+    for _ in 0..60 {
+        let mut jtj = nalgebra::DMatrix::<f64>::zeros(N, N);
+        let mut jtr = nalgebra::DVector::<f64>::zeros(N);
+        let steps: [f64; N] = std::array::from_fn(|i| 1e-7 * q[i].abs().max(1e-3));
+        for p in points {
+            let r0 = residual(&q, p);
+            let mut j = nalgebra::DVector::<f64>::zeros(N);
+            for i in 0..N {
+                let mut qi = q;
+                qi[i] += steps[i];
+                j[i] = (residual(&qi, p) - r0) / steps[i];
+            }
+            jtj += &j * j.transpose();
+            jtr += &j * r0;
+        }
+        let mut improved = false;
+        while lambda < 1e9 {
+            let mut a = jtj.clone();
+            for i in 0..N {
+                a[(i, i)] *= 1.0 + lambda;
+            }
+            let Some(step) = a.lu().solve(&jtr) else {
+                lambda *= 10.0;
+                continue;
+            };
+            let trial: [f64; N] = std::array::from_fn(|i| q[i] - step[i]);
+            let c = cost(&trial);
+            if c.is_finite() && c < current {
+                let small = step
+                    .iter()
+                    .zip(&q)
+                    .all(|(d, v)| d.abs() < 1e-9 * v.abs().max(1e-3));
+                q = trial;
+                current = c;
+                lambda = (lambda / 10.0).max(1e-9);
+                improved = !small;
+                break;
+            }
+            lambda *= 10.0;
+        }
+        if !improved {
+            break;
+        }
+    }
+    q.iter().all(|v| v.is_finite()).then_some(q)
+}
+
+fn kasa(xy: &[[f64; 2]]) -> Option<([f64; 2], f64)> {
+    // x² + y² + D x + E y + F = 0 in least squares.
+    let (mut m, mut v) = ([[0.0; 3]; 3], [0.0; 3]);
+    for p in xy {
+        let row = [p[0], p[1], 1.0];
+        let rhs = -(p[0] * p[0] + p[1] * p[1]);
+        for a in 0..3 {
+            v[a] += row[a] * rhs;
+            for b in 0..3 {
+                m[a][b] += row[a] * row[b];
+            }
+        }
+    }
+    let [d, e, f] = solve3(m, v)?;
+    let c = [-d / 2.0, -e / 2.0];
+    let r2 = c[0] * c[0] + c[1] * c[1] - f;
+    (r2 > 0.0).then(|| (c, r2.sqrt()))
+}
+
+fn solve3(m: [[f64; 3]; 3], v: [f64; 3]) -> Option<[f64; 3]> {
+    let m = nalgebra::Matrix3::from_fn(|i, j| m[i][j]);
+    let x = m.lu().solve(&nalgebra::Vector3::from(v))?;
+    x.iter().all(|v| v.is_finite()).then(|| [x[0], x[1], x[2]])
+}
+
+/// A fitted round shape is plausible only when the camera sees its outside: the centre lies
+/// beyond the visible points, seen from the camera.
+fn seen_from_outside(centre: [f64; 2], radius: f64, xy: &[[f64; 2]], camera: [f64; 2]) -> bool {
+    let dist = |p: [f64; 2]| ((p[0] - camera[0]).powi(2) + (p[1] - camera[1]).powi(2)).sqrt();
+    let mut d: Vec<f64> = xy.iter().map(|p| dist(*p)).collect();
+    let near = quantile(&mut d, 0.5);
+    dist(centre) > near && dist(centre) > radius
+}
+
+/// An upright cylinder, elliptic in general, with its axes along and across the line of
+/// sight: a round can gives two equal axes, an oval bottle two different ones. The ellipse
+/// is fitted to the side's footprint (the top's points stay out of it); a single view sees
+/// the front half, and the fit continues the visible arc behind it.
+fn fit_upright_cylinder(pts: &[[f64; 3]], camera: [f64; 3], bx: &Fit) -> Vec<Fit> {
+    let h = bx.extents[2];
+    let side: Vec<[f64; 2]> = pts
+        .iter()
+        .filter(|p| p[2] > 0.1 * h && p[2] < 0.85 * h)
+        .map(|p| [p[0], p[1]])
+        .collect();
+    if side.len() < 20 {
+        return Vec::new();
+    }
+    let n = side.len() as f64;
+    let mean = [
+        side.iter().map(|p| p[0]).sum::<f64>() / n,
+        side.iter().map(|p| p[1]).sum::<f64>() / n,
+    ];
+    let (dx, dy) = (mean[0] - camera[0], mean[1] - camera[1]);
+    let norm = (dx * dx + dy * dy).sqrt();
+    if norm < 1e-6 {
+        // Seen from straight above: no side to mirror.
+        return Vec::new();
+    }
+    // `along` points away from the camera, `across` to its side.
+    let along = [dx / norm, dy / norm];
+    let across = [-along[1], along[0]];
+    let st: Vec<[f64; 2]> = side
+        .iter()
+        .map(|p| {
+            let q = [p[0] - camera[0], p[1] - camera[1]];
+            [
+                q[0] * along[0] + q[1] * along[1],
+                q[0] * across[0] + q[1] * across[1],
+            ]
+        })
+        .collect();
+    let mut t: Vec<f64> = st.iter().map(|p| p[1]).collect();
+    let (t_lo, t_hi) = (quantile(&mut t, 0.01), quantile(&mut t, 0.99));
+    let width = t_hi - t_lo;
+    if width <= 0.0 {
+        return Vec::new();
+    }
+    let frame = ViewFrame {
+        camera: [camera[0], camera[1]],
+        along,
+        across,
+        h,
+    };
+    let mut fits = Vec::new();
+    // The fitted ellipse: the circle through the side (Kåsa's algebraic fit) as the start,
+    // refined by Levenberg–Marquardt on the Sampson distances. A cylinder's silhouette is
+    // its width across the view: a fit much wider than the silhouette contradicts it.
+    if let Some((c0, r0)) = kasa(&st) {
+        if let Some(q) = levenberg_marquardt([c0[1], c0[0], r0, r0], &st, sampson) {
+            let largest = bx.extents[0].max(bx.extents[1]);
+            if q[2] > 0.0
+                && q[3] > 0.0
+                && q[2].max(q[3]) < largest
+                && 2.0 * q[2] <= SILHOUETTE_TOLERANCE * width
+            {
+                fits.push(frame.fit(q, pts));
+            }
+        }
+    }
+    // The mirrored ellipse: the silhouette's width across, and the hidden half the mirror of
+    // the visible one about the silhouette's contour (the back-most visible points).
+    let mut s: Vec<f64> = st.iter().map(|p| p[0]).collect();
+    let (front, contour) = (quantile(&mut s, 0.01), quantile(&mut s, 0.99));
+    if contour - front > 0.05 * width {
+        let q = [(t_lo + t_hi) / 2.0, contour, width / 2.0, contour - front];
+        fits.push(frame.fit(q, pts));
+    }
+    fits
+}
+
+/// A cylinder's silhouette is its diameter; the eroded rim and the noise of the depth let a
+/// fitted diameter exceed the measured silhouette by this factor at most.
+const SILHOUETTE_TOLERANCE: f64 = 1.25;
+
+/// The Sampson distance of a point (s along the view, t across) to the ellipse
+/// q = (t_c, s_c, a, b): the ellipse's equation over its gradient, the distance to first
+/// order (negative inside).
+fn sampson(q: &[f64; 4], p: &[f64; 2]) -> f64 {
+    let (x, y) = ((p[1] - q[0]) / q[2], (p[0] - q[1]) / q[3]);
+    let f = x * x + y * y - 1.0;
+    let g = 2.0 * ((x / q[2]).powi(2) + (y / q[3]).powi(2)).sqrt();
+    f / g.max(1e-9)
+}
+
+/// The plane coordinates of the line of sight for an upright cylinder's fit.
+struct ViewFrame {
+    camera: [f64; 2],
+    along: [f64; 2],
+    across: [f64; 2],
+    h: f64,
+}
+
+impl ViewFrame {
+    fn fit(&self, q: [f64; 4], pts: &[[f64; 3]]) -> Fit {
+        let [t_c, s_c, a, b] = q;
+        let (cam, along, across, h) = (self.camera, self.along, self.across, self.h);
+        let residual = rms(pts, |p| {
+            let v = [p[0] - cam[0], p[1] - cam[1]];
+            let sv = [
+                v[0] * along[0] + v[1] * along[1],
+                v[0] * across[0] + v[1] * across[1],
+            ];
+            let d = sampson(&q, &sv);
+            if d <= 0.0 {
+                (-d).min((p[2] - h).abs())
+            } else {
+                d.max(p[2] - h)
+            }
+        });
+        // Ramanujan's perimeter of the ellipse.
+        let hh = ((a - b) / (a + b)).powi(2);
+        let perimeter =
+            std::f64::consts::PI * (a + b) * (1.0 + 3.0 * hh / (10.0 + (4.0 - 3.0 * hh).sqrt()));
+        Fit {
+            kind: PrimitiveKind::UprightCylinder,
+            residual_m: residual,
+            centre: [
+                cam[0] + along[0] * s_c + across[0] * t_c,
+                cam[1] + along[1] * s_c + across[1] * t_c,
+            ],
+            angle: across[1].atan2(across[0]),
+            extents: [2.0 * a, 2.0 * b, h],
+            volume_m3: std::f64::consts::PI * a * b * h,
+            surface_m2: 2.0 * std::f64::consts::PI * a * b + perimeter * h,
+            hull: Vec::new(),
+        }
+    }
+}
+
+/// A cylinder lying on the plane along the box's long axis: a circle through the points'
+/// cross-section that touches the plane.
+fn fit_lying_cylinder(pts: &[[f64; 3]], camera: [f64; 3], bx: &Fit) -> Option<Fit> {
+    let along = if bx.extents[0] >= bx.extents[1] {
+        bx.angle
+    } else {
+        bx.angle + std::f64::consts::FRAC_PI_2
+    };
+    let (c, s) = (along.cos(), along.sin());
+    let across = |p: &[f64; 3]| -s * p[0] + c * p[1];
+    let section: Vec<[f64; 2]> = pts.iter().map(|p| [across(p), p[2]]).collect();
+    // Two parameters (offset t0 and radius r, the centre at height r): Gauss–Newton.
+    let mut t0 = section.iter().map(|p| p[0]).sum::<f64>() / section.len() as f64;
+    let mut r = bx.extents[2] / 2.0;
+    for _ in 0..40 {
+        let (mut a, mut b, mut d, mut g0, mut g1) = (0.0, 0.0, 0.0, 0.0, 0.0);
+        for p in &section {
+            let (dt, dz) = (p[0] - t0, p[1] - r);
+            let dist = (dt * dt + dz * dz).sqrt().max(1e-9);
+            let res = dist - r;
+            let j = [-dt / dist, -dz / dist - 1.0];
+            a += j[0] * j[0];
+            b += j[0] * j[1];
+            d += j[1] * j[1];
+            g0 += j[0] * res;
+            g1 += j[1] * res;
+        }
+        let det = a * d - b * b;
+        if det.abs() < 1e-18 {
+            return None;
+        }
+        let (s0, s1) = ((d * g0 - b * g1) / det, (a * g1 - b * g0) / det);
+        t0 -= s0;
+        r -= s1;
+        if s0.abs().max(s1.abs()) < 1e-7 {
+            break;
+        }
+    }
+    if !(r.is_finite() && r > 0.0) || 2.0 * r > bx.extents[0].max(bx.extents[1]) * 1.5 {
+        return None;
+    }
+    let cam = [across(&camera), camera[2]];
+    let centre_dist = ((cam[0] - t0).powi(2) + (cam[1] - r).powi(2)).sqrt();
+    if centre_dist <= r {
+        return None;
+    }
+    let mut along_v: Vec<f64> = pts.iter().map(|p| c * p[0] + s * p[1]).collect();
+    let (lo, hi) = (quantile(&mut along_v, 0.01), quantile(&mut along_v, 0.99));
+    let length = hi - lo;
+    let mid = (lo + hi) / 2.0;
+    let residual = rms(&section, |p| {
+        (((p[0] - t0).powi(2) + (p[1] - r).powi(2)).sqrt() - r).abs()
+    });
+    Some(Fit {
+        kind: PrimitiveKind::LyingCylinder,
+        residual_m: residual,
+        centre: [c * mid - s * t0, s * mid + c * t0],
+        angle: along,
+        extents: [length, 2.0 * r, 2.0 * r],
+        volume_m3: std::f64::consts::PI * r * r * length,
+        surface_m2: 2.0 * std::f64::consts::PI * r * (r + length),
+        hull: Vec::new(),
+    })
+}
+
+/// A sphere resting on the plane (centre at height r): Gauss–Newton on (x, y, r).
+fn fit_sphere(pts: &[[f64; 3]], camera: [f64; 3], bx: &Fit) -> Option<Fit> {
+    let mut c = bx.centre;
+    let mut r = bx.extents[2] / 2.0;
+    for _ in 0..40 {
+        let (mut jtj, mut jtr) = ([[0.0; 3]; 3], [0.0; 3]);
+        for p in pts {
+            let d = [p[0] - c[0], p[1] - c[1], p[2] - r];
+            let dist = (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt().max(1e-9);
+            let j = [-d[0] / dist, -d[1] / dist, -d[2] / dist - 1.0];
+            let res = dist - r;
+            for a in 0..3 {
+                jtr[a] += j[a] * res;
+                for b in 0..3 {
+                    jtj[a][b] += j[a] * j[b];
+                }
+            }
+        }
+        let step = solve3(jtj, jtr)?;
+        c = [c[0] - step[0], c[1] - step[1]];
+        r -= step[2];
+        if step.iter().map(|v| v.abs()).fold(0.0, f64::max) < 1e-7 {
+            break;
+        }
+    }
+    let largest = bx.extents[0].max(bx.extents[1]);
+    if !(r.is_finite() && r > 0.0) || 2.0 * r > 1.5 * largest {
+        return None;
+    }
+    let cam_d =
+        ((camera[0] - c[0]).powi(2) + (camera[1] - c[1]).powi(2) + (camera[2] - r).powi(2)).sqrt();
+    let xy: Vec<[f64; 2]> = pts.iter().map(|p| [p[0], p[1]]).collect();
+    if cam_d <= r || !seen_from_outside(c, 0.0, &xy, [camera[0], camera[1]]) {
+        return None;
+    }
+    let residual = rms(pts, |p| {
+        (((p[0] - c[0]).powi(2) + (p[1] - c[1]).powi(2) + (p[2] - r).powi(2)).sqrt() - r).abs()
+    });
+    Some(Fit {
+        kind: PrimitiveKind::Sphere,
+        residual_m: residual,
+        centre: c,
+        angle: bx.angle,
+        extents: [2.0 * r; 3],
+        volume_m3: 4.0 / 3.0 * std::f64::consts::PI * r.powi(3),
+        surface_m2: 4.0 * std::f64::consts::PI * r * r,
+        hull: Vec::new(),
+    })
+}
+
+fn rms<T: Copy>(pts: &[T], dist: impl Fn(T) -> f64) -> f64 {
+    let s: f64 = pts.iter().map(|p| dist(*p).powi(2)).sum();
+    (s / pts.len().max(1) as f64).sqrt()
+}
+
+fn inside_polygon(poly: &[[f64; 2]], p: [f64; 2]) -> bool {
+    let mut inside = false;
+    let n = poly.len();
+    for i in 0..n {
+        let (a, b) = (poly[i], poly[(i + n - 1) % n]);
+        if (a[1] > p[1]) != (b[1] > p[1])
+            && p[0] < (b[0] - a[0]) * (p[1] - a[1]) / (b[1] - a[1]) + a[0]
+        {
+            inside = !inside;
+        }
+    }
+    inside
+}
+
+fn polygon_edge_distance(poly: &[[f64; 2]], p: [f64; 2]) -> f64 {
+    let n = poly.len();
+    (0..n)
+        .map(|i| {
+            let (a, b) = (poly[i], poly[(i + 1) % n]);
+            let (ex, ey) = (b[0] - a[0], b[1] - a[1]);
+            let len2 = (ex * ex + ey * ey).max(1e-18);
+            let t = (((p[0] - a[0]) * ex + (p[1] - a[1]) * ey) / len2).clamp(0.0, 1.0);
+            ((p[0] - a[0] - t * ex).powi(2) + (p[1] - a[1] - t * ey).powi(2)).sqrt()
+        })
+        .fold(f64::INFINITY, f64::min)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Points on the part of a surface a camera at `cam` sees: samples of the surface whose
+    /// outward normal faces the camera.
+    fn visible(surface: &[([f64; 3], [f64; 3])], cam: [f64; 3]) -> Vec<[f64; 3]> {
+        surface
+            .iter()
+            .filter(|(p, n)| {
+                let v = [cam[0] - p[0], cam[1] - p[1], cam[2] - p[2]];
+                v[0] * n[0] + v[1] * n[1] + v[2] * n[2] > 0.0
+            })
+            .map(|(p, _)| *p)
+            .collect()
+    }
+
+    fn cylinder(r: f64, h: f64, c: [f64; 2]) -> Vec<([f64; 3], [f64; 3])> {
+        let mut s = Vec::new();
+        for i in 0..180 {
+            let a = i as f64 * std::f64::consts::TAU / 180.0;
+            for k in 0..60 {
+                let z = h * (k as f64 + 0.5) / 60.0;
+                s.push((
+                    [c[0] + r * a.cos(), c[1] + r * a.sin(), z],
+                    [a.cos(), a.sin(), 0.0],
+                ));
+            }
+            for k in 0..10 {
+                let rr = r * (k as f64 + 0.5) / 10.0;
+                s.push((
+                    [c[0] + rr * a.cos(), c[1] + rr * a.sin(), h],
+                    [0.0, 0.0, 1.0],
+                ));
+            }
+        }
+        s
+    }
+
+    fn cuboid(l: f64, w: f64, h: f64, angle: f64) -> Vec<([f64; 3], [f64; 3])> {
+        let (c, s) = (angle.cos(), angle.sin());
+        let rot = |x: f64, y: f64| [c * x - s * y, s * x + c * y];
+        let mut out = Vec::new();
+        let n = 40;
+        for i in 0..n {
+            for j in 0..n {
+                let (a, b) = (
+                    (i as f64 + 0.5) / n as f64 - 0.5,
+                    (j as f64 + 0.5) / n as f64,
+                );
+                for (sx, nx) in [(-0.5, -1.0), (0.5, 1.0)] {
+                    let p = rot(sx * l, a * w);
+                    out.push(([p[0], p[1], b * h], [c * nx, s * nx, 0.0]));
+                }
+                for (sy, ny) in [(-0.5, -1.0), (0.5, 1.0)] {
+                    let p = rot(a * l, sy * w);
+                    out.push(([p[0], p[1], b * h], [-s * ny, c * ny, 0.0]));
+                }
+                let p = rot(a * l, (b - 0.5) * w);
+                out.push(([p[0], p[1], h], [0.0, 0.0, 1.0]));
+            }
+        }
+        out
+    }
+
+    #[test]
+    fn a_half_seen_can_gives_its_full_diameter() {
+        // Level with the can: its top is not seen, only the front half of its side.
+        let cam = [0.0, -0.5, 0.08];
+        let pts = visible(&cylinder(0.033, 0.12, [0.0, 0.0]), cam);
+        let fits = fit_all(&pts, cam);
+        let best = choose(&fits, None).unwrap();
+        assert_eq!(best.kind, PrimitiveKind::UprightCylinder, "{fits:?}");
+        assert!(
+            (best.extents[0] - 0.066).abs() < 0.001,
+            "{:?}",
+            best.extents
+        );
+        assert!((best.extents[2] - 0.12).abs() < 0.002);
+        // The box of what is seen is half as deep.
+        let bx = fits.iter().find(|f| f.kind == PrimitiveKind::Box).unwrap();
+        assert!(bx.extents[0].min(bx.extents[1]) < 0.045, "{:?}", bx.extents);
+    }
+
+    #[test]
+    fn a_box_seen_from_above_a_corner_is_a_box_of_its_size() {
+        let cam = [0.4, -0.5, 0.45];
+        let pts = visible(&cuboid(0.16, 0.06, 0.21, 0.3), cam);
+        let best = choose(&fit_all(&pts, cam), None).unwrap();
+        assert_eq!(best.kind, PrimitiveKind::Box);
+        let mut e = best.extents;
+        e.sort_by(|a, b| b.total_cmp(a));
+        for (got, want) in e.iter().zip([0.21, 0.16, 0.06]) {
+            assert!((got / want - 1.0).abs() < 0.03, "{e:?}");
+        }
+    }
+
+    #[test]
+    fn a_resting_ball_is_a_sphere() {
+        let (r, cam) = (0.035, [0.0, -0.4, 0.3]);
+        let mut s = Vec::new();
+        for i in 0..90 {
+            for j in 1..45 {
+                let (az, el) = (
+                    i as f64 * 4f64.to_radians(),
+                    (j as f64 * 4.0 - 90.0).to_radians(),
+                );
+                let n = [el.cos() * az.cos(), el.cos() * az.sin(), el.sin()];
+                s.push(([r * n[0], r * n[1], r + r * n[2]], n));
+            }
+        }
+        let best = choose(&fit_all(&visible(&s, cam), cam), None).unwrap();
+        assert_eq!(best.kind, PrimitiveKind::Sphere);
+        assert!((best.extents[0] - 0.07).abs() < 0.001, "{:?}", best.extents);
+    }
+
+    #[test]
+    fn a_lying_can_is_a_lying_cylinder() {
+        let (r, len, cam) = (0.03, 0.15, [0.1, -0.4, 0.3]);
+        let mut s = Vec::new();
+        for i in 0..120 {
+            let a = i as f64 * std::f64::consts::TAU / 120.0;
+            for k in 0..50 {
+                let x = len * ((k as f64 + 0.5) / 50.0 - 0.5);
+                s.push(([x, r * a.cos(), r + r * a.sin()], [0.0, a.cos(), a.sin()]));
+            }
+        }
+        let best = choose(&fit_all(&visible(&s, cam), cam), None).unwrap();
+        assert_eq!(best.kind, PrimitiveKind::LyingCylinder);
+        assert!((best.extents[1] - 0.06).abs() < 0.001, "{:?}", best.extents);
+        assert!((best.extents[0] - 0.15).abs() < 0.005, "{:?}", best.extents);
+    }
+
+    #[test]
+    fn the_free_hull_takes_the_footprint_as_seen() {
+        // An L-shaped block's top: the hull is the L's convex hull, not its bounding box.
+        let mut pts = Vec::new();
+        for i in 0..60 {
+            for j in 0..60 {
+                let (x, y) = (i as f64 * 0.002, j as f64 * 0.002);
+                if x < 0.04 || y < 0.04 {
+                    pts.push([x, y, 0.03]);
+                }
+            }
+        }
+        let hull_fit = fit_hull(&pts, &fit_box(&pts));
+        assert!(hull_fit.volume_m3 < 0.12 * 0.12 * 0.03);
+        assert!(inside_polygon(&hull_fit.hull, [0.01, 0.01]));
+        assert!(!inside_polygon(&hull_fit.hull, [0.2, 0.2]));
+    }
+
+    #[test]
+    fn labels_name_shapes() {
+        assert_eq!(
+            hint_from_label("soup can"),
+            Some(PrimitiveKind::UprightCylinder)
+        );
+        assert_eq!(hint_from_label("tennis balls"), Some(PrimitiveKind::Sphere));
+        assert_eq!(hint_from_label("sugar box"), Some(PrimitiveKind::Box));
+        assert_eq!(
+            hint_from_label("mustard bottle"),
+            Some(PrimitiveKind::UprightCylinder)
+        );
+        assert_eq!(hint_from_label("banana"), None);
+    }
+}
