@@ -162,7 +162,8 @@ pub struct MassEstimate {
     pub density_kg_m3: f64,
     pub fill: f64,
     pub effective_density_kg_m3: f64,
-    /// The key that matched, or null for the generic prior.
+    /// The table key that matched ("mug"), what the label was read as ("box of sugar",
+    /// "plastic bowl"), or null for the generic prior.
     pub prior_key: Option<String>,
     pub label: Option<String>,
 }

@@ -76,6 +76,9 @@ named_enum! {
         DepthThroughObject = "depth_through_object",
         DepthHoles = "depth_holes",
         ScaleFailed = "scale_failed",
+        /// The scale tool's image-plane lengths and the fused 3D size disagree by more
+        /// than a factor of 1.5.
+        ScaleImplausible = "scale_implausible",
         MaskInconsistent = "mask_inconsistent",
         FusionFailed = "fusion_failed",
         NoObjectLabel = "no_object_label",

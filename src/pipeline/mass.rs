@@ -451,7 +451,13 @@ fn walls_and_contents(label: &str, env: &Envelope) -> Option<MassEstimate> {
             wall_volume / env.volume_m3.max(1e-12)
         },
         effective_density_kg_m3: mass / env.volume_m3.max(1e-12),
-        prior_key: None,
+        // What the label was read as, in the words that matched.
+        prior_key: Some(match (contents, vessel, r.container) {
+            (Some(c), _, Some(k)) => format!("{} of {}", k.name, c.words[0]),
+            (None, Some(v), _) => format!("{} {v}", material.name),
+            (_, _, Some(k)) => format!("empty {}", k.name),
+            _ => material.name.to_owned(),
+        }),
         label: Some(label.to_owned()),
     })
 }

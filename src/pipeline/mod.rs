@@ -216,6 +216,8 @@ pub fn run(
     });
     drop(contributions);
     record::single_view_masses(&mut outputs, singles);
+    let reference = prompt::reference_frame(&outputs);
+    scale::check_plausible(&outputs, reference, fused.as_ref(), &mut warnings);
     let inputs = prompt::Inputs {
         frames: &frames,
         outputs: &outputs,

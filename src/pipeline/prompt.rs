@@ -12,7 +12,7 @@ use crate::contracts::units::length_text;
 use crate::contracts::{
     EncodedImage, ExtremePoint, FrameOutput, Fused, ImageFormat, RgbdFrame, ScaleResult, Tool,
 };
-use crate::draw::{self, BLUE, GREEN, WHITE, YELLOW};
+use crate::draw::{self, BLUE, GREEN, RED, WHITE, YELLOW};
 use crate::geometry::{PlacedMask, VoxelGrid};
 
 /// Prompt images are legible at this display width.
@@ -53,6 +53,7 @@ pub fn scale_image(
     color: &RgbImage,
     mask: &PlacedMask,
     scale: &ScaleResult,
+    doubt: Option<&str>,
     max_side: u32,
 ) -> RgbImage {
     let (mut img, s) = base_image(color, max_side);
@@ -108,15 +109,23 @@ pub fn scale_image(
         ts,
         BLUE,
     );
+    let mut y = 4;
     if scale.through_object {
         draw::label(
             &mut img,
             4,
-            4,
+            y,
             "depth passes through: plane footprint",
             ts,
             Rgb([255, 120, 80]),
         );
+        y += draw::text_size("X", ts).1 as i64 + 6 * ts as i64;
+    }
+    if let Some(note) = doubt {
+        // The lengths above are in doubt: say so on the image a model is shown, in words.
+        let (_, th) = draw::text_size("X", ts);
+        draw::label(&mut img, 4, y, "SCALE IMPLAUSIBLE:", ts, RED);
+        draw::label(&mut img, 4, y + th as i64 + 4 * ts as i64, note, ts, RED);
     }
     img
 }
@@ -343,6 +352,18 @@ pub struct Prompts {
     pub images: Vec<PromptImage>,
 }
 
+/// The frame the prompt images are drawn from: the first whose object is whole and measured
+/// by depth, else the first with a detection.
+pub fn reference_frame(outputs: &[FrameOutput]) -> Option<usize> {
+    outputs
+        .iter()
+        .position(|o| {
+            o.detection.as_ref().is_some_and(|d| !d.partial)
+                && o.scale.as_ref().is_some_and(|s| !s.through_object)
+        })
+        .or_else(|| outputs.iter().position(|o| o.detection.is_some()))
+}
+
 /// The stage: the tools' images of the reference frame (the first whose object is whole and
 /// measured by depth, else the first with a detection), in the paper's order. The
 /// cross-section sheet is the image model's when there is one, else the geometric sheet of
@@ -353,13 +374,7 @@ pub fn tool_images(
     trace: &mut Trace,
 ) -> anyhow::Result<Prompts> {
     let outputs = inp.outputs;
-    let reference = outputs
-        .iter()
-        .position(|o| {
-            o.detection.as_ref().is_some_and(|d| !d.partial)
-                && o.scale.as_ref().is_some_and(|s| !s.through_object)
-        })
-        .or_else(|| outputs.iter().position(|o| o.detection.is_some()));
+    let reference = reference_frame(outputs);
     let mut images = Vec::new();
     let Some(r) = reference else {
         return Ok(Prompts { reference, images });
@@ -394,7 +409,19 @@ pub fn tool_images(
                     o.scale
                         .as_ref()
                         .filter(|_| want(Tool::ScaleEstimation))
-                        .map(|s| jpeg(scale_image(&f.color, &det.mask_color, s, max_side)))
+                        .map(|s| {
+                            let doubt = inp
+                                .fused
+                                .and_then(|fu| super::scale::implausible(s, fu))
+                                .map(|d| d.short());
+                            jpeg(scale_image(
+                                &f.color,
+                                &det.mask_color,
+                                s,
+                                doubt.as_deref(),
+                                max_side,
+                            ))
+                        })
                         .transpose()
                 },
                 || -> anyhow::Result<Option<EncodedImage>> {
@@ -437,4 +464,62 @@ pub fn tool_images(
         }
     }
     Ok(Prompts { reference, images })
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::contracts::ScaleMethod;
+    use crate::geometry::Mask;
+
+    fn point(u: f64, v: f64) -> ExtremePoint {
+        ExtremePoint {
+            px: [u, v],
+            depth_m: Some(0.5),
+            depth_source: None,
+            point_m: None,
+        }
+    }
+
+    #[test]
+    fn an_implausible_scale_is_marked_in_red_words_on_the_image() {
+        let color = RgbImage::from_pixel(320, 240, Rgb([90, 90, 90]));
+        let mut m = Mask::new(320, 240);
+        for v in 80..160 {
+            for u in 120..200 {
+                m.data[(v * 320 + u) as usize] = true;
+            }
+        }
+        let mask = PlacedMask::from_mask(&m);
+        let scale = ScaleResult {
+            frame: 0,
+            min_x: point(120.0, 120.0),
+            max_x: point(199.0, 120.0),
+            min_y: point(160.0, 80.0),
+            max_y: point(160.0, 159.0),
+            extent_x_m: Some(0.2),
+            extent_y_m: Some(0.2),
+            literal_x_m: Some(0.2),
+            literal_y_m: Some(0.2),
+            depth_valid_fraction: 1.0,
+            depth_behind_fraction: 0.0,
+            through_object: false,
+            method: ScaleMethod::Depth,
+        };
+        let red = |img: &RgbImage| {
+            img.enumerate_pixels()
+                .filter(|(_, y, p)| *y < 60 && p[0] > 200 && p[1] < 90 && p[2] < 90)
+                .count()
+        };
+        let plain = scale_image(&color, &mask, &scale, None, 320);
+        let doubted = scale_image(&color, &mask, &scale, Some("3D size 9 cm x 4 cm"), 320);
+        assert_eq!(red(&plain), 0);
+        assert!(red(&doubted) > 100, "{}", red(&doubted));
+        if let Some(dir) = std::env::var_os("PHYSQUANT_TEST_ARTIFACTS") {
+            std::fs::create_dir_all(&dir).unwrap();
+            doubted
+                .save(std::path::Path::new(&dir).join("scale-implausible.png"))
+                .unwrap();
+        }
+    }
 }

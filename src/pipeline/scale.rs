@@ -21,9 +21,10 @@ use nalgebra::Vector3;
 use rayon::prelude::*;
 
 use super::detect::min_height;
+use crate::contracts::units::length_text;
 use crate::contracts::{
-    DepthSource, Detection, ExtremePoint, RgbdFrame, ScaleMethod, ScaleResult, Warning,
-    WarningCode, WarningStage, Warnings,
+    DepthSource, Detection, ExtremePoint, FrameOutput, Fused, RgbdFrame, ScaleMethod, ScaleResult,
+    Warning, WarningCode, WarningStage, Warnings,
 };
 use crate::geometry::{median, DepthMap, Intrinsics, Mask, Plane};
 
@@ -213,6 +214,85 @@ pub fn measure(
 
 /// The stage: every detected frame measured on its depth in color pixels, with warnings for
 /// depth that passes through the object, holes at the extreme points, and failures.
+/// The factor by which the scale tool's lengths may differ from the 3D size.
+pub const PLAUSIBLE_FACTOR: f64 = 1.5;
+
+/// A disagreement between a frame's image-plane extents and the fused size.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Doubt {
+    /// The scale tool's two extents, larger first.
+    pub image_m: [f64; 2],
+    /// The fused shape's two largest sides.
+    pub size_m: [f64; 2],
+    pub factor: f64,
+}
+
+impl Doubt {
+    pub fn message(&self) -> String {
+        format!(
+            "the scale tool's lengths ({} and {}) disagree with the 3D size ({} x {}) by a \
+             factor of {:.1}",
+            length_text(self.image_m[0]),
+            length_text(self.image_m[1]),
+            length_text(self.size_m[0]),
+            length_text(self.size_m[1]),
+            self.factor
+        )
+    }
+
+    /// For the image: what the 3D stage measured.
+    pub fn short(&self) -> String {
+        format!(
+            "3D size {} x {}",
+            length_text(self.size_m[0]),
+            length_text(self.size_m[1])
+        )
+    }
+}
+
+/// When a frame's image-plane extents disagree with the fused size: the two extents (larger
+/// first) against the two largest sides of the fused shape, by more than
+/// [`PLAUSIBLE_FACTOR`].
+pub fn implausible(scale: &ScaleResult, fused: &Fused) -> Option<Doubt> {
+    let (x, y) = (scale.extent_x_m?, scale.extent_y_m?);
+    let mut sides = [fused.length_m, fused.width_m, fused.height_m];
+    sides.sort_by(|a, b| b.total_cmp(a));
+    let image = [x.max(y), x.min(y)];
+    let factor = image
+        .iter()
+        .zip(&sides[..2])
+        .map(|(i, s)| (i / s.max(1e-9)).max(s / i.max(1e-9)))
+        .fold(1.0f64, f64::max);
+    (factor > PLAUSIBLE_FACTOR).then_some(Doubt {
+        image_m: image,
+        size_m: [sides[0], sides[1]],
+        factor,
+    })
+}
+
+/// The warning for the frame whose scale image a model is shown, when its lengths are
+/// implausible.
+pub fn check_plausible(
+    outputs: &[FrameOutput],
+    reference: Option<usize>,
+    fused: Option<&Fused>,
+    warnings: &mut Warnings,
+) {
+    let Some((o, f)) = reference.map(|r| &outputs[r]).zip(fused) else {
+        return;
+    };
+    if let Some(doubt) = o.scale.as_ref().and_then(|s| implausible(s, f)) {
+        warnings.push(
+            Warning::new(
+                WarningStage::Scale,
+                WarningCode::ScaleImplausible,
+                doubt.message(),
+            )
+            .at_frame(o.index),
+        );
+    }
+}
+
 pub fn measure_frames(
     frames: &[RgbdFrame],
     detections: &[Option<Detection>],

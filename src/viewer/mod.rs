@@ -27,6 +27,77 @@ use crate::pipeline::{Recorder, Replay};
 
 pub const APP_ID: &str = "physquant";
 
+/// The wireframe of a primitive: polylines in its plane's frame.
+fn primitive_strips(p: &crate::contracts::Primitive) -> Vec<Vec<[f32; 3]>> {
+    use crate::contracts::PrimitiveKind;
+    use nalgebra::Vector3;
+    let [e1, e2, up] = p.axes.map(Vector3::from);
+    let base = Vector3::from(p.base_centre_m);
+    let [l, w, h] = p.extents_m;
+    let at = |x: f64, y: f64, z: f64| {
+        let v = base + e1 * x + e2 * y + up * z;
+        [v.x as f32, v.y as f32, v.z as f32]
+    };
+    let ring = |f: &dyn Fn(f64) -> [f32; 3]| -> Vec<[f32; 3]> {
+        (0..=48)
+            .map(|i| f(i as f64 / 48.0 * std::f64::consts::TAU))
+            .collect()
+    };
+    let (a, b) = (l / 2.0, w / 2.0);
+    match p.kind {
+        PrimitiveKind::Box | PrimitiveKind::Hull => {
+            let corners = [(-a, -b), (a, -b), (a, b), (-a, b), (-a, -b)];
+            let mut out = vec![
+                corners.iter().map(|(x, y)| at(*x, *y, 0.0)).collect(),
+                corners.iter().map(|(x, y)| at(*x, *y, h)).collect(),
+            ];
+            out.extend(
+                corners[..4]
+                    .iter()
+                    .map(|(x, y)| vec![at(*x, *y, 0.0), at(*x, *y, h)]),
+            );
+            out
+        }
+        PrimitiveKind::UprightCylinder => {
+            let mut out = vec![
+                ring(&|t| at(a * t.cos(), b * t.sin(), 0.0)),
+                ring(&|t| at(a * t.cos(), b * t.sin(), h)),
+            ];
+            out.extend((0..4).map(|k| {
+                let t = k as f64 * std::f64::consts::FRAC_PI_2;
+                vec![
+                    at(a * t.cos(), b * t.sin(), 0.0),
+                    at(a * t.cos(), b * t.sin(), h),
+                ]
+            }));
+            out
+        }
+        PrimitiveKind::LyingCylinder => {
+            let r = h / 2.0;
+            let mut out = vec![
+                ring(&|t| at(-a, b * t.cos(), r + r * t.sin())),
+                ring(&|t| at(a, b * t.cos(), r + r * t.sin())),
+            ];
+            out.extend((0..4).map(|k| {
+                let t = k as f64 * std::f64::consts::FRAC_PI_2;
+                vec![
+                    at(-a, b * t.cos(), r + r * t.sin()),
+                    at(a, b * t.cos(), r + r * t.sin()),
+                ]
+            }));
+            out
+        }
+        PrimitiveKind::Sphere => {
+            let r = h / 2.0;
+            vec![
+                ring(&|t| at(a * t.cos(), b * t.sin(), r)),
+                ring(&|t| at(a * t.cos(), 0.0, r + r * t.sin())),
+                ring(&|t| at(0.0, b * t.cos(), r + r * t.sin())),
+            ]
+        }
+    }
+}
+
 /// Entity paths of the viewer contract.
 pub mod paths {
     pub const CAMERA: &str = "world/camera";
@@ -37,6 +108,7 @@ pub mod paths {
     pub const SCALE_AXES: &str = "world/camera/rgb/scale_axes";
     pub const OBJECT_POINTS: &str = "world/object/points";
     pub const OBJECT_BOX: &str = "world/object/size";
+    pub const OBJECT_PRIMITIVE: &str = "world/object/primitive";
     pub const CROSS_SECTION: &str = "stages/cross_section";
     pub const VLM: &str = "stages/vlm";
     pub const GEOMETRY: &str = "stages/geometry";
@@ -396,6 +468,31 @@ impl Viewer {
             .map_err(err)
     }
 
+    /// A single view's fitted primitive as a wireframe: its outline at the base and the top
+    /// and the lines between (rings for round shapes).
+    pub fn object_primitive(&self, p: &crate::contracts::Primitive) -> anyhow::Result<()> {
+        let strips = primitive_strips(p);
+        let label = format!(
+            "{} {} x {} x {}, residual {:.1} mm",
+            p.kind.name().replace('_', " "),
+            length_text(p.extents_m[0]),
+            length_text(p.extents_m[1]),
+            length_text(p.extents_m[2]),
+            p.residual_m * 1000.0
+        );
+        let n = strips.len();
+        self.rec
+            .log_static(
+                paths::OBJECT_PRIMITIVE,
+                &rerun::LineStrips3D::new(strips)
+                    .with_colors(vec![rerun::Color::from_rgb(250, 150, 40); n])
+                    .with_labels(
+                        std::iter::once(label).chain(std::iter::repeat_n(String::new(), n - 1)),
+                    ),
+            )
+            .map_err(err)
+    }
+
     pub fn object_points(&self, points: &[[f32; 3]]) -> anyhow::Result<()> {
         self.rec
             .log_static(
@@ -662,6 +759,9 @@ impl Recorder for ViewerRecorder {
 
     fn fused(&mut self, fused: &Fused) -> anyhow::Result<()> {
         self.viewer.object_points(&fused.points)?;
+        if let Some(p) = &fused.primitive {
+            self.viewer.object_primitive(p)?;
+        }
         let posed = fused.method != FuseMethod::SingleView;
         self.viewer.world_axes(posed)?;
         if let (Some(grid), true) = (&fused.grid, posed) {

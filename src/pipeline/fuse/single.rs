@@ -57,7 +57,16 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
     let e1 = u0 * c + v0 * s;
     let e2 = n.cross(&e1);
     let base = origin + u0 * fit.centre[0] + v0 * fit.centre[1];
+    // The size is at least what is seen (a mug's handle, outside its cylinder), along the
+    // primitive's own axes; the volume is the primitive's.
+    let seen = |axis: &Vector3<f64>| {
+        let mut t: Vec<f64> = pts.iter().map(|p| p.dot(axis)).collect();
+        t.sort_by(f64::total_cmp);
+        let q = |f: f64| t[((t.len() - 1) as f64 * f).round() as usize];
+        q(0.99) - q(0.01)
+    };
     let [a, b, height] = fit.extents;
+    let (a, b) = (a.max(seen(&e1)), b.max(seen(&e2)));
     let grid = primitive_grid(&fit, origin, &u0, &v0, &n);
     Ok(Fused {
         method: FuseMethod::SingleView,
