@@ -424,3 +424,42 @@ fn the_readme_headline_holds() {
     assert!((kg - 0.38).abs() < 0.015, "{first}");
     assert!(stdout.contains("ground truth 0.360 kg"), "{stdout}");
 }
+
+#[test]
+fn synthetic_captures_of_the_default_length_come_out_within_three_percent() {
+    // 90 frames (3 s): the paper's 15 views spread over the orbit, not one per second.
+    let tmp = crate::common::TempDir::new("default-length");
+    for (shape, size, want) in [
+        ("box", "0.06,0.158,0.21", vec![0.21, 0.158, 0.06]),
+        ("cylinder", "0.066,0.12", vec![0.12, 0.066, 0.066]),
+        ("sphere", "0.07", vec![0.07, 0.07, 0.07]),
+    ] {
+        let file = tmp.join(format!("{shape}.mcap"));
+        let f = file.to_str().unwrap();
+        let o = crate::common::run_in(
+            tmp.path(),
+            &["synth", f, "--shape", shape, "--size-m", size],
+        );
+        assert_eq!(
+            o.status.code(),
+            Some(0),
+            "{}",
+            String::from_utf8_lossy(&o.stderr)
+        );
+        let o = crate::common::run_in(tmp.path(), &["replay", f, "--json"]);
+        let s: serde_json::Value = serde_json::from_slice(&o.stdout).unwrap();
+        assert_eq!(s["frames_used"].as_array().unwrap().len(), 15, "{shape}");
+        let z = &s["size_m"];
+        let mut got: Vec<f64> = ["length", "width", "height"]
+            .iter()
+            .map(|k| z[k].as_f64().unwrap())
+            .collect();
+        got.sort_by(|a, b| b.total_cmp(a));
+        for (g, w) in got.iter().zip(&want) {
+            assert!(
+                (g / w - 1.0).abs() <= 0.03,
+                "{shape}: {got:?} against {want:?}"
+            );
+        }
+    }
+}

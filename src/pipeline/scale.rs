@@ -222,50 +222,49 @@ pub const PLAUSIBLE_FACTOR: f64 = 1.5;
 pub struct Doubt {
     /// The scale tool's two extents, larger first.
     pub image_m: [f64; 2],
-    /// The fused shape's two largest sides.
-    pub size_m: [f64; 2],
+    /// The fused shape's sides, largest first.
+    pub size_m: [f64; 3],
     pub factor: f64,
 }
 
 impl Doubt {
     pub fn message(&self) -> String {
         format!(
-            "the scale tool's lengths ({} and {}) disagree with the 3D size ({} x {}) by a \
-             factor of {:.1}",
+            "the scale tool's lengths ({} and {}) disagree with the 3D size ({}) by a factor \
+             of {:.1}",
             length_text(self.image_m[0]),
             length_text(self.image_m[1]),
-            length_text(self.size_m[0]),
-            length_text(self.size_m[1]),
+            self.sides(),
             self.factor
         )
     }
 
+    fn sides(&self) -> String {
+        self.size_m.map(length_text).join(" x ")
+    }
+
     /// For the image: what the 3D stage measured.
     pub fn short(&self) -> String {
-        format!(
-            "3D size {} x {}",
-            length_text(self.size_m[0]),
-            length_text(self.size_m[1])
-        )
+        format!("3D size {}", self.sides())
     }
 }
 
-/// When a frame's image-plane extents disagree with the fused size: the two extents (larger
-/// first) against the two largest sides of the fused shape, by more than
-/// [`PLAUSIBLE_FACTOR`].
+/// When a frame's image-plane extents disagree with the fused size. The scale tool's
+/// lengths join two points of the object, so neither can exceed the shape's diagonal; and
+/// any view of a box shows at least its middle side, so the larger of them cannot fall
+/// short of it. Beyond [`PLAUSIBLE_FACTOR`] either way, the lengths are in doubt.
 pub fn implausible(scale: &ScaleResult, fused: &Fused) -> Option<Doubt> {
     let (x, y) = (scale.extent_x_m?, scale.extent_y_m?);
     let mut sides = [fused.length_m, fused.width_m, fused.height_m];
     sides.sort_by(|a, b| b.total_cmp(a));
+    let diagonal = sides.iter().map(|v| v * v).sum::<f64>().sqrt();
     let image = [x.max(y), x.min(y)];
-    let factor = image
-        .iter()
-        .zip(&sides[..2])
-        .map(|(i, s)| (i / s.max(1e-9)).max(s / i.max(1e-9)))
-        .fold(1.0f64, f64::max);
+    let factor = (image[0] / diagonal.max(1e-9))
+        .max(sides[1] / image[0].max(1e-9))
+        .max(1.0);
     (factor > PLAUSIBLE_FACTOR).then_some(Doubt {
         image_m: image,
-        size_m: [sides[0], sides[1]],
+        size_m: sides,
         factor,
     })
 }
@@ -376,6 +375,78 @@ fn measure_frame(f: &RgbdFrame, det: &Detection) -> (Option<ScaleResult>, Option
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    fn sized(l: f64, w: f64, h: f64) -> Fused {
+        Fused {
+            method: crate::contracts::FuseMethod::SingleView,
+            primitive: None,
+            surface_m2: 0.0,
+            volume_m3: l * w * h,
+            carved_volume_m3: None,
+            length_m: l,
+            width_m: w,
+            height_m: h,
+            voxel_m: None,
+            views: 1,
+            dropped_frames: Vec::new(),
+            plane: Plane {
+                normal: [0.0, 0.0, 1.0],
+                d: 0.0,
+            },
+            grid: None,
+            carved: None,
+            points: Vec::new(),
+        }
+    }
+
+    fn extents(x: f64, y: f64) -> ScaleResult {
+        let p = ExtremePoint {
+            px: [0.0, 0.0],
+            depth_m: None,
+            depth_source: None,
+            point_m: None,
+        };
+        ScaleResult {
+            frame: 0,
+            min_x: p.clone(),
+            max_x: p.clone(),
+            min_y: p.clone(),
+            max_y: p,
+            extent_x_m: Some(x),
+            extent_y_m: Some(y),
+            literal_x_m: Some(x),
+            literal_y_m: Some(y),
+            depth_valid_fraction: 1.0,
+            depth_behind_fraction: 0.0,
+            through_object: false,
+            method: ScaleMethod::Depth,
+        }
+    }
+
+    #[test]
+    fn scale_lengths_are_doubted_only_beyond_what_a_view_of_the_shape_allows() {
+        let cracker_box = sized(0.16, 0.06, 0.21);
+        // Seen obliquely: the diagonal across the image, the height and the top's depth.
+        assert_eq!(implausible(&extents(0.2, 0.24), &cracker_box), None);
+        // Face on, or end on.
+        assert_eq!(implausible(&extents(0.16, 0.21), &cracker_box), None);
+        assert_eq!(implausible(&extents(0.06, 0.21), &cracker_box), None);
+        // Longer than the box's diagonal (27 cm) by more than 1.5.
+        let long = implausible(&extents(0.45, 0.2), &cracker_box).unwrap();
+        assert!((long.factor - 0.45 / 0.2707).abs() < 0.01, "{long:?}");
+        // Shorter than its middle side by more than 1.5.
+        let short = implausible(&extents(0.09, 0.05), &cracker_box).unwrap();
+        assert!((short.factor - 0.16 / 0.09).abs() < 0.01, "{short:?}");
+        assert!(
+            short.message().contains("21 cm x 16 cm x 6.0 cm"),
+            "{}",
+            short.message()
+        );
+        // An unknown extent is no evidence either way.
+        let mut half = extents(0.45, 0.2);
+        half.extent_y_m = None;
+        assert_eq!(implausible(&half, &cracker_box), None);
+    }
 
     fn k() -> Intrinsics {
         Intrinsics {
