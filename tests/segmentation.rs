@@ -379,3 +379,62 @@ fn in_clutter_the_box_gets_its_own_object_and_not_its_neighbours() {
     }
     assert!(failures.is_empty(), "{}", failures.join("\n"));
 }
+
+#[test]
+fn a_prompt_on_the_first_frame_follows_the_object_through_the_poses() {
+    use physquant::pipeline::detect::{carry_prompt, detect, FrameHint};
+    let tmp = crate::common::TempDir::new("carry");
+    let file = tmp.join("box.mcap");
+    let o = crate::common::run_in(
+        tmp.path(),
+        &[
+            "synth",
+            file.to_str().unwrap(),
+            "--shape",
+            "box",
+            "--frames",
+            "60",
+        ],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
+    let cap = Capture::open(&file, &CaptureOptions::default()).unwrap();
+    let idx = physquant::pipeline::sample::targets(cap.frame_count(), Some(6));
+    let frames: Vec<_> = cap
+        .load_frames(&idx)
+        .into_iter()
+        .map(|f| f.unwrap())
+        .collect();
+    // Without a prompt, the object alone on its plane is found in every view: the reference.
+    let free = vec![FrameHint::default(); frames.len()];
+    let mut quiet = physquant::contracts::Warnings::new();
+    let found = detect(&frames, &free, 7, "box", &mut quiet).unwrap();
+    let boxes: Vec<[f64; 4]> = found.iter().map(|d| d.as_ref().unwrap().bbox_px).collect();
+    // The first view's box as the user's prompt, everywhere (as given on the command line).
+    let prompt = FrameHint {
+        hint: TargetHint {
+            roi: Some(boxes[0]),
+            point: None,
+        },
+        box_from: None,
+    };
+    let carried = carry_prompt(&frames, &vec![prompt; frames.len()], 7);
+    let iou = |a: [f64; 4], b: [f64; 4]| {
+        let i =
+            (a[2].min(b[2]) - a[0].max(b[0])).max(0.0) * (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+        let area = |r: [f64; 4]| (r[2] - r[0]) * (r[3] - r[1]);
+        i / (area(a) + area(b) - i)
+    };
+    for (i, (h, b)) in carried.iter().zip(&boxes).enumerate().skip(1) {
+        let roi = h.hint.roi.unwrap();
+        assert_ne!(roi, boxes[0], "frame {i} kept the first frame's box");
+        assert!(
+            iou(roi, *b) > 0.5,
+            "frame {i}: carried {roi:?}, object at {b:?}"
+        );
+    }
+}

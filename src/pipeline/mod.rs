@@ -192,6 +192,9 @@ pub fn run(
     let frames = clock.time("decode", || decode(source, &picks, file, &mut warnings))?;
     let (tools, tools_reason) = tools::choose(&settings.tools, agent, &frames, label, &mut trace);
     let hints = tools::frame_hints(agent, &tools, &frames, &settings.hint, label, &mut trace);
+    let hints = clock.time("detect", || {
+        detect::carry_prompt(&frames, &hints, settings.seed)
+    });
     let detections = clock.time("detect", || {
         detect::detect(&frames, &hints, settings.seed, file, &mut warnings)
     })?;

@@ -27,6 +27,94 @@ pub struct FrameHint {
     pub box_from: Option<DetectionSource>,
 }
 
+/// A prompt given on the first sampled frame, carried to the others through the 3D target
+/// when the frames have poses: the first frame's target is found with the prompt, its points
+/// are placed in the world, and each other frame's prompt becomes the box those points
+/// project to there (grown by 10%). Hints from a grounding model, unposed frames and frames
+/// the target does not project into keep their own hints.
+pub fn carry_prompt(frames: &[RgbdFrame], hints: &[FrameHint], seed: u64) -> Vec<FrameHint> {
+    let mut out = hints.to_vec();
+    let user =
+        |h: &FrameHint| h.box_from.is_none() && (h.hint.roi.is_some() || h.hint.point.is_some());
+    let (Some(first), Some(h0)) = (frames.first(), hints.first()) else {
+        return out;
+    };
+    if frames.len() < 2 || !user(h0) || frames.iter().any(|f| f.world_from_camera.is_none()) {
+        return out;
+    }
+    let mut quiet = Warnings::new();
+    let Ok(found) = detect(
+        std::slice::from_ref(first),
+        std::slice::from_ref(h0),
+        seed,
+        "",
+        &mut quiet,
+    ) else {
+        return out;
+    };
+    let Some(det) = found.into_iter().next().flatten() else {
+        return out;
+    };
+    let view = DepthView::of(first);
+    let pose = first.world_from_camera.expect("checked above");
+    let mut world = Vec::new();
+    for v in 0..det.mask.height {
+        for u in 0..det.mask.width {
+            if det.mask.get(u, v) {
+                if let Some((p, _)) = view.point(u, v) {
+                    world.push(pose * nalgebra::Point3::from(p));
+                }
+            }
+        }
+    }
+    if world.len() < 30 {
+        return out;
+    }
+    for (f, h) in frames.iter().zip(out.iter_mut()).skip(1) {
+        if !user(h) {
+            continue;
+        }
+        let inv = f.world_from_camera.expect("checked above").inverse();
+        let (mut us, mut vs) = (Vec::new(), Vec::new());
+        for p in &world {
+            let c = inv * p;
+            if let Some((u, v)) = f.color_k.project(&c.coords) {
+                us.push(u);
+                vs.push(v);
+            }
+        }
+        if us.len() < world.len() / 2 {
+            continue;
+        }
+        let q = |v: &mut Vec<f64>, f: f64| {
+            v.sort_by(f64::total_cmp);
+            v[((v.len() - 1) as f64 * f).round() as usize]
+        };
+        let (u0, u1, v0, v1) = (
+            q(&mut us, 0.01),
+            q(&mut us, 0.99),
+            q(&mut vs, 0.01),
+            q(&mut vs, 0.99),
+        );
+        let (gu, gv) = (0.1 * (u1 - u0), 0.1 * (v1 - v0));
+        let (w, hgt) = (f.color_k.width as f64, f.color_k.height as f64);
+        let roi = [
+            (u0 - gu).max(0.0),
+            (v0 - gv).max(0.0),
+            (u1 + gu).min(w - 1.0),
+            (v1 + gv).min(hgt - 1.0),
+        ];
+        if roi[2] - roi[0] < 4.0 || roi[3] - roi[1] < 4.0 {
+            continue;
+        }
+        h.hint = TargetHint {
+            roi: Some(roi),
+            point: None,
+        };
+    }
+    out
+}
+
 /// Detects the target in every frame (None where nothing was found, with a warning); fails
 /// when no frame shows anything. `file` names the capture in that error.
 pub fn detect(

@@ -513,7 +513,28 @@ fn plane_to_world(plane: &Plane, world_from_camera: &Isometry3<f64>) -> Option<P
     Some(pl)
 }
 
+/// The support plane most views agree on (within 10° and 2 cm; a frame that took a wall or a
+/// neighbour's face for its support disagrees with the others), averaged over those views.
 fn combine_planes(planes: &[Plane]) -> Option<Plane> {
+    let agree = |a: &Plane, b: &Plane| {
+        let on_b = -b.n() * b.d;
+        a.n().dot(&b.n()).abs() > 10f64.to_radians().cos() && a.distance(&on_b).abs() < 0.02
+    };
+    let best = (0..planes.len()).max_by_key(|&i| {
+        (
+            planes.iter().filter(|q| agree(&planes[i], q)).count(),
+            usize::MAX - i,
+        )
+    })?;
+    let agreeing: Vec<Plane> = planes
+        .iter()
+        .filter(|q| agree(&planes[best], q))
+        .copied()
+        .collect();
+    average_planes(&agreeing)
+}
+
+fn average_planes(planes: &[Plane]) -> Option<Plane> {
     let first = planes.first()?.n();
     let mut n = Vector3::zeros();
     for p in planes {
