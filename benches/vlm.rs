@@ -125,6 +125,7 @@ fn main() {
         grounding_dino_url: None,
         http: HttpSettings::default(),
         concurrency: 4,
+        temperature: None,
         recorded_from: None,
     };
     let connection = Connection::with_key(&config, key.clone()).expect("a connection");
@@ -134,6 +135,7 @@ fn main() {
         key: key.clone(),
         http: physquant::vlm::http_client().unwrap(),
         settings: HttpSettings::default(),
+        temperature: None,
     };
 
     // The client's own work per call, no I/O: the body with its base64 images and its bytes,

@@ -5,7 +5,7 @@
 
 use std::time::{Duration, Instant};
 
-use crate::common::server::{chat_completion, gemini_reply, Response, Server};
+use crate::common::server::{chat_completion, gemini_reply, openai_rejects, Response, Server};
 use base64::Engine as _;
 use image::{Rgb, RgbImage};
 use physquant::contracts::model::{Exchange, Part, Reply, Request, Stage};
@@ -38,6 +38,7 @@ fn settings(backend: Backend, base_url: String, model: &str) -> Setup {
                 backoff: Duration::from_millis(20),
             },
             concurrency: 4,
+            temperature: None,
             recorded_from: None,
         },
         agent: AgentSettings {
@@ -150,9 +151,10 @@ fn openai_sends_data_urls_and_the_nested_schema_and_reads_vllm_reasoning() {
     );
     let schema = &body["response_format"]["json_schema"]["schema"];
     assert_eq!(schema["type"], "object");
-    assert!(
-        schema["properties"]["tools"]["maxItems"].as_u64().is_some(),
-        "bounded arrays: {schema}"
+    assert_eq!(
+        schema["properties"]["tools"]["items"]["enum"],
+        json!(["object_detection", "scale_estimation", "cross_section"]),
+        "{schema}"
     );
     assert!(body.get("json_schema").is_none());
     // Images only as data URLs, at half size.
@@ -809,4 +811,123 @@ fn recorded_answers_match_by_digest_and_say_when_a_request_changed() {
         "{}",
         notes[0]
     );
+}
+
+/// A server that checks bodies as the OpenAI API does, then answers Stage 1.
+fn strict_openai() -> Server {
+    Server::start(|req, _| {
+        openai_rejects(&req.json()).unwrap_or_else(|| {
+            Response::json(chat_completion(
+                "gpt-5-mini-2025-08-07",
+                "{\"tools\": [\"scale_estimation\"], \"reason\": \"Size decides.\"}",
+                None,
+            ))
+        })
+    })
+}
+
+#[test]
+fn the_strict_check_of_the_loopback_server_rejects_what_openai_rejects() {
+    // The check itself, on bodies the real API refuses (its own error texts).
+    let bad = json!({"model": "gpt-4o", "response_format": {"type": "json_schema", "json_schema": {
+        "name": "tool_selection", "strict": true,
+        "schema": {"type": "object", "additionalProperties": false, "required": ["tools"],
+            "properties": {"tools": {"type": "array", "uniqueItems": true, "items": {"type": "string"}}}}}}});
+    let r = openai_rejects(&bad).expect("uniqueItems is refused");
+    assert_eq!(r.status, 400);
+    assert!(
+        r.body
+            .contains("In context=('properties', 'tools'), 'uniqueItems' is not permitted."),
+        "{}",
+        r.body
+    );
+    let hot = json!({"model": "o4-mini", "temperature": 0, "messages": []});
+    let r = openai_rejects(&hot).expect("temperature 0 is refused by reasoning models");
+    assert!(r.body.contains("\"param\":\"temperature\""), "{}", r.body);
+    assert!(openai_rejects(&json!({"model": "gpt-4o", "temperature": 0})).is_none());
+}
+
+#[test]
+fn stage_one_reaches_a_reasoning_model_with_a_strict_schema_and_no_sampling_parameters() {
+    let server = strict_openai();
+    let a = agent(settings(
+        Backend::Openai,
+        format!("{}/v1", server.url()),
+        "gpt-5-mini",
+    ));
+    let f = frame();
+    let frames = vec![&f; 4];
+    let mut trace = Trace::default();
+    let (tools, reason) = a.agent().select_tools(&frames, Some("mug"), &mut trace);
+    // Accepted on the first request: no 400, no fallback.
+    assert_eq!(tools, vec![Tool::ScaleEstimation], "{:?}", trace.warnings);
+    assert_eq!(reason, "Size decides.");
+    assert!(trace.warnings.is_empty(), "{:?}", trace.warnings);
+    let reqs = server.requests();
+    assert_eq!(reqs.len(), 1);
+    let body = reqs[0].json();
+    assert_eq!(body["response_format"]["json_schema"]["strict"], true);
+    for k in ["temperature", "top_p", "seed"] {
+        assert!(body.get(k).is_none(), "{k} was sent: {body}");
+    }
+}
+
+#[test]
+fn openai_api_key_goes_only_to_the_openai_api_and_a_named_variable_to_its_server() {
+    let server = Server::start(|_, _| {
+        Response::json(chat_completion(
+            "gpt-4o",
+            "{\"tools\": [\"scale_estimation\"], \"reason\": \"size\"}\nAnswer: 0.35 kg",
+            None,
+        ))
+    });
+    let tmp = crate::common::TempDir::new("keys");
+    let mug = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/mug.mcap");
+    let url = format!("{}/v1", server.url());
+    let run = |extra: &[&str]| {
+        let mut args = vec![
+            "replay",
+            mug.to_str().unwrap(),
+            "--backend",
+            "openai",
+            "--model",
+            "gpt-4o",
+            "--base-url",
+            &url,
+            "--detector",
+            "embedded",
+        ];
+        args.extend_from_slice(extra);
+        std::process::Command::new(crate::common::bin())
+            .args(&args)
+            .current_dir(tmp.path())
+            .env("OPENAI_API_KEY", KEY)
+            .env("PHYSQUANT_TEST_LAN_KEY", "token-for-the-lan-server")
+            .output()
+            .unwrap()
+    };
+    let o = run(&[]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let first = server.requests();
+    assert!(!first.is_empty());
+    for r in &first {
+        assert_eq!(
+            r.header("authorization"),
+            None,
+            "a loopback server was sent a key"
+        );
+        assert_no_key("a request", &r.raw_text());
+    }
+    let o = run(&["--api-key-env", "PHYSQUANT_TEST_LAN_KEY"]);
+    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+    let all = server.requests();
+    let second = &all[first.len()..];
+    assert!(!second.is_empty());
+    for r in second {
+        assert_eq!(
+            r.header("authorization"),
+            Some("Bearer token-for-the-lan-server")
+        );
+        assert_no_key("a request", &r.raw_text());
+    }
 }

@@ -481,6 +481,7 @@ fn the_viewer_gets_every_stages_exchanges_and_never_the_key() {
                 ..HttpSettings::default()
             },
             concurrency: 1,
+            temperature: None,
             recorded_from: None,
         },
         ApiKey::new(KEY.into()),

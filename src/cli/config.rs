@@ -50,6 +50,8 @@ pub struct Profile {
     pub max_retries: Option<u32>,
     pub max_image_side: Option<u32>,
     pub concurrency: Option<usize>,
+    /// Sampling temperature sent to the model (none by default).
+    pub temperature: Option<f64>,
 }
 
 impl Profile {
@@ -68,6 +70,7 @@ impl Profile {
             max_retries: self.max_retries.or(under.max_retries),
             max_image_side: self.max_image_side.or(under.max_image_side),
             concurrency: self.concurrency.or(under.concurrency),
+            temperature: self.temperature.or(under.temperature),
         }
     }
 }
@@ -158,6 +161,7 @@ pub fn resolve(p: &Profile, recorded_from: Option<PathBuf>) -> anyhow::Result<Mo
                 backoff: Duration::from_millis(500),
             },
             concurrency: p.concurrency.unwrap_or(4).clamp(1, 64),
+            temperature: p.temperature,
             recorded_from,
         },
         agent: AgentSettings {

@@ -116,6 +116,10 @@ pub struct ModelArgs {
     /// Concurrent model calls (grounding per frame).
     #[arg(long)]
     pub concurrency: Option<usize>,
+    /// Sampling temperature sent to the model. Default: none is sent, the server's own
+    /// applies (OpenAI reasoning models accept no other).
+    #[arg(long, value_name = "T")]
+    pub temperature: Option<f64>,
     /// The run file whose answers `--backend recorded` replays (default: the replayed file).
     #[arg(long, value_name = "RUN.mcap")]
     pub recorded: Option<PathBuf>,
@@ -137,6 +141,7 @@ impl ModelArgs {
             max_retries: self.max_retries,
             max_image_side: None,
             concurrency: self.concurrency,
+            temperature: self.temperature,
         };
         match &self.profile {
             None => Ok(flags),

@@ -31,6 +31,9 @@ pub struct ModelConfig {
     pub http: HttpSettings,
     /// Calls in flight at once (grounding per frame).
     pub concurrency: usize,
+    /// Sampling temperature (`--temperature`, a profile's `temperature`); None: nothing is
+    /// sent and the server's default applies (reasoning models accept no other).
+    pub temperature: Option<f64>,
     /// `recorded`: the run file with the exchanges.
     pub recorded_from: Option<PathBuf>,
 }
@@ -138,21 +141,38 @@ impl std::fmt::Debug for Connection {
 
 /// The key of a backend, from the environment, and where it came from; an error when the
 /// backend needs one and the variable is unset or empty.
+/// Whether a base URL is the OpenAI API's own host (over https), whatever its path or
+/// trailing slash: the only server `OPENAI_API_KEY` is ever sent to.
+pub fn is_openai_api(base_url: &str) -> bool {
+    reqwest::Url::parse(base_url.trim())
+        .is_ok_and(|u| u.scheme() == "https" && u.host_str() == Some("api.openai.com"))
+}
+
 fn key_for(cfg: &ModelConfig, base_url: &str) -> Result<ApiKey, OpenError> {
+    key_from(cfg, base_url, |v| std::env::var(v).ok())
+}
+
+/// [`key_for`] with the environment given.
+fn key_from(
+    cfg: &ModelConfig,
+    base_url: &str,
+    env: impl Fn(&str) -> Option<String>,
+) -> Result<ApiKey, OpenError> {
+    let openai_api = cfg.backend == Backend::Openai && is_openai_api(base_url);
+    // Another server (vLLM, llama-server, a LAN host) gets only the key of the variable the
+    // user names for it, never OPENAI_API_KEY.
     let own = match cfg.backend {
-        Backend::Openai => Some("OPENAI_API_KEY"),
+        Backend::Openai if openai_api => Some("OPENAI_API_KEY"),
         Backend::Gemini => Some("GEMINI_API_KEY"),
         _ => None,
     };
     let var = cfg.api_key_env.as_deref().or(own);
-    let key = var
-        .and_then(|v| std::env::var(v).ok())
-        .filter(|k| !k.trim().is_empty());
+    let key = var.and_then(&env).filter(|k| !k.trim().is_empty());
     let needs_key = match cfg.backend {
         Backend::Gemini => true,
         // Local OpenAI-compatible servers (vLLM, llama-server, Ollama, LM Studio) take no key;
         // the OpenAI API does, and so does anything the user names a key variable for.
-        Backend::Openai => base_url == openai::DEFAULT_BASE_URL || cfg.api_key_env.is_some(),
+        Backend::Openai => openai_api || cfg.api_key_env.is_some(),
         _ => cfg.api_key_env.is_some(),
     };
     if needs_key && key.is_none() {
@@ -210,6 +230,7 @@ impl Connection {
                 key,
                 http: http()?,
                 settings: cfg.http.clone(),
+                temperature: cfg.temperature,
             }),
             Backend::Gemini => Client::Gemini(gemini::Gemini {
                 base_url,
@@ -224,6 +245,7 @@ impl Connection {
                 model,
                 http: http()?,
                 settings: cfg.http.clone(),
+                temperature: cfg.temperature,
             }),
             Backend::Recorded | Backend::Geometry => {
                 let path = cfg.recorded_from.as_ref().ok_or_else(|| {
@@ -367,8 +389,50 @@ mod tests {
             grounding_dino_url: None,
             http: HttpSettings::default(),
             concurrency: 1,
+            temperature: None,
             recorded_from: None,
         }
+    }
+
+    #[test]
+    fn only_the_openai_api_itself_is_the_openai_api() {
+        for url in [
+            "https://api.openai.com/v1",
+            "https://api.openai.com/v1/",
+            " https://API.openai.com/v1 ",
+        ] {
+            assert!(is_openai_api(url), "{url}");
+        }
+        for url in [
+            "http://api.openai.com/v1",
+            "http://192.168.1.20:8000/v1",
+            "https://api.openai.com.example.net/v1",
+            "https://example.net/api.openai.com/v1",
+            "http://127.0.0.1:8080/v1",
+        ] {
+            assert!(!is_openai_api(url), "{url}");
+        }
+        // The missing-key check sees through a trailing slash.
+        let none = |_: &str| None;
+        let slashed = ModelConfig {
+            base_url: Some("https://api.openai.com/v1/".into()),
+            ..config(Backend::Openai)
+        };
+        let err = key_from(&slashed, "https://api.openai.com/v1/", none).unwrap_err();
+        assert!(err.to_string().contains("OPENAI_API_KEY"), "{err}");
+        // OPENAI_API_KEY goes to the OpenAI API, and nowhere else.
+        let env = |v: &str| (v == "OPENAI_API_KEY").then(|| "sk-openai".to_owned());
+        let api = key_from(&slashed, "https://api.openai.com/v1", env).unwrap();
+        assert_eq!(api.expose(), "sk-openai");
+        let lan = key_from(&slashed, "http://192.168.1.20:8000/v1", env).unwrap();
+        assert!(lan.is_empty());
+        let named = ModelConfig {
+            api_key_env: Some("VLLM_KEY".into()),
+            ..slashed
+        };
+        let env = |v: &str| (v == "VLLM_KEY").then(|| "token-vllm".to_owned());
+        let k = key_from(&named, "http://192.168.1.20:8000/v1", env).unwrap();
+        assert_eq!(k.expose(), "token-vllm");
     }
 
     #[test]

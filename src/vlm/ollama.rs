@@ -14,6 +14,8 @@ pub struct Ollama {
     pub model: String,
     pub http: reqwest::Client,
     pub settings: HttpSettings,
+    /// Sent only when set (Qwen3 thinking models' cards warn against greedy decoding).
+    pub temperature: Option<f64>,
 }
 
 fn message(role: &str, parts: &[Part]) -> Value {
@@ -58,8 +60,10 @@ impl Ollama {
             "model": req.model.clone().unwrap_or_else(|| self.model.clone()),
             "messages": messages,
             "stream": false,
-            "options": {"temperature": 0},
         });
+        if let Some(t) = self.temperature {
+            body["options"] = json!({"temperature": t});
+        }
         if let Some((_, schema)) = &req.schema {
             body["format"] = schema.clone();
         }

@@ -18,6 +18,8 @@ pub struct OpenAi {
     pub key: ApiKey,
     pub http: reqwest::Client,
     pub settings: HttpSettings,
+    /// Sent only when set: reasoning models answer 400 to any value but their default.
+    pub temperature: Option<f64>,
 }
 
 fn content(parts: &[Part]) -> Value {
@@ -54,8 +56,10 @@ impl OpenAi {
         let mut body = json!({
             "model": req.model.clone().unwrap_or_else(|| self.model.clone()),
             "messages": messages,
-            "temperature": 0,
         });
+        if let Some(t) = self.temperature {
+            body["temperature"] = json!(t);
+        }
         if let Some((name, schema)) = &req.schema {
             body["response_format"] = json!({
                 "type": "json_schema",

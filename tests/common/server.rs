@@ -76,6 +76,10 @@ impl Response {
         }
     }
 
+    pub fn json_status(status: u16, value: serde_json::Value) -> Self {
+        Self::status(status, &value.to_string())
+    }
+
     pub fn with_header(mut self, k: &str, v: &str) -> Self {
         self.headers.push((k.into(), v.into()));
         self
@@ -281,4 +285,99 @@ pub fn gemini_reply(
         "modelVersion": model,
         "responseId": "mJ5cab2rLfKxvdIPmK3x2Qc"
     })
+}
+
+/// What the OpenAI API answers to a chat completion it rejects, or None when it would accept
+/// the body. It mirrors two checks of the real API: structured outputs with `strict: true`
+/// take only a subset of JSON Schema (no `uniqueItems`, `minLength`, `maxLength`,
+/// `minItems`, `maxItems`; every object `additionalProperties: false` with every property
+/// required), and reasoning models (o1, o3, o4, gpt-5 families) take no `temperature` other
+/// than the default 1. Status and bodies as the API sends them.
+pub fn openai_rejects(body: &serde_json::Value) -> Option<Response> {
+    let error = |message: String, param: &str, code: serde_json::Value| {
+        Response::json_status(
+            400,
+            serde_json::json!({"error": {"message": message, "type": "invalid_request_error", "param": param, "code": code}}),
+        )
+    };
+    let model = body["model"].as_str().unwrap_or_default();
+    let reasoning = ["o1", "o3", "o4", "gpt-5"]
+        .iter()
+        .any(|p| model.starts_with(p));
+    if reasoning {
+        if let Some(t) = body.get("temperature").filter(|t| t.as_f64() != Some(1.0)) {
+            return Some(error(
+                format!("Unsupported value: 'temperature' does not support {t} with this model. Only the default (1) value is supported."),
+                "temperature",
+                serde_json::json!("unsupported_value"),
+            ));
+        }
+    }
+    let format = &body["response_format"]["json_schema"];
+    if format["strict"] == true {
+        let name = format["name"].as_str().unwrap_or_default();
+        if let Some(why) = strict_violation(&format["schema"], &mut Vec::new()) {
+            return Some(error(
+                format!("Invalid schema for response_format '{name}': {why}"),
+                "response_format",
+                serde_json::Value::Null,
+            ));
+        }
+    }
+    None
+}
+
+fn strict_violation(schema: &serde_json::Value, at: &mut Vec<String>) -> Option<String> {
+    let context = format!(
+        "In context=({})",
+        at.iter()
+            .map(|s| format!("'{s}'"))
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    let obj = schema.as_object()?;
+    for k in [
+        "uniqueItems",
+        "minLength",
+        "maxLength",
+        "minItems",
+        "maxItems",
+        "patternProperties",
+    ] {
+        if obj.contains_key(k) {
+            return Some(format!("{}, '{k}' is not permitted.", context));
+        }
+    }
+    if obj.get("type").and_then(|t| t.as_str()) == Some("object") {
+        if obj.get("additionalProperties") != Some(&serde_json::Value::Bool(false)) {
+            return Some(format!(
+                "{}, 'additionalProperties' is required to be supplied and to be false.",
+                context
+            ));
+        }
+        let props = obj.get("properties").and_then(|p| p.as_object());
+        let required: Vec<&str> = obj
+            .get("required")
+            .and_then(|r| r.as_array())
+            .map(|r| r.iter().filter_map(|v| v.as_str()).collect())
+            .unwrap_or_default();
+        for (k, v) in props.into_iter().flatten() {
+            if !required.contains(&k.as_str()) {
+                return Some(format!("{}, 'required' is required to be supplied and to be an array including every key in properties. Missing '{k}'.", context));
+            }
+            at.extend(["properties".to_owned(), k.clone()]);
+            let inner = strict_violation(v, at);
+            at.truncate(at.len() - 2);
+            if inner.is_some() {
+                return inner;
+            }
+        }
+    }
+    if let Some(items) = obj.get("items") {
+        at.push("items".to_owned());
+        let inner = strict_violation(items, at);
+        at.pop();
+        return inner;
+    }
+    None
 }

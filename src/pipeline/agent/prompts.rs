@@ -18,18 +18,18 @@ pub const TOOL_SELECTION_FORMAT: &str = "Answer with JSON only: {\"tools\": [...
 \"...\"}, where each tool is one of \"object_detection\", \"scale_estimation\", \
 \"cross_section\".";
 
-/// The schema of Stage 1's answer (bounded arrays).
+/// The schema of Stage 1's answer, inside the subset OpenAI's strict structured outputs and
+/// vLLM's xgrammar accept (no `uniqueItems`, no length or count bounds; every object closed
+/// and every property required). The parser removes duplicate tools and bounds the reason.
 pub fn tool_selection_schema() -> Value {
     json!({
         "type": "object",
         "properties": {
             "tools": {
                 "type": "array",
-                "items": {"type": "string", "enum": ["object_detection", "scale_estimation", "cross_section"]},
-                "maxItems": 3,
-                "uniqueItems": true
+                "items": {"type": "string", "enum": ["object_detection", "scale_estimation", "cross_section"]}
             },
-            "reason": {"type": "string", "maxLength": 2000}
+            "reason": {"type": "string"}
         },
         "required": ["tools", "reason"],
         "additionalProperties": false
