@@ -931,3 +931,148 @@ fn openai_api_key_goes_only_to_the_openai_api_and_a_named_variable_to_its_server
         assert_no_key("a request", &r.raw_text());
     }
 }
+
+/// Gemini's 400 for a thinking configuration sent to a model that does not think.
+fn gemini_no_thinking(model: &str) -> Response {
+    Response::json_status(
+        400,
+        json!({"error": {"code": 400, "message": format!("Thinking is not enabled for models/{model}"), "status": "INVALID_ARGUMENT"}}),
+    )
+}
+
+#[test]
+fn a_gemini_model_that_does_not_think_is_asked_again_without_thoughts_and_not_asked_for_them_again()
+{
+    let server = Server::start(|req, _| {
+        let body = req.json();
+        if body["generationConfig"].get("thinkingConfig").is_some() {
+            gemini_no_thinking("gemini-2.0-flash")
+        } else {
+            Response::json(gemini_reply(
+                "gemini-2.0-flash",
+                None,
+                vec![json!({"text": "Answer: 0.3 kg"})],
+            ))
+        }
+    });
+    let a = agent(settings(Backend::Gemini, server.url(), "gemini-2.0-flash"));
+    let ask = || {
+        exchange(
+            &a,
+            Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+        )
+    };
+    let (reply, ex) = ask();
+    assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
+    assert_eq!(ex.attempts, 2);
+    let (reply, ex) = ask();
+    assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
+    assert_eq!(
+        ex.attempts, 1,
+        "the second call knows the model does not think"
+    );
+    assert_eq!(server.requests().len(), 3);
+}
+
+fn gemini_429(quota_id: &str, delay: &str) -> Response {
+    Response::json_status(
+        429,
+        json!({"error": {"code": 429, "message": "You exceeded your current quota, please check your plan and billing details.", "status": "RESOURCE_EXHAUSTED",
+        "details": [
+            {"@type": "type.googleapis.com/google.rpc.QuotaFailure", "violations": [{"quotaMetric": "generativelanguage.googleapis.com/generate_content_free_tier_requests", "quotaId": quota_id}]},
+            {"@type": "type.googleapis.com/google.rpc.Help", "links": [{"description": "Learn more about Gemini API quotas", "url": "https://ai.google.dev/gemini-api/docs/rate-limits"}]},
+            {"@type": "type.googleapis.com/google.rpc.RetryInfo", "retryDelay": delay}
+        ]}}),
+    )
+}
+
+#[test]
+fn gemini_429s_wait_for_the_retry_info_in_their_body_unless_the_quota_is_daily() {
+    let server = Server::start(|_, n| {
+        if n == 0 {
+            gemini_429("GenerateRequestsPerMinutePerProjectPerModel-FreeTier", "1s")
+        } else {
+            Response::json(gemini_reply(
+                "gemini-2.5-flash",
+                None,
+                vec![json!({"text": "Answer: 0.3 kg"})],
+            ))
+        }
+    });
+    let a = agent(settings(Backend::Gemini, server.url(), "gemini-2.5-flash"));
+    let t = Instant::now();
+    let (reply, ex) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
+    assert_eq!(ex.attempts, 2);
+    assert!(
+        t.elapsed() >= Duration::from_millis(950),
+        "waited {:?}",
+        t.elapsed()
+    );
+
+    let daily = Server::start(|_, _| {
+        gemini_429("GenerateRequestsPerDayPerProjectPerModel-FreeTier", "20s")
+    });
+    let a = agent(settings(Backend::Gemini, daily.url(), "gemini-2.5-flash"));
+    let t = Instant::now();
+    let (reply, ex) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    assert!(
+        matches!(reply, Err(VlmError::Http { status: 429, .. })),
+        "{reply:?}"
+    );
+    assert_eq!((ex.attempts, daily.requests().len()), (1, 1));
+    assert!(t.elapsed() < Duration::from_secs(2));
+}
+
+#[test]
+fn openai_insufficient_quota_is_not_retried_and_retry_after_ms_is_honoured() {
+    let broke = Server::start(|_, _| {
+        Response::json_status(
+            429,
+            json!({"error": {"message": "You exceeded your current quota, please check your plan and billing details.", "type": "insufficient_quota", "param": null, "code": "insufficient_quota"}}),
+        )
+    });
+    let a = agent(settings(
+        Backend::Openai,
+        format!("{}/v1", broke.url()),
+        "gpt-4o",
+    ));
+    let (reply, ex) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    assert!(reply.is_err());
+    assert_eq!((ex.attempts, broke.requests().len()), (1, 1));
+    let limited = Server::start(|_, n| {
+        if n == 0 {
+            Response::json_status(429, json!({"error": {"message": "Rate limit reached for gpt-4o on requests per min (RPM): Limit 500, Used 500, Requested 1.", "type": "requests", "param": null, "code": "rate_limit_exceeded"}}))
+                .with_header("retry-after-ms", "700")
+                .with_header("retry-after", "30")
+        } else {
+            Response::json(chat_completion("gpt-4o", "Answer: 0.3 kg", None))
+        }
+    });
+    let a = agent(settings(
+        Backend::Openai,
+        format!("{}/v1", limited.url()),
+        "gpt-4o",
+    ));
+    let t = Instant::now();
+    let (reply, ex) = exchange(
+        &a,
+        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
+    );
+    assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
+    assert_eq!(ex.attempts, 2);
+    let took = t.elapsed();
+    assert!(
+        took >= Duration::from_millis(650) && took < Duration::from_secs(5),
+        "{took:?}"
+    );
+}

@@ -239,6 +239,7 @@ impl Connection {
                 key,
                 http: http()?,
                 settings: cfg.http.clone(),
+                thinking: true.into(),
             }),
             Backend::Ollama => Client::Ollama(ollama::Ollama {
                 base_url,

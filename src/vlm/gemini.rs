@@ -19,7 +19,14 @@ pub struct Gemini {
     pub key: ApiKey,
     pub http: reqwest::Client,
     pub settings: HttpSettings,
+    /// Cleared once the server said the model does not think (the 2.0 Flash family,
+    /// Flash-Lite answer 400 "Thinking is not enabled for models/…"): thought summaries are
+    /// asked for no more.
+    pub thinking: std::sync::atomic::AtomicBool,
 }
+
+/// Gemini's answer to a thinking configuration for a model that does not think.
+const NO_THINKING: &str = "Thinking is not enabled";
 
 fn parts_json(parts: &[Part]) -> Value {
     Value::Array(
@@ -43,6 +50,13 @@ impl Gemini {
     }
 
     pub fn body(&self, req: &Request) -> Value {
+        self.body_with(
+            req,
+            self.thinking.load(std::sync::atomic::Ordering::Relaxed),
+        )
+    }
+
+    fn body_with(&self, req: &Request, thinking: bool) -> Value {
         let mut contents = Vec::new();
         for t in &req.history {
             match t {
@@ -60,7 +74,7 @@ impl Gemini {
         let mut config = json!({});
         if req.want_image {
             config["responseModalities"] = json!(["TEXT", "IMAGE"]);
-        } else {
+        } else if thinking {
             config["thinkingConfig"] = json!({"includeThoughts": true});
         }
         if let Some((_, schema)) = &req.schema {
@@ -74,20 +88,45 @@ impl Gemini {
         let model = req.model.clone().unwrap_or_else(|| self.model.clone());
         let url = self.url(&model);
         let headers = [("x-goog-api-key", self.key.expose().to_owned())];
-        let (v, attempts) = post_json(
-            &self.http,
-            &url,
-            &headers,
-            &self.body(req),
-            &self.settings,
-            &self.key,
-            seed,
-        )
-        .await?;
+        let post = |body: Value| {
+            let (url, headers) = (&url, &headers);
+            async move {
+                post_json(
+                    &self.http,
+                    url,
+                    headers,
+                    &body,
+                    &self.settings,
+                    &self.key,
+                    seed,
+                )
+                .await
+            }
+        };
+        let (v, attempts) = match post(self.body(req)).await {
+            // A model that does not think: once more without asking for thoughts.
+            Err(e) if is_no_thinking(&e) && !req.want_image => {
+                self.thinking
+                    .store(false, std::sync::atomic::Ordering::Relaxed);
+                let (v, more) = post(self.body_with(req, false))
+                    .await
+                    .map_err(|e2| e2.after(e.attempts() + 1))?;
+                (v, e.attempts() + more)
+            }
+            other => other?,
+        };
         let reply =
             parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail }.after(attempts))?;
         Ok((reply, attempts))
     }
+}
+
+fn is_no_thinking(e: &VlmError) -> bool {
+    let e = match e {
+        VlmError::Retried { last, .. } => last.as_ref(),
+        e => e,
+    };
+    matches!(e, VlmError::Http { status: 400, body, .. } if body.contains(NO_THINKING))
 }
 
 /// Reads a generateContent reply.

@@ -123,6 +123,77 @@ impl Default for HttpSettings {
     }
 }
 
+/// Whether a failed HTTP call may clear on its own, and the wait the server asked for.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RetryPolicy {
+    pub retry: bool,
+    pub wait: Option<Duration>,
+}
+
+/// What the servers say about a failed call. Retried: 408, 409 (as openai-python does), 429
+/// and 5xx; not retried: a quota that cannot clear soon (OpenAI `insufficient_quota`, a
+/// Gemini per-day quota). The wait, when the server gives one: OpenAI's `retry-after-ms`,
+/// `Retry-After` in seconds or as an HTTP date (RFC 9110), or Gemini's
+/// `google.rpc.RetryInfo.retryDelay` in the error body (`"38s"`).
+pub fn retry_policy(
+    status: u16,
+    retry_after_ms: Option<&str>,
+    retry_after: Option<&str>,
+    body: &str,
+    now: std::time::SystemTime,
+) -> RetryPolicy {
+    let v: serde_json::Value = serde_json::from_str(body).unwrap_or_default();
+    let error = &v["error"];
+    let details = error["details"].as_array().cloned().unwrap_or_default();
+    let of_type = |t: &'static str| {
+        details
+            .iter()
+            .filter(move |d| d["@type"].as_str().is_some_and(|x| x.ends_with(t)))
+    };
+    let per_day = of_type("google.rpc.QuotaFailure").any(|d| {
+        d["violations"].as_array().is_some_and(|vs| {
+            vs.iter().any(|q| {
+                q["quotaId"]
+                    .as_str()
+                    .is_some_and(|id| id.contains("PerDay"))
+            })
+        })
+    });
+    let no_quota = error["code"] == "insufficient_quota" || error["type"] == "insufficient_quota";
+    let retry = matches!(status, 408 | 409 | 429 | 500..=599) && !per_day && !no_quota;
+    let seconds =
+        |s: f64| (s.is_finite() && s >= 0.0).then(|| Duration::from_secs_f64(s.min(3600.0)));
+    let wait = retry_after_ms
+        .and_then(|v| v.trim().parse::<f64>().ok())
+        .and_then(|ms| seconds(ms / 1000.0))
+        .or_else(|| {
+            let v = retry_after?.trim();
+            match v.parse::<f64>() {
+                Ok(s) => seconds(s),
+                Err(_) => {
+                    let at = httpdate::parse_http_date(v).ok()?;
+                    Some(
+                        at.duration_since(now)
+                            .unwrap_or(Duration::ZERO)
+                            .min(Duration::from_secs(3600)),
+                    )
+                }
+            }
+        })
+        .or_else(|| {
+            of_type("google.rpc.RetryInfo")
+                .find_map(|d| {
+                    d["retryDelay"]
+                        .as_str()?
+                        .strip_suffix('s')?
+                        .parse::<f64>()
+                        .ok()
+                })
+                .and_then(seconds)
+        });
+    RetryPolicy { retry, wait }
+}
+
 /// A JSON POST with retries; returns the reply body, the attempts made and the latency.
 pub async fn post_json(
     http: &reqwest::Client,
@@ -151,12 +222,14 @@ pub async fn post_json(
         let (retryable, retry_after, err) = match result {
             Ok(resp) => {
                 let status = resp.status().as_u16();
-                let retry_after = resp
-                    .headers()
-                    .get("retry-after")
-                    .and_then(|v| v.to_str().ok())
-                    .and_then(|v| v.trim().parse::<f64>().ok())
-                    .map(|s| Duration::from_secs_f64(s.clamp(0.0, 3600.0)));
+                let header = |k: &str| {
+                    resp.headers()
+                        .get(k)
+                        .and_then(|v| v.to_str().ok())
+                        .map(str::to_owned)
+                };
+                let (retry_after_ms, retry_after) =
+                    (header("retry-after-ms"), header("retry-after"));
                 let text = match resp.text().await {
                     Ok(t) => t,
                     Err(e) => {
@@ -187,12 +260,19 @@ pub async fn post_json(
                     })?;
                     return Ok((v, attempt));
                 }
+                let policy = retry_policy(
+                    status,
+                    retry_after_ms.as_deref(),
+                    retry_after.as_deref(),
+                    &text,
+                    std::time::SystemTime::now(),
+                );
                 let err = VlmError::Http {
                     url: url.to_owned(),
                     status,
                     body: key.redact(&truncate(&text, 500)),
                 };
-                (status == 429 || status >= 500, retry_after, err)
+                (policy.retry, policy.wait, err)
             }
             Err(e) if e.is_timeout() => (
                 false,
@@ -227,6 +307,47 @@ pub async fn post_json(
             attempt + 1
         );
         tokio::time::sleep(wait).await;
+    }
+}
+
+#[cfg(test)]
+mod retry_tests {
+    use super::*;
+    use std::time::{Duration, UNIX_EPOCH};
+
+    #[test]
+    fn the_servers_waits_and_the_quotas_that_cannot_clear() {
+        let now = UNIX_EPOCH + Duration::from_secs(1_445_412_470);
+        let p = |status, ms: Option<&str>, ra: Option<&str>, body: &str| {
+            retry_policy(status, ms, ra, body, now)
+        };
+        // OpenAI: retry-after-ms over Retry-After.
+        assert_eq!(
+            p(429, Some("1500"), Some("20"), "").wait,
+            Some(Duration::from_millis(1500))
+        );
+        assert_eq!(
+            p(429, None, Some("20"), "").wait,
+            Some(Duration::from_secs(20))
+        );
+        // An HTTP date (RFC 9110): 10 s after `now`.
+        let d = p(503, None, Some("Wed, 21 Oct 2015 07:28:00 GMT"), "");
+        assert!(d.retry);
+        assert_eq!(d.wait, Some(Duration::from_secs(10)));
+        // Gemini: the wait is in the body.
+        let gemini = r#"{"error": {"code": 429, "status": "RESOURCE_EXHAUSTED", "message": "You exceeded your current quota.",
+            "details": [{"@type": "type.googleapis.com/google.rpc.QuotaFailure", "violations": [{"quotaMetric": "generativelanguage.googleapis.com/generate_content_free_tier_requests", "quotaId": "GenerateRequestsPerMinutePerProjectPerModel-FreeTier"}]},
+                        {"@type": "type.googleapis.com/google.rpc.RetryInfo", "retryDelay": "38s"}]}}"#;
+        let g = p(429, None, None, gemini);
+        assert_eq!((g.retry, g.wait), (true, Some(Duration::from_secs(38))));
+        // A per-day quota does not clear by waiting, nor does an exhausted OpenAI account.
+        let daily = gemini.replace("PerMinute", "PerDay");
+        assert!(!p(429, None, None, &daily).retry);
+        let broke = r#"{"error": {"message": "You exceeded your current quota, please check your plan and billing details.", "type": "insufficient_quota", "param": null, "code": "insufficient_quota"}}"#;
+        assert!(!p(429, None, None, broke).retry);
+        // As openai-python: 408 and 409 are retried, other 4xx are not.
+        assert!(p(408, None, None, "").retry && p(409, None, None, "").retry);
+        assert!(!p(400, None, None, "").retry && !p(404, None, None, "").retry);
     }
 }
 
