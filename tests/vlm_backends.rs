@@ -1076,3 +1076,24 @@ fn openai_insufficient_quota_is_not_retried_and_retry_after_ms_is_honoured() {
         "{took:?}"
     );
 }
+
+#[test]
+fn a_think_leak_before_the_json_still_gives_stage_one_its_tools() {
+    // vLLM serving Qwen3-VL-Thinking without --reasoning-parser: the reasoning and a closing
+    // tag arrive in `content`, the opening tag swallowed by the chat template.
+    let server = Server::start(|_, _| {
+        Response::json(chat_completion(
+            "Qwen/Qwen3-VL-8B-Thinking",
+            "The user asks which tools help. Boxes look like [x1, y1, x2, y2]; maybe {\"tools\": []} is too few.\n</think>\n\n{\"tools\": [\"object_detection\", \"scale_estimation\"], \"reason\": \"Find it, then measure it.\"}",
+            None,
+        ))
+    });
+    let a = agent(settings(Backend::Openai, format!("{}/v1", server.url()), "Qwen/Qwen3-VL-8B-Thinking"));
+    let f = frame();
+    let frames = vec![&f; 3];
+    let mut trace = Trace::default();
+    let (tools, reason) = a.agent().select_tools(&frames, Some("mug"), &mut trace);
+    assert_eq!(tools, vec![Tool::ObjectDetection, Tool::ScaleEstimation]);
+    assert_eq!(reason, "Find it, then measure it.");
+    assert!(trace.warnings.is_empty(), "{:?}", trace.warnings);
+}

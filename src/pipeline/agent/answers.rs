@@ -215,9 +215,10 @@ fn quantity(seg: &str, default_kg: bool) -> Option<(f64, Option<(f64, f64)>)> {
 }
 
 /// The mass a reply states: the last "Answer: ..." (or "answer is ...", "final answer"), else
-/// the last `\boxed{...}`; None when neither holds a quantity.
+/// the last `\boxed{...}`; None when neither holds a quantity. Leaked reasoning
+/// (`<think>…</think>`) is not the answer.
 pub fn parse_mass(reply: &str) -> Option<ParsedMass> {
-    let text = normalise(reply);
+    let text = normalise(&strip_thinking(reply));
     let lower = text.to_ascii_lowercase();
     let mut candidates: Vec<(usize, &str, bool)> = Vec::new();
     let mut from = 0;
@@ -267,27 +268,66 @@ pub fn parse_mass(reply: &str) -> Option<ParsedMass> {
     })
 }
 
+/// A reply without its leaked reasoning: `<think>…</think>` blocks removed, and everything
+/// before a closing `</think>` whose opening tag the server swallowed (Qwen3 thinking models
+/// on vLLM without a reasoning parser, llama-server with `--reasoning-format none`).
+pub fn strip_thinking(reply: &str) -> String {
+    let mut t = match reply.rfind("</think>") {
+        Some(end) if !reply[..end].contains("<think>") => reply[end + "</think>".len()..].to_owned(),
+        _ => reply.to_owned(),
+    };
+    while let Some(start) = t.find("<think>") {
+        match t[start..].find("</think>") {
+            Some(len) => t.replace_range(start..start + len + "</think>".len(), ""),
+            // Reasoning cut off before its end: no answer follows it.
+            None => t.truncate(start),
+        }
+    }
+    t
+}
+
 /// The first JSON value in a reply: the whole reply, a fenced block, or the first balanced
-/// `{...}` / `[...]`.
+/// `{...}` / `[...]` that parses.
 pub fn extract_json(reply: &str) -> Option<Value> {
-    let t = reply.trim();
-    if let Ok(v) = serde_json::from_str(t) {
+    extract_json_where(reply, |_| true)
+}
+
+/// The first JSON value in a reply (as [`extract_json`], think blocks stripped) that `want`
+/// accepts: a reply that echoes "[x1, y1, x2, y2]" or mentions other JSON first still gives
+/// its answer.
+pub fn extract_json_where(reply: &str, want: impl Fn(&Value) -> bool) -> Option<Value> {
+    let stripped = strip_thinking(reply);
+    let t = stripped.trim();
+    let ok = |v: Value| want(&v).then_some(v);
+    if let Some(v) = serde_json::from_str(t).ok().and_then(ok) {
         return Some(v);
     }
-    if let Some(start) = t.find("```") {
-        let body = &t[start + 3..];
+    let mut rest = t;
+    while let Some(start) = rest.find("```") {
+        let body = &rest[start + 3..];
         let body = body
             .strip_prefix("json")
             .or_else(|| body.strip_prefix("JSON"))
             .unwrap_or(body);
-        if let Some(end) = body.find("```") {
-            if let Ok(v) = serde_json::from_str(body[..end].trim()) {
+        let Some(end) = body.find("```") else { break };
+        if let Some(v) = serde_json::from_str(body[..end].trim()).ok().and_then(ok) {
+            return Some(v);
+        }
+        rest = &body[end + 3..];
+    }
+    let bytes = t.as_bytes();
+    for open in t.match_indices(['{', '[']).map(|(i, _)| i) {
+        if let Some(end) = balanced_end(bytes, open) {
+            if let Some(v) = serde_json::from_str(&t[open..=end]).ok().and_then(ok) {
                 return Some(v);
             }
         }
     }
-    let open = t.find(['{', '['])?;
-    let bytes = t.as_bytes();
+    None
+}
+
+/// Where the bracket opened at `open` closes (strings and escapes respected).
+fn balanced_end(bytes: &[u8], open: usize) -> Option<usize> {
     let (mut depth, mut in_str, mut esc) = (0i32, false, false);
     for (i, &c) in bytes.iter().enumerate().skip(open) {
         if in_str {
@@ -305,7 +345,7 @@ pub fn extract_json(reply: &str) -> Option<Value> {
             b'}' | b']' => {
                 depth -= 1;
                 if depth == 0 {
-                    return serde_json::from_str(&t[open..=i]).ok();
+                    return Some(i);
                 }
             }
             _ => {}
@@ -316,7 +356,7 @@ pub fn extract_json(reply: &str) -> Option<Value> {
 
 /// Stage 1's answer: the tools (known ones, in the order given) and the reason.
 pub fn parse_tools(reply: &str) -> Option<(Vec<Tool>, String, Vec<String>)> {
-    let v = extract_json(reply)?;
+    let v = extract_json_where(reply, |v| v.get("tools").is_some_and(Value::is_array))?;
     let list = v.get("tools")?.as_array()?;
     let mut tools = Vec::new();
     let mut unknown = Vec::new();
@@ -336,19 +376,30 @@ pub fn parse_tools(reply: &str) -> Option<(Vec<Tool>, String, Vec<String>)> {
     Some((tools, reason, unknown))
 }
 
+/// The keys a box comes under in the models' grounding answers.
+const BOX_KEYS: [&str; 4] = ["box_2d", "bbox_2d", "bbox", "box"];
+
 /// The first box in a grounding reply, in pixels of an image `w` x `h` (the image the model was
 /// sent; the caller scales to the frame).
 pub fn parse_box(reply: &str, format: BoxFormat, w: f64, h: f64) -> Option<[f64; 4]> {
-    let v = extract_json(reply)?;
+    let has_box = |item: &Value| BOX_KEYS.iter().any(|k| item.get(*k).is_some_and(Value::is_array));
+    let v = extract_json_where(reply, |v| match v {
+        Value::Array(a) => a.iter().any(has_box),
+        v => has_box(v),
+    })?;
     let items: Vec<&Value> = match &v {
         Value::Array(a) => a.iter().collect(),
         Value::Object(_) => vec![&v],
         _ => return None,
     };
     for item in items {
-        let (key, arr) = ["box_2d", "bbox_2d", "bbox", "box"]
+        // An item without a box (a label alone) is skipped, not the end of the list.
+        let Some((key, arr)) = BOX_KEYS
             .iter()
-            .find_map(|k| item.get(*k).and_then(Value::as_array).map(|a| (*k, a)))?;
+            .find_map(|k| item.get(*k).and_then(Value::as_array).map(|a| (*k, a)))
+        else {
+            continue;
+        };
         let n: Vec<f64> = arr.iter().filter_map(Value::as_f64).collect();
         if n.len() != 4 {
             continue;
@@ -469,6 +520,25 @@ mod tests {
     fn ranges_keep_their_ends() {
         let p = parse_mass("Answer: 300-400 g").unwrap();
         assert_eq!(p.range_kg, Some((0.3, 0.4)));
+    }
+
+    #[test]
+    fn leaked_reasoning_and_echoed_brackets_do_not_hide_the_answer() {
+        // Qwen3-VL-Thinking on vLLM without a reasoning parser: the opening tag is swallowed.
+        let leaked = "The user wants tools. I think [x1, y1] matters... {maybe}\n</think>\n\n{\"tools\": [\"scale_estimation\"], \"reason\": \"size\"}";
+        let (tools, reason, _) = parse_tools(leaked).unwrap();
+        assert_eq!((tools, reason.as_str()), (vec![Tool::ScaleEstimation], "size"));
+        let tagged = "<think>Is it {\"tools\": []}? No.</think>{\"tools\": [\"cross_section\"], \"reason\": \"r\"}";
+        assert_eq!(parse_tools(tagged).unwrap().0, vec![Tool::CrossSection]);
+        // An echoed template before the answer.
+        let echoed = "Format: [x1, y1, x2, y2]. Answer: [{\"bbox_2d\": [100, 200, 300, 400], \"label\": \"mug\"}]";
+        assert_eq!(parse_box(echoed, BoxFormat::Qwen25, 640.0, 480.0), Some([100.0, 200.0, 300.0, 400.0]));
+        // One item without a box does not end the list.
+        let partial = "[{\"label\": \"mug\"}, {\"bbox_2d\": [10, 20, 30, 40], \"label\": \"mug\"}]";
+        assert_eq!(parse_box(partial, BoxFormat::Qwen25, 640.0, 480.0), Some([10.0, 20.0, 30.0, 40.0]));
+        // Reasoning cut off before its end holds no answer.
+        assert_eq!(strip_thinking("<think>Let me see {\"tools\": ["), "");
+        assert_eq!(strip_thinking("plain"), "plain");
     }
 
     #[test]
