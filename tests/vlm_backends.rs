@@ -787,6 +787,7 @@ fn recorded_answers_match_by_digest_and_say_when_a_request_changed() {
         attempts: 1,
         usage: Default::default(),
         error: None,
+        stop: None,
     };
     let r = Recorded::from_records("run.mcap", vec![rec(&asked, "Answer: 0.2 kg")]);
     assert_eq!(r.complete(&asked).unwrap().text, "Answer: 0.2 kg");
@@ -1088,7 +1089,11 @@ fn a_think_leak_before_the_json_still_gives_stage_one_its_tools() {
             None,
         ))
     });
-    let a = agent(settings(Backend::Openai, format!("{}/v1", server.url()), "Qwen/Qwen3-VL-8B-Thinking"));
+    let a = agent(settings(
+        Backend::Openai,
+        format!("{}/v1", server.url()),
+        "Qwen/Qwen3-VL-8B-Thinking",
+    ));
     let f = frame();
     let frames = vec![&f; 3];
     let mut trace = Trace::default();
@@ -1096,4 +1101,89 @@ fn a_think_leak_before_the_json_still_gives_stage_one_its_tools() {
     assert_eq!(tools, vec![Tool::ObjectDetection, Tool::ScaleEstimation]);
     assert_eq!(reason, "Find it, then measure it.");
     assert!(trace.warnings.is_empty(), "{:?}", trace.warnings);
+}
+
+/// Stage 1 against `server`, and the codes of the warnings it left.
+fn stage_one_warnings(
+    backend: Backend,
+    url: String,
+    model: &str,
+) -> (Vec<WarningCode>, Vec<String>) {
+    let a = agent(settings(backend, url, model));
+    let f = frame();
+    let frames = vec![&f; 2];
+    let mut trace = Trace::default();
+    let _ = a.agent().select_tools(&frames, Some("mug"), &mut trace);
+    (
+        trace.warnings.iter().map(|w| w.code).collect(),
+        trace.warnings.iter().map(|w| w.message.clone()).collect(),
+    )
+}
+
+#[test]
+fn truncated_refused_and_blocked_replies_are_warned_with_the_models_reason() {
+    // OpenAI: cut off at max tokens.
+    let cut = Server::start(|_, _| {
+        let mut v = chat_completion("gpt-4o", "{\"tools\": [\"scale_est", None);
+        v["choices"][0]["finish_reason"] = json!("length");
+        Response::json(v)
+    });
+    let (codes, msgs) = stage_one_warnings(Backend::Openai, format!("{}/v1", cut.url()), "gpt-4o");
+    assert!(
+        codes.contains(&WarningCode::ReplyTruncated),
+        "{codes:?} {msgs:?}"
+    );
+    assert!(
+        msgs.iter().any(|m| m.contains("finish_reason length")),
+        "{msgs:?}"
+    );
+    // OpenAI: a refusal, with null content.
+    let no = Server::start(|_, _| {
+        let mut v = chat_completion("gpt-4o", "", None);
+        v["choices"][0]["message"] = json!({"role": "assistant", "content": null, "refusal": "I'm sorry, I can't help with that."});
+        Response::json(v)
+    });
+    let (codes, msgs) = stage_one_warnings(Backend::Openai, format!("{}/v1", no.url()), "gpt-4o");
+    assert!(codes.contains(&WarningCode::ModelRefused), "{codes:?}");
+    assert!(
+        !codes.contains(&WarningCode::VlmFailed),
+        "a refusal is an answer, not a failure: {codes:?}"
+    );
+    assert!(
+        msgs.iter()
+            .any(|m| m.contains("I'm sorry, I can't help with that.")),
+        "{msgs:?}"
+    );
+    // Gemini: stopped by its safety filter, no content.
+    let blocked = Server::start(|_, _| {
+        Response::json(
+            json!({"candidates": [{"finishReason": "SAFETY", "index": 0, "safetyRatings": [{"category": "HARM_CATEGORY_DANGEROUS_CONTENT", "probability": "HIGH", "blocked": true}]}],
+            "usageMetadata": {"promptTokenCount": 812, "totalTokenCount": 812}, "modelVersion": "gemini-2.5-flash"}),
+        )
+    });
+    let (codes, msgs) = stage_one_warnings(Backend::Gemini, blocked.url(), "gemini-2.5-flash");
+    assert!(codes.contains(&WarningCode::ReplyBlocked), "{codes:?}");
+    assert!(msgs.iter().any(|m| m.contains("SAFETY")), "{msgs:?}");
+    // Gemini: MAX_TOKENS.
+    let long = Server::start(|_, _| {
+        let mut v = gemini_reply(
+            "gemini-2.5-flash",
+            None,
+            vec![json!({"text": "{\"tools\": ["})],
+        );
+        v["candidates"][0]["finishReason"] = json!("MAX_TOKENS");
+        Response::json(v)
+    });
+    let (codes, _) = stage_one_warnings(Backend::Gemini, long.url(), "gemini-2.5-flash");
+    assert!(codes.contains(&WarningCode::ReplyTruncated), "{codes:?}");
+    // Ollama: done_reason length.
+    let ol = Server::start(|_, _| {
+        Response::json(
+            json!({"model": "qwen2.5vl:7b", "created_at": "2026-12-16T10:00:00Z",
+            "message": {"role": "assistant", "content": "{\"tools\": [\"scale"}, "done": true, "done_reason": "length",
+            "prompt_eval_count": 4096, "eval_count": 64}),
+        )
+    });
+    let (codes, _) = stage_one_warnings(Backend::Ollama, ol.url(), "qwen2.5vl:7b");
+    assert!(codes.contains(&WarningCode::ReplyTruncated), "{codes:?}");
 }

@@ -73,6 +73,7 @@ fn physquant(args: &[&str], dir: &Path) -> Output {
         .args(args)
         .current_dir(dir)
         .env("OPENAI_API_KEY", KEY)
+        .env("PHYSQUANT_TEST_SERVER_KEY", KEY)
         .env_remove("GEMINI_API_KEY")
         .output()
         .expect("run physquant");
@@ -110,6 +111,9 @@ fn a_vlm_replay_gives_the_servers_mass_and_its_run_file_replays_without_the_serv
             &base,
             "--model",
             MODEL,
+            // A server other than the OpenAI API gets a key only from a variable named for it.
+            "--api-key-env",
+            "PHYSQUANT_TEST_SERVER_KEY",
             "--save",
             "vlm.rrd",
             "--results",

@@ -182,6 +182,8 @@ pub struct Usage {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Reply {
     pub text: String,
+    /// Why the model stopped, when it did not simply finish its answer.
+    pub stop: Option<Stop>,
     /// Reasoning or thought summaries, when the model returns them.
     pub reasoning: Option<String>,
     pub images: Vec<Image>,
@@ -211,6 +213,40 @@ pub struct Exchange {
     pub attempts: u32,
     pub usage: Usage,
     pub error: Option<String>,
+    /// Why the model stopped, when it did not simply finish (cut off, refused, blocked).
+    #[serde(default)]
+    pub stop: Option<Stop>,
+}
+
+named_enum! {
+    /// How a reply ended short of an answer.
+    pub enum StopKind {
+        /// Cut off at the token limit (`finish_reason: "length"`, `MAX_TOKENS`,
+        /// `done_reason: "length"`).
+        Truncated = "truncated",
+        /// The model declined (OpenAI `message.refusal`).
+        Refused = "refused",
+        /// The server's filters stopped it (`SAFETY`, `IMAGE_SAFETY`, `NO_IMAGE`, a blocked
+        /// prompt, `content_filter`).
+        Blocked = "blocked",
+    }
+}
+
+/// A reply's early end, with the server's own words for it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Stop {
+    pub kind: StopKind,
+    /// What the server said: the finish reason, or the refusal's text.
+    pub reason: String,
+}
+
+impl Stop {
+    pub fn new(kind: StopKind, reason: impl Into<String>) -> Self {
+        Self {
+            kind,
+            reason: reason.into(),
+        }
+    }
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

@@ -84,6 +84,12 @@ named_enum! {
         NoObjectLabel = "no_object_label",
         UnknownObjectLabel = "unknown_object_label",
         VlmFailed = "vlm_failed",
+        /// The reply was cut off at the model's token limit.
+        ReplyTruncated = "reply_truncated",
+        /// The model refused to answer.
+        ModelRefused = "model_refused",
+        /// The server's safety filters blocked the reply or the prompt.
+        ReplyBlocked = "reply_blocked",
         ToolSelectionUnparsed = "tool_selection_unparsed",
         UnknownTool = "unknown_tool",
         ImageEncoding = "image_encoding",

@@ -6,7 +6,7 @@
 use serde_json::{json, Value};
 
 use super::{post_json, ApiKey, HttpSettings, VlmError};
-use crate::contracts::model::{Image, Part, Reply, Request, Turn, Usage};
+use crate::contracts::model::{Image, Part, Reply, Request, Stop, StopKind, Turn, Usage};
 
 pub const DEFAULT_BASE_URL: &str = "https://generativelanguage.googleapis.com";
 
@@ -131,13 +131,50 @@ fn is_no_thinking(e: &VlmError) -> bool {
 
 /// Reads a generateContent reply.
 pub fn parse_reply(v: &Value) -> Result<Reply, String> {
+    let finish = v
+        .pointer("/candidates/0/finishReason")
+        .and_then(Value::as_str);
+    let stop = match finish {
+        Some("MAX_TOKENS") => Some(Stop::new(StopKind::Truncated, "finishReason MAX_TOKENS")),
+        Some(
+            r @ ("SAFETY"
+            | "IMAGE_SAFETY"
+            | "NO_IMAGE"
+            | "PROHIBITED_CONTENT"
+            | "BLOCKLIST"
+            | "SPII"
+            | "RECITATION"
+            | "IMAGE_PROHIBITED_CONTENT"
+            | "IMAGE_RECITATION"),
+        ) => Some(Stop::new(StopKind::Blocked, format!("finishReason {r}"))),
+        _ => None,
+    };
+    let empty = |stop: Stop| Reply {
+        text: String::new(),
+        stop: Some(stop),
+        reasoning: None,
+        images: Vec::new(),
+        usage: Usage::default(),
+        model: v
+            .get("modelVersion")
+            .and_then(Value::as_str)
+            .map(str::to_owned),
+        raw_turn: None,
+    };
     let Some(content) = v.pointer("/candidates/0/content") else {
-        let why = v
+        if let Some(r) = v
             .pointer("/promptFeedback/blockReason")
             .and_then(Value::as_str)
-            .map(|r| format!("the prompt was blocked ({r})"))
-            .unwrap_or_else(|| "no candidates[0].content in the reply".into());
-        return Err(why);
+        {
+            return Ok(empty(Stop::new(
+                StopKind::Blocked,
+                format!("the prompt was blocked ({r})"),
+            )));
+        }
+        if let Some(s) = stop {
+            return Ok(empty(s));
+        }
+        return Err("no candidates[0].content in the reply".into());
     };
     let parts = content
         .get("parts")
@@ -171,19 +208,17 @@ pub fn parse_reply(v: &Value) -> Result<Reply, String> {
             });
         }
     }
-    if text.trim().is_empty() && images.is_empty() {
-        let finish = v
-            .pointer("/candidates/0/finishReason")
-            .and_then(Value::as_str)
-            .unwrap_or("?");
+    if text.trim().is_empty() && images.is_empty() && stop.is_none() {
         return Err(format!(
-            "the reply has neither text nor image (finishReason {finish})"
+            "the reply has neither text nor image (finishReason {})",
+            finish.unwrap_or("?")
         ));
     }
     let u = v.get("usageMetadata");
     let n = |k: &str| u.and_then(|u| u.get(k)).and_then(Value::as_u64);
     Ok(Reply {
         text,
+        stop,
         reasoning: (!thoughts.is_empty()).then_some(thoughts),
         images,
         usage: Usage {

@@ -120,6 +120,7 @@ impl GroundingDino {
                     None => "[]".to_owned(),
                 };
                 let reply = Reply {
+                    stop: None,
                     text,
                     reasoning: None,
                     images: Vec::new(),

@@ -393,6 +393,7 @@ pub fn record(
         image_digests: req.images().map(Image::digest).collect(),
         image_labels: req.images().map(|i| i.label.clone()).collect(),
         reply_text: reply.map(|r| redact(&r.text)),
+        stop: reply.and_then(|r| r.stop.clone()),
         reasoning: reply.and_then(|r| r.reasoning.as_deref().map(redact)),
         reply_images: reply
             .map(|r| {

@@ -4,7 +4,7 @@
 use serde_json::{json, Value};
 
 use super::{post_json, ApiKey, HttpSettings, VlmError};
-use crate::contracts::model::{Part, Reply, Request, Turn, Usage};
+use crate::contracts::model::{Part, Reply, Request, Stop, StopKind, Turn, Usage};
 
 pub const DEFAULT_BASE_URL: &str = "http://localhost:11434";
 
@@ -100,13 +100,16 @@ pub fn parse_reply(v: &Value) -> Result<Reply, String> {
         .and_then(Value::as_str)
         .filter(|s| !s.trim().is_empty())
         .map(str::to_owned);
-    if text.trim().is_empty() && reasoning.is_none() {
+    let stop = (v.get("done_reason").and_then(Value::as_str) == Some("length"))
+        .then(|| Stop::new(StopKind::Truncated, "done_reason length"));
+    if text.trim().is_empty() && reasoning.is_none() && stop.is_none() {
         return Err("the reply's message has no content".into());
     }
     let n = |k: &str| v.get(k).and_then(Value::as_u64);
     let (p, c) = (n("prompt_eval_count"), n("eval_count"));
     Ok(Reply {
         text,
+        stop,
         reasoning,
         images: Vec::new(),
         usage: Usage {

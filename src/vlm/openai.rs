@@ -7,7 +7,7 @@
 use serde_json::{json, Value};
 
 use super::{post_json, ApiKey, HttpSettings, VlmError};
-use crate::contracts::model::{Part, Reply, Request, Turn, Usage};
+use crate::contracts::model::{Part, Reply, Request, Stop, StopKind, Turn, Usage};
 
 pub const DEFAULT_BASE_URL: &str = "https://api.openai.com/v1";
 
@@ -111,17 +111,32 @@ pub fn parse_reply(v: &Value) -> Result<Reply, String> {
         .find_map(|k| msg.get(*k).and_then(Value::as_str))
         .filter(|s| !s.trim().is_empty())
         .map(str::to_owned);
-    if text.trim().is_empty() && reasoning.is_none() {
-        let finish = v
-            .pointer("/choices/0/finish_reason")
-            .and_then(Value::as_str)
-            .unwrap_or("?");
-        return Err(format!("the reply has no content (finish_reason {finish})"));
+    let finish = v
+        .pointer("/choices/0/finish_reason")
+        .and_then(Value::as_str);
+    let refusal = msg
+        .get("refusal")
+        .and_then(Value::as_str)
+        .filter(|r| !r.trim().is_empty());
+    let stop = match (refusal, finish) {
+        (Some(r), _) => Some(Stop::new(StopKind::Refused, r)),
+        (None, Some("length")) => Some(Stop::new(StopKind::Truncated, "finish_reason length")),
+        (None, Some("content_filter")) => {
+            Some(Stop::new(StopKind::Blocked, "finish_reason content_filter"))
+        }
+        _ => None,
+    };
+    if text.trim().is_empty() && reasoning.is_none() && stop.is_none() {
+        return Err(format!(
+            "the reply has no content (finish_reason {})",
+            finish.unwrap_or("?")
+        ));
     }
     let u = v.get("usage");
     let n = |k: &str| u.and_then(|u| u.get(k)).and_then(Value::as_u64);
     Ok(Reply {
         text,
+        stop,
         reasoning,
         images: Vec::new(),
         usage: Usage {

@@ -139,6 +139,7 @@ impl Recorded {
             .collect::<Result<Vec<_>, _>>()?;
         Ok(Reply {
             text: r.reply_text.clone().unwrap_or_default(),
+            stop: r.stop.clone(),
             reasoning: r.reasoning.clone(),
             images,
             usage: r.usage.clone(),

@@ -273,7 +273,9 @@ pub fn parse_mass(reply: &str) -> Option<ParsedMass> {
 /// on vLLM without a reasoning parser, llama-server with `--reasoning-format none`).
 pub fn strip_thinking(reply: &str) -> String {
     let mut t = match reply.rfind("</think>") {
-        Some(end) if !reply[..end].contains("<think>") => reply[end + "</think>".len()..].to_owned(),
+        Some(end) if !reply[..end].contains("<think>") => {
+            reply[end + "</think>".len()..].to_owned()
+        }
         _ => reply.to_owned(),
     };
     while let Some(start) = t.find("<think>") {
@@ -382,7 +384,11 @@ const BOX_KEYS: [&str; 4] = ["box_2d", "bbox_2d", "bbox", "box"];
 /// The first box in a grounding reply, in pixels of an image `w` x `h` (the image the model was
 /// sent; the caller scales to the frame).
 pub fn parse_box(reply: &str, format: BoxFormat, w: f64, h: f64) -> Option<[f64; 4]> {
-    let has_box = |item: &Value| BOX_KEYS.iter().any(|k| item.get(*k).is_some_and(Value::is_array));
+    let has_box = |item: &Value| {
+        BOX_KEYS
+            .iter()
+            .any(|k| item.get(*k).is_some_and(Value::is_array))
+    };
     let v = extract_json_where(reply, |v| match v {
         Value::Array(a) => a.iter().any(has_box),
         v => has_box(v),
@@ -527,15 +533,24 @@ mod tests {
         // Qwen3-VL-Thinking on vLLM without a reasoning parser: the opening tag is swallowed.
         let leaked = "The user wants tools. I think [x1, y1] matters... {maybe}\n</think>\n\n{\"tools\": [\"scale_estimation\"], \"reason\": \"size\"}";
         let (tools, reason, _) = parse_tools(leaked).unwrap();
-        assert_eq!((tools, reason.as_str()), (vec![Tool::ScaleEstimation], "size"));
+        assert_eq!(
+            (tools, reason.as_str()),
+            (vec![Tool::ScaleEstimation], "size")
+        );
         let tagged = "<think>Is it {\"tools\": []}? No.</think>{\"tools\": [\"cross_section\"], \"reason\": \"r\"}";
         assert_eq!(parse_tools(tagged).unwrap().0, vec![Tool::CrossSection]);
         // An echoed template before the answer.
         let echoed = "Format: [x1, y1, x2, y2]. Answer: [{\"bbox_2d\": [100, 200, 300, 400], \"label\": \"mug\"}]";
-        assert_eq!(parse_box(echoed, BoxFormat::Qwen25, 640.0, 480.0), Some([100.0, 200.0, 300.0, 400.0]));
+        assert_eq!(
+            parse_box(echoed, BoxFormat::Qwen25, 640.0, 480.0),
+            Some([100.0, 200.0, 300.0, 400.0])
+        );
         // One item without a box does not end the list.
         let partial = "[{\"label\": \"mug\"}, {\"bbox_2d\": [10, 20, 30, 40], \"label\": \"mug\"}]";
-        assert_eq!(parse_box(partial, BoxFormat::Qwen25, 640.0, 480.0), Some([10.0, 20.0, 30.0, 40.0]));
+        assert_eq!(
+            parse_box(partial, BoxFormat::Qwen25, 640.0, 480.0),
+            Some([10.0, 20.0, 30.0, 40.0])
+        );
         // Reasoning cut off before its end holds no answer.
         assert_eq!(strip_thinking("<think>Let me see {\"tools\": ["), "");
         assert_eq!(strip_thinking("plain"), "plain");

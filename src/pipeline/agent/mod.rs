@@ -11,7 +11,7 @@ pub mod prompts;
 
 use image::RgbImage;
 
-use crate::contracts::model::{Exchange, Image, Part, Reply, Request, Stage, Turn};
+use crate::contracts::model::{Exchange, Image, Part, Reply, Request, Stage, StopKind, Turn};
 use crate::contracts::units::truncate;
 use crate::contracts::{
     Backend, BoxFormat, DetectorKind, Tool, Warning, WarningCode, WarningStage,
@@ -81,6 +81,33 @@ impl Trace {
                     ex.frame
                         .map(|f| format!(" for frame {f}"))
                         .unwrap_or_default()
+                ),
+            );
+            w.frame = ex.frame;
+            self.warnings.push(w);
+        }
+        if let Some(stop) = &ex.stop {
+            let (code, what) = match stop.kind {
+                StopKind::Truncated => (
+                    WarningCode::ReplyTruncated,
+                    "was cut off at the model's token limit",
+                ),
+                StopKind::Refused => (WarningCode::ModelRefused, "was refused by the model"),
+                StopKind::Blocked => (
+                    WarningCode::ReplyBlocked,
+                    "was blocked by the server's filters",
+                ),
+            };
+            let mut w = Warning::new(
+                WarningStage::Vlm,
+                code,
+                format!(
+                    "the {} reply{} {what}: {}",
+                    ex.stage.name(),
+                    ex.frame
+                        .map(|f| format!(" for frame {f}"))
+                        .unwrap_or_default(),
+                    stop.reason
                 ),
             );
             w.frame = ex.frame;
