@@ -126,6 +126,7 @@ fn main() {
         http: HttpSettings::default(),
         concurrency: 4,
         temperature: None,
+        num_ctx: None,
         recorded_from: None,
     };
     let connection = Connection::with_key(&config, key.clone()).expect("a connection");

@@ -39,6 +39,7 @@ fn settings(backend: Backend, base_url: String, model: &str) -> Setup {
             },
             concurrency: 4,
             temperature: None,
+            num_ctx: None,
             recorded_from: None,
         },
         agent: AgentSettings {
@@ -586,7 +587,12 @@ fn ollama_sends_raw_base64_images_and_a_format_schema() {
     let body = r.json();
     assert_eq!(body["stream"], false);
     assert_eq!(body["format"]["type"], "object");
-    let img = body["messages"][0]["images"][0].as_str().unwrap();
+    let img = body["messages"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find_map(|m| m["images"][0].as_str())
+        .expect("an image message");
     assert!(!img.starts_with("data:"), "raw base64, no data URL");
     // The frame itself (up to JPEG loss), not merely some valid base64.
     let bytes = base64::engine::general_purpose::STANDARD
@@ -645,7 +651,7 @@ fn qwen3_boxes_on_0_to_1000_are_converted_to_pixels() {
 #[test]
 fn qwen25_boxes_are_in_pixels_of_an_image_sent_in_multiples_of_28() {
     let server = Server::start(|_, _| {
-        // 644x476 is what the client sends for 640x480.
+        // 616x476 is what the client sends for 640x480: rounded down, never past the frame.
         Response::json(chat_completion(
             "Qwen/Qwen2.5-VL-7B-Instruct",
             "[{\"bbox_2d\": [221, 89, 423, 387], \"label\": \"mug\"}]",
@@ -662,9 +668,9 @@ fn qwen25_boxes_are_in_pixels_of_an_image_sent_in_multiples_of_28() {
         near(
             b,
             [
-                221.0 * 640.0 / 644.0,
+                221.0 * 640.0 / 616.0,
                 89.0 * 480.0 / 476.0,
-                423.0 * 640.0 / 644.0,
+                423.0 * 640.0 / 616.0,
                 387.0 * 480.0 / 476.0
             ]
         ),
@@ -685,7 +691,7 @@ fn qwen25_boxes_are_in_pixels_of_an_image_sent_in_multiples_of_28() {
         img.width(),
         img.height()
     );
-    assert_eq!((img.width(), img.height()), (644, 476));
+    assert_eq!((img.width(), img.height()), (616, 476));
 }
 
 #[test]
@@ -1186,4 +1192,55 @@ fn truncated_refused_and_blocked_replies_are_warned_with_the_models_reason() {
     });
     let (codes, _) = stage_one_warnings(Backend::Ollama, ol.url(), "qwen2.5vl:7b");
     assert!(codes.contains(&WarningCode::ReplyTruncated), "{codes:?}");
+}
+
+#[test]
+fn ollama_keeps_the_order_of_frames_and_text_and_asks_for_the_context_it_needs() {
+    // Ollama's behaviour: all images of a message before its text; the prompt cut from the
+    // front when it exceeds num_ctx (4096 unless the request says otherwise).
+    let server = Server::start(|req, _| {
+        let body = req.json();
+        let messages = body["messages"].as_array().unwrap();
+        let images: usize = messages
+            .iter()
+            .map(|m| m["images"].as_array().map_or(0, Vec::len))
+            .sum();
+        let text: usize = messages
+            .iter()
+            .map(|m| m["content"].as_str().unwrap_or("").len())
+            .sum();
+        // The server's own count: Qwen2.5-VL's 28-pixel tokens for 320x240 images.
+        let tokens = images * (12 * 9 + 2) + text / 4;
+        let ctx = body["options"]["num_ctx"].as_u64().unwrap_or(4096) as usize;
+        let content = if tokens + 1024 > ctx {
+            "the frames are cut off"
+        } else {
+            "Answer: 0.3 kg"
+        };
+        Response::json(
+            json!({"model": "qwen2.5vl:7b", "created_at": "2026-12-16T10:00:00Z",
+            "message": {"role": "assistant", "content": content}, "done": true, "done_reason": "stop",
+            "prompt_eval_count": tokens.min(ctx), "eval_count": 8}),
+        )
+    });
+    let a = agent(settings(Backend::Ollama, server.url(), "qwen2.5vl:7b"));
+    let mut parts = vec![Part::Text("Estimate the weight.".into())];
+    for i in 0..40 {
+        parts.push(Part::Text(format!("Frame {i}:")));
+        parts.push(jpeg_part(&format!("frame {i}")));
+    }
+    parts.push(Part::Text("Answer in kg.".into()));
+    let (reply, _) = exchange(&a, Request::new(Stage::Mass, parts));
+    assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
+    let body = server.requests()[0].json();
+    let messages = body["messages"].as_array().unwrap();
+    // Text, then each frame's caption before its image, in order.
+    assert_eq!(messages[0]["content"], "Estimate the weight.\n\nFrame 0:");
+    assert!(messages[1]["images"]
+        .as_array()
+        .is_some_and(|a| a.len() == 1));
+    assert_eq!(messages[2]["content"], "Frame 1:");
+    assert_eq!(messages.last().unwrap()["content"], "Answer in kg.");
+    assert_eq!(messages.len(), 1 + 2 * 40);
+    assert!(body["options"]["num_ctx"].as_u64().unwrap() >= 8192);
 }

@@ -486,6 +486,7 @@ fn the_viewer_gets_every_stages_exchanges_and_never_the_key() {
             },
             concurrency: 1,
             temperature: None,
+            num_ctx: None,
             recorded_from: None,
         },
         ApiKey::new(KEY.into()),

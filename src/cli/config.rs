@@ -52,6 +52,8 @@ pub struct Profile {
     pub concurrency: Option<usize>,
     /// Sampling temperature sent to the model (none by default).
     pub temperature: Option<f64>,
+    /// Ollama's context length (default: estimated from each request).
+    pub num_ctx: Option<u32>,
 }
 
 impl Profile {
@@ -71,6 +73,7 @@ impl Profile {
             max_image_side: self.max_image_side.or(under.max_image_side),
             concurrency: self.concurrency.or(under.concurrency),
             temperature: self.temperature.or(under.temperature),
+            num_ctx: self.num_ctx.or(under.num_ctx),
         }
     }
 }
@@ -162,6 +165,7 @@ pub fn resolve(p: &Profile, recorded_from: Option<PathBuf>) -> anyhow::Result<Mo
             },
             concurrency: p.concurrency.unwrap_or(4).clamp(1, 64),
             temperature: p.temperature,
+            num_ctx: p.num_ctx,
             recorded_from,
         },
         agent: AgentSettings {

@@ -142,6 +142,7 @@ impl ModelArgs {
             max_image_side: None,
             concurrency: self.concurrency,
             temperature: self.temperature,
+            num_ctx: None,
         };
         match &self.profile {
             None => Ok(flags),

@@ -34,6 +34,8 @@ pub struct ModelConfig {
     /// Sampling temperature (`--temperature`, a profile's `temperature`); None: nothing is
     /// sent and the server's default applies (reasoning models accept no other).
     pub temperature: Option<f64>,
+    /// Ollama's context length (`num_ctx` in a profile); None: estimated per request.
+    pub num_ctx: Option<u32>,
     /// `recorded`: the run file with the exchanges.
     pub recorded_from: Option<PathBuf>,
 }
@@ -247,6 +249,7 @@ impl Connection {
                 http: http()?,
                 settings: cfg.http.clone(),
                 temperature: cfg.temperature,
+                num_ctx: cfg.num_ctx,
             }),
             Backend::Recorded | Backend::Geometry => {
                 let path = cfg.recorded_from.as_ref().ok_or_else(|| {
@@ -391,6 +394,7 @@ mod tests {
             http: HttpSettings::default(),
             concurrency: 1,
             temperature: None,
+            num_ctx: None,
             recorded_from: None,
         }
     }

@@ -1,5 +1,10 @@
-//! Ollama's native `/api/chat`: images as raw base64 strings on the message, `"stream":
-//! false`, and `format` taking a JSON schema.
+//! Ollama's native `/api/chat`: images as raw base64 strings on a message, `"stream":
+//! false`, `format` taking a JSON schema, and `options.num_ctx` large enough for what is sent.
+//!
+//! Ollama puts all of a message's images before its text, so each image goes in a message of
+//! its own: frames, tool images and the text between them keep their order. Its default
+//! context (4096 tokens on most GPUs) would cut a 15-frame Stage 2 from the front, silently;
+//! the request says how much it needs.
 
 use serde_json::{json, Value};
 
@@ -16,28 +21,69 @@ pub struct Ollama {
     pub settings: HttpSettings,
     /// Sent only when set (Qwen3 thinking models' cards warn against greedy decoding).
     pub temperature: Option<f64>,
+    /// The context to ask for; None: estimated from each request ([`context_for`]).
+    pub num_ctx: Option<u32>,
 }
 
-fn message(role: &str, parts: &[Part]) -> Value {
-    let text: Vec<&str> = parts
-        .iter()
-        .filter_map(|p| match p {
-            Part::Text(t) => Some(t.as_str()),
-            Part::Image(_) => None,
-        })
-        .collect();
-    let images: Vec<String> = parts
-        .iter()
-        .filter_map(|p| match p {
-            Part::Image(i) => Some(i.base64()),
-            Part::Text(_) => None,
-        })
-        .collect();
-    let mut m = json!({"role": role, "content": text.join("\n\n")});
-    if !images.is_empty() {
-        m["images"] = json!(images);
+/// Tokens an image takes at most among the vision models Ollama serves: Qwen2.5-VL and
+/// Qwen3-VL one per 28x28 pixels, LLaVA 576 for any image.
+fn image_tokens(img: &crate::contracts::model::Image) -> u64 {
+    let dims = image::ImageReader::new(std::io::Cursor::new(&img.bytes))
+        .with_guessed_format()
+        .ok()
+        .and_then(|r| r.into_dimensions().ok());
+    let qwen = dims.map_or(0, |(w, h)| {
+        (w as u64).div_ceil(28) * (h as u64).div_ceil(28) + 2
+    });
+    qwen.max(576)
+}
+
+/// Room for the reply, reasoning included.
+const REPLY_TOKENS: u64 = 4096;
+
+/// The context a request needs: its text (a token per three characters, an overestimate for
+/// English), its images, and room for the reply; in steps of 1024, at least 8192.
+pub fn context_for(req: &Request) -> u32 {
+    let mut tokens = REPLY_TOKENS;
+    let mut count = |parts: &[Part]| {
+        for p in parts {
+            tokens += match p {
+                Part::Text(t) => (t.chars().count() as u64).div_ceil(3),
+                Part::Image(i) => image_tokens(i),
+            };
+        }
+    };
+    for t in &req.history {
+        match t {
+            Turn::User(parts) => count(parts),
+            Turn::Model { text, .. } => count(&[Part::Text(text.clone())]),
+        }
     }
-    m
+    count(&req.parts);
+    (tokens.div_ceil(1024) * 1024).clamp(8192, 1 << 20) as u32
+}
+
+/// A turn's parts as messages in their order: the texts between two images in one message,
+/// each image in one of its own.
+fn messages(role: &str, parts: &[Part]) -> Vec<Value> {
+    let mut out = Vec::new();
+    let mut text: Vec<&str> = Vec::new();
+    for p in parts {
+        match p {
+            Part::Text(t) => text.push(t),
+            Part::Image(i) => {
+                if !text.is_empty() {
+                    out.push(json!({"role": role, "content": text.join("\n\n")}));
+                    text.clear();
+                }
+                out.push(json!({"role": role, "content": "", "images": [i.base64()]}));
+            }
+        }
+    }
+    if !text.is_empty() || out.is_empty() {
+        out.push(json!({"role": role, "content": text.join("\n\n")}));
+    }
+    out
 }
 
 impl Ollama {
@@ -49,20 +95,21 @@ impl Ollama {
         let mut messages = Vec::new();
         for t in &req.history {
             match t {
-                Turn::User(parts) => messages.push(message("user", parts)),
+                Turn::User(parts) => messages.extend(self::messages("user", parts)),
                 Turn::Model { text, .. } => {
                     messages.push(json!({"role": "assistant", "content": text}))
                 }
             }
         }
-        messages.push(message("user", &req.parts));
+        messages.extend(self::messages("user", &req.parts));
         let mut body = json!({
             "model": req.model.clone().unwrap_or_else(|| self.model.clone()),
             "messages": messages,
             "stream": false,
+            "options": {"num_ctx": self.num_ctx.unwrap_or_else(|| context_for(req))},
         });
         if let Some(t) = self.temperature {
-            body["options"] = json!({"temperature": t});
+            body["options"]["temperature"] = json!(t);
         }
         if let Some((_, schema)) = &req.schema {
             body["format"] = schema.clone();

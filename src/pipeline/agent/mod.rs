@@ -137,13 +137,43 @@ pub fn frame_image(color: &RgbImage, max_side: u32, label: String) -> anyhow::Re
     Ok(Image::jpeg(draw::encode_jpeg(&img, 90)?, label))
 }
 
-/// For Qwen2.5-VL: sides rounded to multiples of 28 (its patch size), so that it does not
-/// resize the image and its absolute boxes are in this image's pixels.
-fn multiple_of_28(color: &RgbImage, max_side: u32) -> RgbImage {
+/// Pixels a server takes without shrinking an image again (llama.cpp's Qwen2.5-VL limit is
+/// about 3.2 MP, Ollama's 4 MP; the smaller holds for both).
+pub const MAX_SENT_PIXELS: u64 = 3_211_264;
+
+/// For Qwen2.5-VL: sides rounded down to multiples of 28 (its patch size), within the
+/// longest side and [`MAX_SENT_PIXELS`], so that no server resizes the image again and the
+/// model's absolute boxes are in this image's pixels.
+pub fn multiple_of_28(color: &RgbImage, max_side: u32) -> RgbImage {
     let (w, h) = color.dimensions();
-    let s = (max_side as f64 / w.max(h) as f64).min(1.0);
-    let r = |v: u32| (((v as f64 * s) / 28.0).round().max(1.0) as u32) * 28;
+    let by_side = max_side as f64 / w.max(h) as f64;
+    let by_pixels = (MAX_SENT_PIXELS as f64 / (w as f64 * h as f64)).sqrt();
+    let s = by_side.min(by_pixels).min(1.0);
+    let r = |v: u32| (((v as f64 * s) / 28.0).floor().max(1.0) as u32) * 28;
     image::imageops::resize(color, r(w), r(h), image::imageops::FilterType::Triangle)
+}
+
+#[cfg(test)]
+mod resize_tests {
+    use super::*;
+
+    #[test]
+    fn qwen25_images_stay_within_the_side_and_the_pixel_cap() {
+        let img = |w, h| RgbImage::new(w, h);
+        // 1000 px at most: 1000/28 = 35.7 → 35 × 28 = 980, never 1008.
+        let a = multiple_of_28(&img(1920, 1440), 1000);
+        assert_eq!(a.dimensions(), (980, 728));
+        // A large side limit: the pixel cap decides (4032 x 3024 is 12 MP).
+        let b = multiple_of_28(&img(4032, 3024), 4096);
+        let (w, h) = b.dimensions();
+        assert!(w % 28 == 0 && h % 28 == 0);
+        assert!((w as u64 * h as u64) <= MAX_SENT_PIXELS, "{w}x{h}");
+        // Small images are not enlarged.
+        assert_eq!(
+            multiple_of_28(&img(300, 200), 1024).dimensions(),
+            (280, 196)
+        );
+    }
 }
 
 /// One grounding request and how to read its answer back in frame pixels.
