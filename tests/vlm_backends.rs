@@ -46,6 +46,7 @@ fn settings(backend: Backend, base_url: String, model: &str) -> Setup {
             detector: DetectorKind::Auto,
             box_format: None,
             max_image_side: 1024,
+            prompts: physquant::contracts::PromptSet::Physquant,
         },
     }
 }

@@ -114,6 +114,8 @@ fn a_vlm_replay_gives_the_servers_mass_and_its_run_file_replays_without_the_serv
             // A server other than the OpenAI API gets a key only from a variable named for it.
             "--api-key-env",
             "PHYSQUANT_TEST_SERVER_KEY",
+            "--prompts",
+            "physquant",
             "--save",
             "vlm.rrd",
             "--results",
@@ -498,6 +500,7 @@ fn the_viewer_gets_every_stages_exchanges_and_never_the_key() {
             detector: DetectorKind::Auto,
             box_format: None,
             max_image_side: 1024,
+            prompts: physquant::contracts::PromptSet::Physquant,
         },
     );
     let (rec, storage) = rerun::RecordingStreamBuilder::new(physquant::viewer::APP_ID)
@@ -555,5 +558,137 @@ fn the_viewer_gets_every_stages_exchanges_and_never_the_key() {
     assert!(
         !found("No model was asked"),
         "the geometry panel of a model run says no model was asked"
+    );
+}
+
+/// A prompt the design quotes from the paper, after `marker`: the text between its quotes,
+/// its line breaks (the page's wrapping) as spaces.
+fn quoted(design: &str, marker: &str) -> String {
+    let start = design
+        .find(marker)
+        .unwrap_or_else(|| panic!("{marker} not in DESIGN.md"))
+        + marker.len();
+    let rest = &design[start..];
+    let end = rest.find("\"").unwrap();
+    rest[..end].split_whitespace().collect::<Vec<_>>().join(" ")
+}
+
+#[test]
+fn paper_prompts_are_sent_character_for_character() {
+    let design = std::fs::read_to_string(crate::common::fixtures().join("../DESIGN.md")).unwrap();
+    let stage1 = quoted(&design, "tools. Prompt (paper): \"");
+    let stage2 = quoted(&design, "tool images. Prompt (paper): \"");
+    assert!(
+        stage1.starts_with("You will be given an image") && stage2.starts_with("You are a physics")
+    );
+    let server = Server::start(|req, _| {
+        let body = req.json();
+        let text = body.to_string();
+        let reply = if text.contains("tool_selection") {
+            "{\"tools\": [\"scale_estimation\"], \"reason\": \"size\"}"
+        } else {
+            "It is a mug. Answer: 0.35 kg"
+        };
+        Response::json(chat_completion(MODEL, reply, None))
+    });
+    let tmp = crate::common::TempDir::new("paper-prompts");
+    let out = physquant(
+        &[
+            "replay",
+            mug().to_str().unwrap(),
+            "--backend",
+            "openai",
+            "--base-url",
+            &format!("{}/v1", server.url()),
+            "--model",
+            MODEL,
+            "--detector",
+            "embedded",
+            "--json",
+        ],
+        tmp.path(),
+    );
+    assert_eq!(
+        out.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let s = summary(&out);
+    assert_eq!(s["prompts"], "paper");
+    let reqs = server.requests();
+    assert_eq!(reqs.len(), 2, "Stage 1 and Stage 2, no re-ask");
+    let texts = |i: usize| -> Vec<String> {
+        reqs[i].json()["messages"][0]["content"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .filter_map(|p| p["text"].as_str().map(str::to_owned))
+            .collect()
+    };
+    // Exactly the paper's words, and nothing else in words: no object line, no caveat.
+    assert_eq!(texts(0), vec![stage1]);
+    assert_eq!(texts(1), vec![stage2]);
+    // Stage 2: the frames, then the scale image, after them.
+    let content = reqs[1].json()["messages"][0]["content"]
+        .as_array()
+        .unwrap()
+        .clone();
+    assert_eq!(content[0]["type"], "text");
+    assert!(content[1..].iter().all(|p| p["type"] == "image_url"));
+}
+
+#[test]
+fn the_paper_prompts_do_not_ask_again_when_no_answer_is_stated() {
+    let server = Server::start(|req, _| {
+        let text = req.json().to_string();
+        let reply = if text.contains("tool_selection") {
+            "{\"tools\": [], \"reason\": \"none needed\"}"
+        } else {
+            "It is a mug of ordinary size."
+        };
+        Response::json(chat_completion(MODEL, reply, None))
+    });
+    let tmp = crate::common::TempDir::new("paper-no-reask");
+    let base = format!("{}/v1", server.url());
+    let args = |set: &'static str| -> Vec<String> {
+        [
+            "replay",
+            mug().to_str().unwrap(),
+            "--backend",
+            "openai",
+            "--base-url",
+            &base,
+            "--model",
+            MODEL,
+            "--detector",
+            "embedded",
+            "--json",
+            "--prompts",
+            set,
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let run = |set| {
+        let a = args(set);
+        let a: Vec<&str> = a.iter().map(String::as_str).collect();
+        physquant(&a, tmp.path())
+    };
+    let out = run("paper");
+    let s = summary(&out);
+    assert_eq!(s["parsed"], false);
+    assert_eq!(server.requests().len(), 2);
+    let out = run("physquant");
+    let s = summary(&out);
+    assert_eq!(
+        (s["parsed"].clone(), s["prompts"].clone()),
+        (serde_json::json!(false), serde_json::json!("physquant"))
+    );
+    assert_eq!(
+        server.requests().len(),
+        2 + 3,
+        "Stage 1, Stage 2 and the re-ask"
     );
 }

@@ -106,6 +106,16 @@ impl ValueEnum for DetectorKind {
     }
 }
 
+impl ValueEnum for crate::contracts::PromptSet {
+    fn value_variants<'a>() -> &'a [Self] {
+        crate::contracts::PromptSet::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        Some(PossibleValue::new(self.name()))
+    }
+}
+
 impl ValueEnum for BoxFormat {
     fn value_variants<'a>() -> &'a [Self] {
         BoxFormat::ALL

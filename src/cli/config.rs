@@ -54,6 +54,8 @@ pub struct Profile {
     pub temperature: Option<f64>,
     /// Ollama's context length (default: estimated from each request).
     pub num_ctx: Option<u32>,
+    /// The prompt set: paper (the default) or physquant.
+    pub prompts: Option<crate::contracts::PromptSet>,
 }
 
 impl Profile {
@@ -74,6 +76,7 @@ impl Profile {
             concurrency: self.concurrency.or(under.concurrency),
             temperature: self.temperature.or(under.temperature),
             num_ctx: self.num_ctx.or(under.num_ctx),
+            prompts: self.prompts.or(under.prompts),
         }
     }
 }
@@ -172,6 +175,7 @@ pub fn resolve(p: &Profile, recorded_from: Option<PathBuf>) -> anyhow::Result<Mo
             detector,
             box_format: p.box_format,
             max_image_side,
+            prompts: p.prompts.unwrap_or_default(),
         },
     })
 }

@@ -116,6 +116,10 @@ pub struct ModelArgs {
     /// Concurrent model calls (grounding per frame).
     #[arg(long)]
     pub concurrency: Option<usize>,
+    /// The prompts: paper (its Stage 1 and Stage 2 texts verbatim, no object line, no
+    /// re-ask) or physquant (the project's own set).
+    #[arg(long, value_enum)]
+    pub prompts: Option<crate::contracts::PromptSet>,
     /// Sampling temperature sent to the model. Default: none is sent, the server's own
     /// applies (OpenAI reasoning models accept no other).
     #[arg(long, value_name = "T")]
@@ -143,6 +147,7 @@ impl ModelArgs {
             concurrency: self.concurrency,
             temperature: self.temperature,
             num_ctx: None,
+            prompts: self.prompts,
         };
         match &self.profile {
             None => Ok(flags),

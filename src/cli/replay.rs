@@ -109,6 +109,8 @@ fn model_side(
     if p.backend == Some(Backend::Recorded) {
         p.detector = p.detector.or(earlier.detector);
         p.box_format = p.box_format.or(earlier.box_format);
+        // The recorded answers were given to these prompts: the same requests match them.
+        p.prompts = p.prompts.or(earlier.prompts);
     }
     if !p.backend.unwrap_or_default().is_model() {
         if let Some(d) = p
@@ -325,6 +327,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
         cfg.record.image_model = a.model.image_model();
         cfg.record.detector = Some(a.settings.detector);
         cfg.record.box_format = Some(a.box_format());
+        cfg.record.prompts = Some(a.settings.prompts);
     }
     let sink = if args.spawn {
         Sink::Spawn

@@ -160,6 +160,20 @@ named_enum! {
     }
 }
 
+named_enum! {
+    /// Which prompts the model is sent.
+    #[derive(Default)]
+    pub enum PromptSet {
+        /// The paper's Stage 1 and Stage 2 texts verbatim, the tool images after the frames,
+        /// no object line and no re-ask: what the paper measured.
+        #[default]
+        Paper = "paper",
+        /// The project's own: the object's label, a caveat before the tool images, a JSON
+        /// format line for Stage 1, one re-ask when Stage 2 states no answer.
+        Physquant = "physquant",
+    }
+}
+
 impl DetectorKind {
     pub fn parse(s: &str) -> Option<Self> {
         match s {

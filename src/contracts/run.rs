@@ -44,6 +44,9 @@ pub struct RunSettings {
     pub image_model: Option<String>,
     pub detector: Option<DetectorKind>,
     pub box_format: Option<BoxFormat>,
+    /// The prompt set the model was sent (null: no model, or a file from before sets).
+    #[serde(default)]
+    pub prompts: Option<super::PromptSet>,
 }
 
 /// A run file's record: its settings and the original numbers of the frames it holds.

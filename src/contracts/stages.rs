@@ -8,7 +8,7 @@ use serde::{Deserialize, Serialize};
 
 use super::frame::EncodedImage;
 use super::warning::{named_enum, Warning};
-use super::{Backend, Tool};
+use super::{Backend, PromptSet, Tool};
 use crate::geometry::{Mask, PlacedMask, Plane, VoxelGrid};
 
 named_enum! {
@@ -220,6 +220,8 @@ pub struct Summary {
     pub object: Option<String>,
     pub backend: Backend,
     pub model: Option<String>,
+    /// The prompt set the model was sent (null for the geometry backend).
+    pub prompts: Option<PromptSet>,
     pub frames_used: Vec<usize>,
     pub tools: Vec<Tool>,
     pub tools_reason: Option<String>,

@@ -6,8 +6,8 @@ use std::collections::BTreeMap;
 
 use crate::contracts::units::format_kg;
 use crate::contracts::{
-    Backend, CaptureMeta, Extent, FrameOutput, Fused, MassEstimate, RgbdFrame, ScaleResult, Size,
-    Summary, Tool, Warning,
+    Backend, CaptureMeta, Extent, FrameOutput, Fused, MassEstimate, PromptSet, RgbdFrame,
+    ScaleResult, Size, Summary, Tool, Warning,
 };
 use crate::geometry::median;
 
@@ -50,6 +50,7 @@ pub fn replay(
         reference: prompts.reference,
         answer,
         backend: agent.map(|a| a.backend()),
+        prompts: agent.map(|a| a.settings.prompts),
     };
     let mut summary = build(&stages);
     summary.warnings = outcome.warnings;
@@ -79,6 +80,8 @@ pub struct Stages<'a> {
     pub answer: Option<&'a Answered>,
     /// The model's backend, when one was asked.
     pub backend: Option<Backend>,
+    /// The prompt set it was sent.
+    pub prompts: Option<PromptSet>,
 }
 
 /// The paper's scale estimate of the run: the median over frames of each extent.
@@ -156,6 +159,7 @@ pub fn build(s: &Stages<'_>) -> Summary {
         object: s.label.clone(),
         backend,
         model,
+        prompts: s.prompts,
         frames_used: s
             .outputs
             .iter()

@@ -14,7 +14,7 @@ use image::RgbImage;
 use crate::contracts::model::{Exchange, Image, Part, Reply, Request, Stage, StopKind, Turn};
 use crate::contracts::units::truncate;
 use crate::contracts::{
-    Backend, BoxFormat, DetectorKind, Tool, Warning, WarningCode, WarningStage,
+    Backend, BoxFormat, DetectorKind, PromptSet, Tool, Warning, WarningCode, WarningStage,
 };
 use crate::draw;
 use answers::ParsedMass;
@@ -43,6 +43,7 @@ pub struct AgentSettings {
     pub box_format: Option<BoxFormat>,
     /// Longest side of the images the model is shown.
     pub max_image_side: u32,
+    pub prompts: PromptSet,
 }
 
 /// The method, speaking to one model.
@@ -153,29 +154,6 @@ pub fn multiple_of_28(color: &RgbImage, max_side: u32) -> RgbImage {
     image::imageops::resize(color, r(w), r(h), image::imageops::FilterType::Triangle)
 }
 
-#[cfg(test)]
-mod resize_tests {
-    use super::*;
-
-    #[test]
-    fn qwen25_images_stay_within_the_side_and_the_pixel_cap() {
-        let img = |w, h| RgbImage::new(w, h);
-        // 1000 px at most: 1000/28 = 35.7 → 35 × 28 = 980, never 1008.
-        let a = multiple_of_28(&img(1920, 1440), 1000);
-        assert_eq!(a.dimensions(), (980, 728));
-        // A large side limit: the pixel cap decides (4032 x 3024 is 12 MP).
-        let b = multiple_of_28(&img(4032, 3024), 4096);
-        let (w, h) = b.dimensions();
-        assert!(w % 28 == 0 && h % 28 == 0);
-        assert!((w as u64 * h as u64) <= MAX_SENT_PIXELS, "{w}x{h}");
-        // Small images are not enlarged.
-        assert_eq!(
-            multiple_of_28(&img(300, 200), 1024).dimensions(),
-            (280, 196)
-        );
-    }
-}
-
 /// One grounding request and how to read its answer back in frame pixels.
 struct GroundingJob {
     request: Request,
@@ -229,11 +207,16 @@ impl<'m> Agent<'m> {
             .into_iter()
             .filter(|i| *i < frames.len())
             .collect();
-        let mut parts = vec![Part::Text(prompts::TOOL_SELECTION.into())];
-        if let Some(l) = prompts::label_line(label) {
-            parts.push(Part::Text(l));
+        let mut parts = Vec::new();
+        match self.settings.prompts {
+            // The paper's text alone; the answer's form comes from the schema.
+            PromptSet::Paper => parts.push(Part::Text(prompts::PAPER_TOOL_SELECTION.into())),
+            PromptSet::Physquant => {
+                parts.push(Part::Text(prompts::TOOL_SELECTION.into()));
+                parts.extend(prompts::label_line(label).map(Part::Text));
+                parts.push(Part::Text(prompts::TOOL_SELECTION_FORMAT.into()));
+            }
         }
-        parts.push(Part::Text(prompts::TOOL_SELECTION_FORMAT.into()));
         for &i in &picks {
             let img = frames[i];
             let half = (img.width().max(img.height()) / 2).max(64);
@@ -419,13 +402,16 @@ impl<'m> Agent<'m> {
         label: Option<&str>,
         trace: &mut Trace,
     ) -> MassAnswer {
+        let paper = self.settings.prompts == PromptSet::Paper;
         let mut parts = vec![Part::Text(prompts::MASS.into())];
-        if let Some(l) = prompts::label_line(label) {
-            parts.push(Part::Text(l));
+        if !paper {
+            parts.extend(prompts::label_line(label).map(Part::Text));
         }
         parts.extend(frames.iter().cloned().map(Part::Image));
         if !tools.is_empty() {
-            parts.push(Part::Text(prompts::TOOL_CAVEAT.into()));
+            if !paper {
+                parts.push(Part::Text(prompts::TOOL_CAVEAT.into()));
+            }
             parts.extend(tools.iter().cloned().map(Part::Image));
         }
         let req = Request::new(Stage::Mass, parts);
@@ -440,6 +426,24 @@ impl<'m> Agent<'m> {
         if let Some(p) = answers::parse_mass(&reply.text) {
             return MassAnswer {
                 parsed: Some(p),
+                text: Some(reply.text),
+                reasoning: reply.reasoning,
+                model: reply.model.or_else(|| self.model.model()),
+            };
+        }
+        if paper {
+            // The paper scores an unparsed answer as a failure: no second chance.
+            trace.warn(
+                WarningStage::Vlm,
+                WarningCode::MassUnparsed,
+                format!(
+                    "no \"Answer: X kg\" in the reply ({:?}): the mass is recorded as unparsed \
+                     (the paper's prompts ask once; --prompts physquant asks again)",
+                    truncate(&reply.text, 120)
+                ),
+            );
+            return MassAnswer {
+                parsed: None,
                 text: Some(reply.text),
                 reasoning: reply.reasoning,
                 model: reply.model.or_else(|| self.model.model()),
@@ -490,5 +494,28 @@ impl<'m> Agent<'m> {
             reasoning,
             model: model.or_else(|| self.model.model()),
         }
+    }
+}
+
+#[cfg(test)]
+mod resize_tests {
+    use super::*;
+
+    #[test]
+    fn qwen25_images_stay_within_the_side_and_the_pixel_cap() {
+        let img = |w, h| RgbImage::new(w, h);
+        // 1000 px at most: 1000/28 = 35.7 → 35 × 28 = 980, never 1008.
+        let a = multiple_of_28(&img(1920, 1440), 1000);
+        assert_eq!(a.dimensions(), (980, 728));
+        // A large side limit: the pixel cap decides (4032 x 3024 is 12 MP).
+        let b = multiple_of_28(&img(4032, 3024), 4096);
+        let (w, h) = b.dimensions();
+        assert!(w % 28 == 0 && h % 28 == 0);
+        assert!((w as u64 * h as u64) <= MAX_SENT_PIXELS, "{w}x{h}");
+        // Small images are not enlarged.
+        assert_eq!(
+            multiple_of_28(&img(300, 200), 1024).dimensions(),
+            (280, 196)
+        );
     }
 }

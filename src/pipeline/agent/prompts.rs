@@ -5,7 +5,15 @@ use serde_json::{json, Value};
 
 use crate::contracts::BoxFormat;
 
-/// Stage 1 (paper).
+/// Stage 1, as the paper gives it (`--prompts paper`).
+pub const PAPER_TOOL_SELECTION: &str = "You will be given an image of an object. Your task is \
+to estimate the weight of the object. Choose which tools to use (you may choose multiple) to \
+help estimate the object's weight. Available tools: - Object Detection: create an annotated \
+image with detected object bounding box. - Scale Estimation: create an annotated image with \
+measured X/Y lengths. - Cross sectional Image: generate three-view cross-sectional images of \
+the object.";
+
+/// Stage 1 (`--prompts physquant`): the paper's wording, its tools as a list.
 pub const TOOL_SELECTION: &str = "You will be given an image of an object. Your task is to \
 estimate the weight of the object. Choose which tools to use (you may choose multiple) to help \
 estimate the object's weight. Available tools:\n\
