@@ -1245,3 +1245,33 @@ fn ollama_keeps_the_order_of_frames_and_text_and_asks_for_the_context_it_needs()
     assert_eq!(messages.len(), 1 + 2 * 40);
     assert!(body["options"]["num_ctx"].as_u64().unwrap() >= 8192);
 }
+
+#[test]
+fn a_gemini_image_that_comes_only_in_a_thought_part_is_still_the_sheet() {
+    let png = |c: u8| {
+        let img = RgbImage::from_pixel(64, 64, Rgb([c, c, c]));
+        base64::engine::general_purpose::STANDARD.encode(physquant::draw::encode_png(&img).unwrap())
+    };
+    let only = png(120);
+    let server = Server::start(move |_, _| {
+        Response::json(gemini_reply(
+            "gemini-2.5-flash-image",
+            None,
+            vec![
+                json!({"text": "Drawing the sections.", "thought": true}),
+                json!({"inlineData": {"mimeType": "image/png", "data": only}, "thought": true}),
+            ],
+        ))
+    });
+    let mut s = settings(Backend::Gemini, server.url(), "gemini-2.5-pro");
+    s.connection.image_model = Some("gemini-2.5-flash-image".into());
+    let a = agent(s);
+    let mut trace = Trace::default();
+    let img = a
+        .agent()
+        .cross_section(&frame(), [220.0, 90.0, 420.0, 390.0], &mut trace)
+        .expect("the thought-marked image is the only one: it is the sheet");
+    let decoded = image::load_from_memory(&img.bytes).unwrap().to_rgb8();
+    assert_eq!(decoded.get_pixel(0, 0).0, [120, 120, 120]);
+    assert!(trace.warnings.is_empty(), "{:?}", trace.warnings);
+}

@@ -192,7 +192,7 @@ pub fn parse_reply(v: &Value) -> Result<Reply, String> {
             }
         }
         let inline = p.get("inlineData").or_else(|| p.get("inline_data"));
-        if let (Some(d), false) = (inline, thought) {
+        if let Some(d) = inline {
             let mime = d
                 .get("mimeType")
                 .or_else(|| d.get("mime_type"))
@@ -201,13 +201,22 @@ pub fn parse_reply(v: &Value) -> Result<Reply, String> {
             let data = d.get("data").and_then(Value::as_str).unwrap_or("");
             let bytes = base64::Engine::decode(&base64::engine::general_purpose::STANDARD, data)
                 .map_err(|e| format!("an inlineData image is not base64: {e}"))?;
-            images.push(Image {
-                mime: mime.to_owned(),
-                bytes,
-                label: "generated".into(),
-            });
+            images.push((
+                thought,
+                Image {
+                    mime: mime.to_owned(),
+                    bytes,
+                    label: "generated".into(),
+                },
+            ));
         }
     }
+    // The last image that is not a thought (a draft the model thought in), else the last
+    // image: image models may return their only image in a thought-marked part.
+    let images: Vec<Image> = match images.iter().rposition(|(t, _)| !t) {
+        Some(i) => vec![images.swap_remove(i).1],
+        None => images.pop().map(|(_, im)| vec![im]).unwrap_or_default(),
+    };
     if text.trim().is_empty() && images.is_empty() && stop.is_none() {
         return Err(format!(
             "the reply has neither text nor image (finishReason {})",
