@@ -10,6 +10,7 @@ mod damage;
 mod golden;
 mod import;
 mod mcap_conformance;
+mod openapi;
 mod real_fixtures;
 mod recordings;
 mod replay;

@@ -245,7 +245,8 @@ pub fn chat_completion(
     content: &str,
     reasoning_key: Option<(&str, &str)>,
 ) -> serde_json::Value {
-    let mut message = serde_json::json!({"role": "assistant", "content": content});
+    // As the OpenAI API sends it: `refusal` is always there, null unless the model refused.
+    let mut message = serde_json::json!({"role": "assistant", "content": content, "refusal": null});
     if let Some((k, v)) = reasoning_key {
         message[k] = serde_json::json!(v);
     }
