@@ -137,6 +137,8 @@ fn main() {
         http: physquant::vlm::http_client().unwrap(),
         settings: HttpSettings::default(),
         temperature: None,
+        context: Default::default(),
+        declared_context: None,
     };
 
     // The client's own work per call, no I/O: the body with its base64 images and its bytes,

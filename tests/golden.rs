@@ -203,6 +203,8 @@ fn cases() -> Vec<(String, Value)> {
             &base,
             "--model",
             "Qwen/Qwen3-VL-8B-Instruct",
+            "--num-ctx",
+            "32768",
         ],
         &[],
     );

@@ -904,6 +904,8 @@ fn openai_api_key_goes_only_to_the_openai_api_and_a_named_variable_to_its_server
             &url,
             "--detector",
             "embedded",
+            "--num-ctx",
+            "32768",
         ];
         args.extend_from_slice(extra);
         std::process::Command::new(crate::common::bin())
@@ -1274,4 +1276,43 @@ fn a_gemini_image_that_comes_only_in_a_thought_part_is_still_the_sheet() {
     let decoded = image::load_from_memory(&img.bytes).unwrap().to_rgb8();
     assert_eq!(decoded.get_pixel(0, 0).0, [120, 120, 120]);
     assert!(trace.warnings.is_empty(), "{:?}", trace.warnings);
+}
+
+#[test]
+fn a_long_stage_two_to_a_local_openai_server_warns_that_its_context_cannot_be_set() {
+    let server = Server::start(|_, _| {
+        Response::json(chat_completion("qwen2.5vl:7b", "Answer: 0.3 kg", None))
+    });
+    let a = agent(settings(
+        Backend::Openai,
+        format!("{}/v1", server.url()),
+        "qwen2.5vl:7b",
+    ));
+    let frames: Vec<physquant::contracts::model::Image> = (0..15)
+        .map(|i| match jpeg_part(&format!("frame {i}")) {
+            Part::Image(im) => im,
+            Part::Text(_) => unreachable!(),
+        })
+        .collect();
+    let mut trace = Trace::default();
+    let answer = a.agent().mass(&frames[..1], &[], Some("mug"), &mut trace);
+    assert!(answer.parsed.is_some());
+    assert!(
+        trace.warnings.is_empty(),
+        "one small image fits: {:?}",
+        trace.warnings
+    );
+    let answer = a.agent().mass(&frames, &[], Some("mug"), &mut trace);
+    assert!(answer.parsed.is_some());
+    let codes: Vec<WarningCode> = trace.warnings.iter().map(|w| w.code).collect();
+    assert_eq!(
+        codes,
+        vec![WarningCode::ContextUnknown],
+        "{:?}",
+        trace.warnings
+    );
+    assert!(trace.warnings[0].message.contains("--max-model-len"));
+    // Once per run.
+    let _ = a.agent().mass(&frames, &[], Some("mug"), &mut trace);
+    assert_eq!(trace.warnings.len(), 1);
 }

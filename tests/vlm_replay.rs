@@ -111,6 +111,9 @@ fn a_vlm_replay_gives_the_servers_mass_and_its_run_file_replays_without_the_serv
             &base,
             "--model",
             MODEL,
+            // The loopback server's context, as a user of vLLM or llama-server declares it.
+            "--num-ctx",
+            "32768",
             // A server other than the OpenAI API gets a key only from a variable named for it.
             "--api-key-env",
             "PHYSQUANT_TEST_SERVER_KEY",
@@ -604,6 +607,8 @@ fn paper_prompts_are_sent_character_for_character() {
             MODEL,
             "--detector",
             "embedded",
+            "--num-ctx",
+            "32768",
             "--json",
         ],
         tmp.path(),
@@ -663,6 +668,8 @@ fn the_paper_prompts_do_not_ask_again_when_no_answer_is_stated() {
             MODEL,
             "--detector",
             "embedded",
+            "--num-ctx",
+            "32768",
             "--json",
             "--prompts",
             set,

@@ -120,6 +120,11 @@ pub struct ModelArgs {
     /// re-ask) or physquant (the project's own set).
     #[arg(long, value_enum)]
     pub prompts: Option<crate::contracts::PromptSet>,
+    /// The model's context length in tokens: sent to Ollama (default: estimated from each
+    /// request); for an OpenAI-compatible server, the length it was started with (the API
+    /// cannot set it), checked against what is sent.
+    #[arg(long, value_name = "TOKENS")]
+    pub num_ctx: Option<u32>,
     /// Sampling temperature sent to the model. Default: none is sent, the server's own
     /// applies (OpenAI reasoning models accept no other).
     #[arg(long, value_name = "T")]
@@ -146,7 +151,7 @@ impl ModelArgs {
             max_image_side: None,
             concurrency: self.concurrency,
             temperature: self.temperature,
-            num_ctx: None,
+            num_ctx: self.num_ctx,
             prompts: self.prompts,
         };
         match &self.profile {

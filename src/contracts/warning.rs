@@ -90,6 +90,9 @@ named_enum! {
         ModelRefused = "model_refused",
         /// The server's safety filters blocked the reply or the prompt.
         ReplyBlocked = "reply_blocked",
+        /// The requests need more context than a local OpenAI-compatible server may hold,
+        /// and the API cannot say so.
+        ContextUnknown = "context_unknown",
         ToolSelectionUnparsed = "tool_selection_unparsed",
         UnknownTool = "unknown_tool",
         ImageEncoding = "image_encoding",

@@ -34,7 +34,8 @@ pub struct ModelConfig {
     /// Sampling temperature (`--temperature`, a profile's `temperature`); None: nothing is
     /// sent and the server's default applies (reasoning models accept no other).
     pub temperature: Option<f64>,
-    /// Ollama's context length (`num_ctx` in a profile); None: estimated per request.
+    /// The context length (`--num-ctx`, a profile's `num_ctx`): sent to Ollama (None:
+    /// estimated per request); for OpenAI-compatible servers, the one they were started with.
     pub num_ctx: Option<u32>,
     /// `recorded`: the run file with the exchanges.
     pub recorded_from: Option<PathBuf>,
@@ -143,13 +144,6 @@ impl std::fmt::Debug for Connection {
 
 /// The key of a backend, from the environment, and where it came from; an error when the
 /// backend needs one and the variable is unset or empty.
-/// Whether a base URL is the OpenAI API's own host (over https), whatever its path or
-/// trailing slash: the only server `OPENAI_API_KEY` is ever sent to.
-pub fn is_openai_api(base_url: &str) -> bool {
-    reqwest::Url::parse(base_url.trim())
-        .is_ok_and(|u| u.scheme() == "https" && u.host_str() == Some("api.openai.com"))
-}
-
 fn key_for(cfg: &ModelConfig, base_url: &str) -> Result<ApiKey, OpenError> {
     key_from(cfg, base_url, |v| std::env::var(v).ok())
 }
@@ -160,7 +154,7 @@ fn key_from(
     base_url: &str,
     env: impl Fn(&str) -> Option<String>,
 ) -> Result<ApiKey, OpenError> {
-    let openai_api = cfg.backend == Backend::Openai && is_openai_api(base_url);
+    let openai_api = cfg.backend == Backend::Openai && openai::is_openai_api(base_url);
     // Another server (vLLM, llama-server, a LAN host) gets only the key of the variable the
     // user names for it, never OPENAI_API_KEY.
     let own = match cfg.backend {
@@ -233,6 +227,8 @@ impl Connection {
                 http: http()?,
                 settings: cfg.http.clone(),
                 temperature: cfg.temperature,
+                context: Default::default(),
+                declared_context: cfg.num_ctx,
             }),
             Backend::Gemini => Client::Gemini(gemini::Gemini {
                 base_url,
@@ -374,6 +370,12 @@ impl Model for Connection {
                 .into_iter()
                 .map(|m| Warning::new(WarningStage::Vlm, WarningCode::RecordedMismatch, m))
                 .collect(),
+            Client::OpenAi(o) => o
+                .context
+                .take_warning(o.declared_context)
+                .map(|m| Warning::new(WarningStage::Vlm, WarningCode::ContextUnknown, m))
+                .into_iter()
+                .collect(),
             _ => Vec::new(),
         }
     }
@@ -406,7 +408,7 @@ mod tests {
             "https://api.openai.com/v1/",
             " https://API.openai.com/v1 ",
         ] {
-            assert!(is_openai_api(url), "{url}");
+            assert!(openai::is_openai_api(url), "{url}");
         }
         for url in [
             "http://api.openai.com/v1",
@@ -415,7 +417,7 @@ mod tests {
             "https://example.net/api.openai.com/v1",
             "http://127.0.0.1:8080/v1",
         ] {
-            assert!(!is_openai_api(url), "{url}");
+            assert!(!openai::is_openai_api(url), "{url}");
         }
         // The missing-key check sees through a trailing slash.
         let none = |_: &str| None;

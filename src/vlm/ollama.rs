@@ -41,10 +41,17 @@ fn image_tokens(img: &crate::contracts::model::Image) -> u64 {
 /// Room for the reply, reasoning included.
 const REPLY_TOKENS: u64 = 4096;
 
-/// The context a request needs: its text (a token per three characters, an overestimate for
-/// English), its images, and room for the reply; in steps of 1024, at least 8192.
+/// The context a request needs: its prompt ([`prompt_tokens`]) and room for the reply; in
+/// steps of 1024, at least 8192.
 pub fn context_for(req: &Request) -> u32 {
-    let mut tokens = REPLY_TOKENS;
+    let tokens = prompt_tokens(req) + REPLY_TOKENS;
+    (tokens.div_ceil(1024) * 1024).clamp(8192, 1 << 20) as u32
+}
+
+/// The tokens a request's prompt takes at most: its text (a token per three characters, an
+/// overestimate for English) and its images ([`image_tokens`]).
+pub fn prompt_tokens(req: &Request) -> u64 {
+    let mut tokens = 0;
     let mut count = |parts: &[Part]| {
         for p in parts {
             tokens += match p {
@@ -60,7 +67,7 @@ pub fn context_for(req: &Request) -> u32 {
         }
     }
     count(&req.parts);
-    (tokens.div_ceil(1024) * 1024).clamp(8192, 1 << 20) as u32
+    tokens
 }
 
 /// A turn's parts as messages in their order: the texts between two images in one message,

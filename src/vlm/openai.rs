@@ -11,6 +11,13 @@ use crate::contracts::model::{Part, Reply, Request, Stop, StopKind, Turn, Usage}
 
 pub const DEFAULT_BASE_URL: &str = "https://api.openai.com/v1";
 
+/// Whether a base URL is the OpenAI API's own host (over https), whatever its path or
+/// trailing slash: the only server `OPENAI_API_KEY` is ever sent to.
+pub fn is_openai_api(base_url: &str) -> bool {
+    reqwest::Url::parse(base_url.trim())
+        .is_ok_and(|u| u.scheme() == "https" && u.host_str() == Some("api.openai.com"))
+}
+
 #[derive(Debug)]
 pub struct OpenAi {
     pub base_url: String,
@@ -20,6 +27,47 @@ pub struct OpenAi {
     pub settings: HttpSettings,
     /// Sent only when set: reasoning models answer 400 to any value but their default.
     pub temperature: Option<f64>,
+    /// The largest context a request needed, for servers that cannot be told (below).
+    pub context: ContextNote,
+    /// The context the server was started with, as the user declares it (`--num-ctx`).
+    pub declared_context: Option<u32>,
+}
+
+/// The context length an OpenAI-compatible server cannot be told: the chat-completions API
+/// has no field for it, and local servers start with small ones (Ollama's OpenAI endpoint
+/// and llama-server default to 4096 tokens and cut longer prompts). The largest need is kept,
+/// to warn once.
+#[derive(Debug, Default)]
+pub struct ContextNote {
+    needed: std::sync::atomic::AtomicU32,
+    warned: std::sync::atomic::AtomicBool,
+}
+
+/// The context local OpenAI-compatible servers may have unless told otherwise.
+pub const SMALL_CONTEXT: u32 = 4096;
+
+impl ContextNote {
+    /// A request of `tokens` was sent.
+    pub fn needs(&self, tokens: u32) {
+        self.needed
+            .fetch_max(tokens, std::sync::atomic::Ordering::Relaxed);
+    }
+
+    /// The warning, once, when a request needed more than the server is known to hold
+    /// (`declared`, else [`SMALL_CONTEXT`]).
+    pub fn take_warning(&self, declared: Option<u32>) -> Option<String> {
+        use std::sync::atomic::Ordering::Relaxed;
+        let needed = self.needed.load(Relaxed);
+        let holds = declared.unwrap_or(SMALL_CONTEXT);
+        (needed > holds && !self.warned.swap(true, Relaxed)).then(|| {
+            format!(
+                "a request needed about {needed} tokens of context, and an OpenAI-compatible \
+                 server cannot be told its context length: make sure the server holds that \
+                 much (vLLM --max-model-len, llama-server -c, Ollama OLLAMA_CONTEXT_LENGTH) \
+                 and say so with --num-ctx, or it may cut the prompt"
+            )
+        })
+    }
 }
 
 fn content(parts: &[Part]) -> Value {
@@ -71,6 +119,11 @@ impl OpenAi {
 
     pub async fn complete(&self, req: &Request, seed: u64) -> Result<(Reply, u32), VlmError> {
         let url = self.url();
+        if !is_openai_api(&self.base_url) {
+            // The prompt and a modest answer's room.
+            let tokens = super::ollama::prompt_tokens(req) + 1024;
+            self.context.needs(tokens.min(u32::MAX as u64) as u32);
+        }
         let mut headers = Vec::new();
         if !self.key.is_empty() {
             headers.push(("authorization", format!("Bearer {}", self.key.expose())));
