@@ -208,6 +208,21 @@ mod tests {
     }
 
     #[test]
+    fn the_readmes_profiles_parse() {
+        let readme = include_str!("../../README.md");
+        let start = readme.find("```toml\n").expect("a toml block") + 8;
+        let end = start + readme[start..].find("```").unwrap();
+        let c: ConfigFile = toml::from_str(&readme[start..end]).unwrap();
+        let local = &c.profiles["qwen-local"];
+        assert_eq!(local.prompts, Some(crate::contracts::PromptSet::Paper));
+        assert_eq!(local.num_ctx, Some(32768));
+        assert_eq!(local.api_key_env.as_deref(), Some("VLLM_API_KEY"));
+        let resolved = resolve(local, None).unwrap();
+        assert_eq!(resolved.connection.num_ctx, Some(32768));
+        assert_eq!(resolved.connection.temperature, None);
+    }
+
+    #[test]
     fn grounding_dino_needs_its_server_unless_recorded() {
         let p = Profile {
             backend: Some(Backend::Openai),
