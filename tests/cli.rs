@@ -113,3 +113,43 @@ fn a_closed_stdout_is_not_an_error() {
     let out = child.wait_with_output().unwrap();
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
 }
+
+#[test]
+fn errors_say_each_cause_once() {
+    let tmp = crate::common::TempDir::new("once");
+    let dir = tmp.path().to_str().unwrap().to_owned();
+    for (args, cause) in [
+        (vec!["replay", "missing.mcap"], "No such file or directory"),
+        (vec!["inspect", "missing.mcap"], "No such file or directory"),
+        (vec!["inspect", dir.as_str()], "Is a directory"),
+        (
+            vec!["import", "r3d", "missing.r3d", "out.mcap"],
+            "No such file or directory",
+        ),
+        (
+            vec![
+                "replay",
+                "missing.mcap",
+                "--config",
+                "missing.toml",
+                "--profile",
+                "p",
+            ],
+            "No such file or directory",
+        ),
+    ] {
+        let o = crate::common::run_in(tmp.path(), &args);
+        let err = String::from_utf8_lossy(&o.stderr);
+        assert_eq!(o.status.code(), Some(1), "{args:?}: {err}");
+        assert_eq!(
+            err.matches(cause).count(),
+            1,
+            "{args:?} says its cause {} times: {err}",
+            err.matches(cause).count()
+        );
+        assert!(
+            err.contains("missing") || err.contains(&dir),
+            "{args:?} names the file: {err}"
+        );
+    }
+}

@@ -39,10 +39,11 @@ const UNCLOSED_LENGTH: u64 = 1 << 62;
 
 #[derive(Debug, thiserror::Error)]
 pub enum ReadError {
-    #[error("cannot open {}: {source}", path.display())]
+    // The I/O error is said in the message, not also chained as a source: each cause once.
+    #[error("cannot open {}: {cause}", path.display())]
     Open {
         path: PathBuf,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("not an MCAP file ({detail}): {}", path.display())]
     NotMcap { path: PathBuf, detail: String },
@@ -57,11 +58,11 @@ pub enum ReadError {
         offset: u64,
         length: u64,
     },
-    #[error("read error at byte {offset}: {source}: {}", path.display())]
+    #[error("read error at byte {offset} of {}: {cause}", path.display())]
     Io {
         path: PathBuf,
         offset: u64,
-        source: std::io::Error,
+        cause: std::io::Error,
     },
     #[error("{detail}: {}", path.display())]
     Damaged { path: PathBuf, detail: String },
@@ -258,13 +259,13 @@ impl McapSource {
         let path = path.as_ref().to_path_buf();
         let file = File::open(&path).map_err(|source| ReadError::Open {
             path: path.clone(),
-            source,
+            cause: source,
         })?;
         let len = file
             .metadata()
             .map_err(|source| ReadError::Open {
                 path: path.clone(),
-                source,
+                cause: source,
             })?
             .len();
         Self::build(path, Backing::File(file), len)
@@ -437,7 +438,7 @@ impl McapSource {
         ReadError::Io {
             path: self.path.clone(),
             offset,
-            source,
+            cause: source,
         }
     }
 
