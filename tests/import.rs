@@ -531,3 +531,57 @@ fn folder_layouts_tum_and_physquantagent_and_bad_folders() {
         "{err:#}"
     );
 }
+
+#[test]
+fn both_compressed_depth_forms_decode_to_metres() {
+    use physquant::capture::decode::{compressed_image, ImageData};
+    let data = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("tests/data");
+    let truth: serde_json::Value =
+        serde_json::from_slice(&std::fs::read(data.join("compressed_depth.json")).unwrap())
+            .unwrap();
+    let grid = |k: &str| -> Vec<f64> {
+        truth[k]
+            .as_array()
+            .unwrap()
+            .iter()
+            .flat_map(|r| r.as_array().unwrap().iter().map(|v| v.as_f64().unwrap()))
+            .collect()
+    };
+    let (depth, decoded32) = (grid("depth_m"), grid("decoded_32fc1_m"));
+    for (file, format) in [
+        ("compressed_depth_16uc1.bin", "16UC1; compressedDepth"),
+        ("compressed_depth_32fc1.bin", "32FC1; compressedDepth"),
+        ("compressed_depth_32fc1.bin", "32FC1; compressedDepth png"),
+    ] {
+        let bytes = std::fs::read(data.join(file)).unwrap();
+        let ImageData::Depth(d) = compressed_image(format, &bytes).unwrap() else {
+            panic!("{file}: not depth");
+        };
+        assert_eq!((d.width, d.height), (8, 6));
+        for (i, (&got, &want)) in d.data.iter().zip(&depth).enumerate() {
+            if want == 0.0 {
+                assert_eq!(got, 0.0, "{file} pixel {i} is invalid");
+                continue;
+            }
+            if format.starts_with("32FC1") {
+                // The formula's own value, and the truth within the quantisation step
+                // (inverse depth in steps of 1/a: at 9 m about 8 mm).
+                assert!(
+                    (got as f64 - decoded32[i]).abs() < 1e-4 * decoded32[i],
+                    "{file} {i}: {got} vs {}",
+                    decoded32[i]
+                );
+                let step = want * want / truth["depth_quant_a"].as_f64().unwrap();
+                assert!(
+                    (got as f64 - want).abs() <= step + 1e-6,
+                    "{file} {i}: {got} vs {want}"
+                );
+            } else {
+                assert!(
+                    (got as f64 - want).abs() < 0.0006,
+                    "{file} {i}: {got} vs {want}"
+                );
+            }
+        }
+    }
+}

@@ -491,19 +491,46 @@ fn limits() -> image::Limits {
     l
 }
 
-/// Decodes a JPEG or PNG; a 16-bit grayscale PNG is depth in millimetres.
+/// How a compressedDepth PNG holds depth.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum DepthPng {
+    /// Millimetres (`16UC1`, `mono16`, and plain 16-bit PNGs).
+    Millimetres,
+    /// `32FC1; compressedDepth`: quantised inverse depth, depth = a / (v - b), 0 invalid.
+    InverseDepth { a: f32, b: f32 },
+}
+
+/// Decodes a JPEG or PNG; a 16-bit grayscale PNG is depth in millimetres, or, in
+/// compressed_depth_image_transport's `"32FC1; compressedDepth"` form, quantised inverse
+/// depth with its two parameters in the 12-byte header (int32 format, float32 depthQuantA,
+/// float32 depthQuantB).
 pub fn compressed_image(format: &str, data: &[u8]) -> Result<ImageData, String> {
-    let data = if format.contains("compressedDepth") {
+    let (data, depth_png) = if format.contains("compressedDepth") {
         // image_transport's compressedDepth: a 12-byte configuration header, then a 16-bit PNG.
         if data.len() > 12 && data[12..].starts_with(b"\x89PNG") {
-            &data[12..]
+            let original = format.split(';').next().unwrap_or("").trim();
+            let kind = if original.eq_ignore_ascii_case("32FC1") {
+                let f =
+                    |i: usize| f32::from_le_bytes([data[i], data[i + 1], data[i + 2], data[i + 3]]);
+                let (a, b) = (f(4), f(8));
+                if !(a.is_finite() && b.is_finite() && a > 0.0) {
+                    return Err(format!(
+                        "compressedDepth format {format:?}: the header's quantisation parameters \
+                         are not usable (depthQuantA {a}, depthQuantB {b})"
+                    ));
+                }
+                DepthPng::InverseDepth { a, b }
+            } else {
+                DepthPng::Millimetres
+            };
+            (&data[12..], kind)
         } else {
             return Err(format!(
                 "compressedDepth format {format:?} without a 16-bit PNG payload is not supported"
             ));
         }
     } else {
-        data
+        (data, DepthPng::Millimetres)
     };
     let fmt = if data.starts_with(&[0xFF, 0xD8, 0xFF]) {
         image::ImageFormat::Jpeg
@@ -532,7 +559,18 @@ pub fn compressed_image(format: &str, data: &[u8]) -> Result<ImageData, String> 
                 data: d
                     .into_raw()
                     .into_iter()
-                    .map(|mm| mm as f32 * 0.001)
+                    .map(|v| match depth_png {
+                        DepthPng::Millimetres => v as f32 * 0.001,
+                        DepthPng::InverseDepth { .. } if v == 0 => 0.0,
+                        DepthPng::InverseDepth { a, b } => {
+                            let d = a / (v as f32 - b);
+                            if d.is_finite() && d > 0.0 {
+                                d
+                            } else {
+                                0.0
+                            }
+                        }
+                    })
                     .collect(),
             })
         }
