@@ -249,13 +249,15 @@ pub struct Contents {
 
 /// Bulk densities: granulated sugar 800–880, table salt 1150–1250, wheat flour ~590, raw
 /// rice 750–850, ground coffee 330–450, breakfast cereal flakes 100–200, dry pasta 400–500,
-/// nuts 500–600, crackers and biscuits stacked in sleeves 200–350 (baked cracker pieces are
-/// 0.3–0.45 g/cm³), potato chips 60–100 (Engineering ToolBox, "Bulk Density – Food
+/// nuts 500–600, potato chips 60–100 (Engineering ToolBox, "Bulk Density – Food
 /// Products"; FAO/INFOODS Density Database v2). Liquids: water 1000; juice and soft drinks
 /// 1030–1050; milk 1030; vegetable oil 920; vinegar 1010; liquid soap, shampoo and dish
 /// detergent 1010–1050; household bleach (5–8% hypochlorite) 1080–1110; prepared mustard
 /// 1050–1100; ketchup 1100–1150; mayonnaise ~910; honey ~1420; syrup ~1330; soups and
 /// canned vegetables in brine 1020–1060 (FAO/INFOODS; manufacturers' safety data sheets).
+/// Crackers and biscuits have no handbook value: a typical 250 g box of crackers
+/// (16 x 6 x 21 cm, 2 L; the table's prior below) holds them at 125 kg/m³ of the box, so at
+/// the boxes' 88% fill about 145 kg/m³, with a wide spread (wafers and cookies pack denser).
 #[rustfmt::skip]
 pub const CONTENTS: &[Contents] = &[
     Contents { words: &["sugar"], name: "granulated sugar", density_kg_m3: 850.0, usual: "box", spread: 1.1 },
@@ -266,7 +268,7 @@ pub const CONTENTS: &[Contents] = &[
     Contents { words: &["cereal", "cornflakes", "flakes", "oats", "oatmeal"], name: "cereal", density_kg_m3: 150.0, usual: "box", spread: 1.4 },
     Contents { words: &["pasta", "spaghetti", "macaroni"], name: "dry pasta", density_kg_m3: 450.0, usual: "box", spread: 1.25 },
     Contents { words: &["nut", "nuts", "cashews", "peanuts", "almonds"], name: "nuts", density_kg_m3: 550.0, usual: "can", spread: 1.2 },
-    Contents { words: &["cracker", "crackers", "cookie", "cookies", "biscuit", "biscuits", "wafer", "wafers"], name: "crackers", density_kg_m3: 270.0, usual: "box", spread: 1.35 },
+    Contents { words: &["cracker", "crackers", "cookie", "cookies", "biscuit", "biscuits", "wafer", "wafers"], name: "crackers", density_kg_m3: 145.0, usual: "box", spread: 1.5 },
     Contents { words: &["chips", "crisps"], name: "potato chips", density_kg_m3: 80.0, usual: "bag", spread: 1.4 },
     Contents { words: &["water"], name: "water", density_kg_m3: 1000.0, usual: "bottle", spread: 1.05 },
     Contents { words: &["juice", "soda", "cola", "lemonade", "beer", "drink", "beverage"], name: "beverage", density_kg_m3: 1040.0, usual: "bottle", spread: 1.05 },
