@@ -4,6 +4,7 @@
 mod common;
 
 mod architecture;
+mod bad_inputs;
 mod cli;
 mod contracts_doc;
 mod damage;

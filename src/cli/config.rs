@@ -102,8 +102,13 @@ pub fn load_config(path: Option<&Path>) -> anyhow::Result<ConfigFile> {
     };
     let text = std::fs::read_to_string(&p)
         .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", p.display()))?;
-    toml::from_str(&text)
-        .map_err(|e| anyhow::anyhow!("{} is not a valid physquant.toml: {e}", p.display()))
+    // A config file the user wrote wrong is a settings error, as a wrong flag is (exit 2).
+    toml::from_str(&text).map_err(|e| {
+        usage(format!(
+            "{} is not a valid physquant.toml: {e}",
+            p.display()
+        ))
+    })
 }
 
 /// The named profile of the config file (an unknown name is a usage error naming the ones

@@ -133,12 +133,47 @@ fn model_side(
     config::resolve(&p, recorded_from).map(Some)
 }
 
+/// A prompt must touch the image it is given on (the first frame's): a box or point outside
+/// it is a mistake in the arguments, not an object to look for.
+fn check_prompt_in_image(
+    capture: &Capture,
+    roi: Option<[f64; 4]>,
+    point: Option<[f64; 2]>,
+) -> anyhow::Result<()> {
+    if roi.is_none() && point.is_none() || capture.frame_count() == 0 {
+        return Ok(());
+    }
+    let Ok(first) = capture.load_frame(0) else {
+        // An unreadable first frame is reported by the run itself.
+        return Ok(());
+    };
+    let (w, h) = (first.color.width() as f64, first.color.height() as f64);
+    if let Some(r) = roi {
+        if r[2] <= 0.0 || r[3] <= 0.0 || r[0] >= w || r[1] >= h {
+            return Err(usage(format!(
+                "the --roi box {},{},{},{} lies outside the {w}x{h} image of frame 0",
+                r[0], r[1], r[2], r[3]
+            )));
+        }
+    }
+    if let Some(p) = point {
+        if !(0.0..w).contains(&p[0]) || !(0.0..h).contains(&p[1]) {
+            return Err(usage(format!(
+                "the --point {},{} lies outside the {w}x{h} image of frame 0",
+                p[0], p[1]
+            )));
+        }
+    }
+    Ok(())
+}
+
 /// Resolves the replay's settings once.
 pub fn resolve(args: &ReplayArgs, capture: &Capture) -> anyhow::Result<ReplayConfig> {
     let earlier = earlier_run(capture);
     let run_file = capture.is_run_file;
     let roi = args.roi.or(earlier.roi);
     let point = args.point.or(earlier.point);
+    check_prompt_in_image(capture, roi, point)?;
     let profile = args.model.profile()?;
     let recorded_side =
         (run_file && earlier.prompt_max_side > 0).then_some(earlier.prompt_max_side);
