@@ -62,6 +62,30 @@ fn every_bad_input_gets_its_exit_code_and_says_what_is_wrong() {
     let broken_zip = write(dir, "broken.r3d", b"PK\x03\x04 not really a zip");
     let bad_toml = write(dir, "bad.toml", b"[profiles.p]\nbakend = \"openai\"\n");
     let mug = recording("mug.mcap");
+    // A color image and a depth image that is zero (no depth) everywhere.
+    let color = dir.join("color.png");
+    image::RgbImage::from_pixel(64, 48, image::Rgb([100, 120, 140]))
+        .save(&color)
+        .unwrap();
+    let depth = dir.join("depth.png");
+    image::ImageBuffer::<image::Luma<u16>, Vec<u16>>::new(64, 48)
+        .save(&depth)
+        .unwrap();
+    let (color, depth) = (color.display().to_string(), depth.display().to_string());
+    let no_depth = dir.join("no_depth.mcap").display().to_string();
+    let o = crate::common::run_in(
+        dir,
+        &[
+            "import", "frames", "--color", &color, "--depth", &depth, "--fx", "50", "--fy", "50",
+            "--cx", "32", "--cy", "24", &no_depth,
+        ],
+    );
+    assert_eq!(
+        o.status.code(),
+        Some(0),
+        "{}",
+        String::from_utf8_lossy(&o.stderr)
+    );
 
     // Model servers that misbehave as real ones do.
     let garbage =
@@ -184,6 +208,20 @@ fn every_bad_input_gets_its_exit_code_and_says_what_is_wrong() {
             2,
             &["--frames"],
         ),
+        row(
+            "missing intrinsics",
+            &[
+                "import", "frames", "--color", &color, "--depth", &depth, "x.mcap",
+            ],
+            1,
+            &["no fx", "--fx --fy --cx --cy"],
+        ),
+        row(
+            "zero depth everywhere",
+            &["replay", &no_depth],
+            1,
+            &["too little depth", "no object found", "--roi"],
+        ),
     ];
     rows.push(row(
         "a ROS 2 bag without camera images",
@@ -242,5 +280,5 @@ fn every_bad_input_gets_its_exit_code_and_says_what_is_wrong() {
         assert!(!err.contains("panicked"), "{}: {err}", r.what);
     }
     assert!(failures.is_empty(), "{}", failures.join("\n---\n"));
-    assert_eq!(rows.len(), 18, "every row ran");
+    assert_eq!(rows.len(), 20, "every row ran");
 }
