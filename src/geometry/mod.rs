@@ -113,6 +113,13 @@ impl Rng {
     }
 }
 
+/// The value at quantile `q` (0..=1) of a non-empty slice: the element at rank
+/// round((n - 1) q) (reorders the slice, in linear time).
+pub fn quantile(values: &mut [f64], q: f64) -> f64 {
+    let n = ((values.len() - 1) as f64 * q.clamp(0.0, 1.0)).round() as usize;
+    *values.select_nth_unstable_by(n, f64::total_cmp).1
+}
+
 /// Median of a slice (sorts it); None when empty.
 pub fn median(values: &mut [f64]) -> Option<f64> {
     if values.is_empty() {

@@ -220,10 +220,12 @@ pub fn run(
     drop(contributions);
     record::single_view_masses(&mut outputs, singles);
     let reference = prompt::reference_frame(&outputs);
-    scale::check_plausible(&outputs, reference, fused.as_ref(), &mut warnings);
+    let scale_doubt = scale::check_plausible(&outputs, reference, fused.as_ref(), &mut warnings);
     let inputs = prompt::Inputs {
         frames: &frames,
         outputs: &outputs,
+        reference,
+        scale_doubt,
         fused: fused.as_ref(),
         tools: &tools,
         label,

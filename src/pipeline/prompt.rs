@@ -336,6 +336,10 @@ pub fn cross_section_sheet(
 pub struct Inputs<'a> {
     pub frames: &'a [RgbdFrame],
     pub outputs: &'a [FrameOutput],
+    /// The frame to draw from ([`reference_frame`]), its position among the outputs.
+    pub reference: Option<usize>,
+    /// The reference frame's scale lengths in doubt, marked on its scale image.
+    pub scale_doubt: Option<super::scale::Doubt>,
     pub fused: Option<&'a Fused>,
     /// The tools whose images are made, in any order (they are drawn in the paper's).
     pub tools: &'a [Tool],
@@ -374,7 +378,7 @@ pub fn tool_images(
     trace: &mut Trace,
 ) -> anyhow::Result<Prompts> {
     let outputs = inp.outputs;
-    let reference = reference_frame(outputs);
+    let reference = inp.reference;
     let mut images = Vec::new();
     let Some(r) = reference else {
         return Ok(Prompts { reference, images });
@@ -410,10 +414,7 @@ pub fn tool_images(
                         .as_ref()
                         .filter(|_| want(Tool::ScaleEstimation))
                         .map(|s| {
-                            let doubt = inp
-                                .fused
-                                .and_then(|fu| super::scale::implausible(s, fu))
-                                .map(|d| d.short());
+                            let doubt = inp.scale_doubt.map(|d| d.short());
                             jpeg(scale_image(
                                 &f.color,
                                 &det.mask_color,

@@ -269,27 +269,25 @@ pub fn implausible(scale: &ScaleResult, fused: &Fused) -> Option<Doubt> {
     })
 }
 
-/// The warning for the frame whose scale image a model is shown, when its lengths are
-/// implausible.
+/// The doubt on the frame whose scale image a model is shown, when its lengths are
+/// implausible, with its warning.
 pub fn check_plausible(
     outputs: &[FrameOutput],
     reference: Option<usize>,
     fused: Option<&Fused>,
     warnings: &mut Warnings,
-) {
-    let Some((o, f)) = reference.map(|r| &outputs[r]).zip(fused) else {
-        return;
-    };
-    if let Some(doubt) = o.scale.as_ref().and_then(|s| implausible(s, f)) {
-        warnings.push(
-            Warning::new(
-                WarningStage::Scale,
-                WarningCode::ScaleImplausible,
-                doubt.message(),
-            )
-            .at_frame(o.index),
-        );
-    }
+) -> Option<Doubt> {
+    let (o, f) = reference.map(|r| &outputs[r]).zip(fused)?;
+    let doubt = implausible(o.scale.as_ref()?, f)?;
+    warnings.push(
+        Warning::new(
+            WarningStage::Scale,
+            WarningCode::ScaleImplausible,
+            doubt.message(),
+        )
+        .at_frame(o.index),
+    );
+    Some(doubt)
 }
 
 pub fn measure_frames(

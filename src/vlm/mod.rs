@@ -123,6 +123,42 @@ impl Default for HttpSettings {
     }
 }
 
+/// Tokens an image takes at most among the vision models local servers serve: Qwen2.5-VL and
+/// Qwen3-VL one per 28x28 pixels, LLaVA 576 for any image.
+fn image_tokens(img: &Image) -> u64 {
+    let dims = image::ImageReader::new(std::io::Cursor::new(&img.bytes))
+        .with_guessed_format()
+        .ok()
+        .and_then(|r| r.into_dimensions().ok());
+    let qwen = dims.map_or(0, |(w, h)| {
+        (w as u64).div_ceil(28) * (h as u64).div_ceil(28) + 2
+    });
+    qwen.max(576)
+}
+
+/// The tokens a request's prompt takes at most: its text (a token per three characters, an
+/// overestimate for English) and its images ([`image_tokens`]).
+pub fn prompt_tokens(req: &Request) -> u64 {
+    use crate::contracts::model::{Part, Turn};
+    let mut tokens = 0;
+    let mut count = |parts: &[Part]| {
+        for p in parts {
+            tokens += match p {
+                Part::Text(t) => (t.chars().count() as u64).div_ceil(3),
+                Part::Image(i) => image_tokens(i),
+            };
+        }
+    };
+    for t in &req.history {
+        match t {
+            Turn::User(parts) => count(parts),
+            Turn::Model { text, .. } => count(&[Part::Text(text.clone())]),
+        }
+    }
+    count(&req.parts);
+    tokens
+}
+
 /// Whether a failed HTTP call may clear on its own, and the wait the server asked for.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct RetryPolicy {

@@ -25,49 +25,14 @@ pub struct Ollama {
     pub num_ctx: Option<u32>,
 }
 
-/// Tokens an image takes at most among the vision models Ollama serves: Qwen2.5-VL and
-/// Qwen3-VL one per 28x28 pixels, LLaVA 576 for any image.
-fn image_tokens(img: &crate::contracts::model::Image) -> u64 {
-    let dims = image::ImageReader::new(std::io::Cursor::new(&img.bytes))
-        .with_guessed_format()
-        .ok()
-        .and_then(|r| r.into_dimensions().ok());
-    let qwen = dims.map_or(0, |(w, h)| {
-        (w as u64).div_ceil(28) * (h as u64).div_ceil(28) + 2
-    });
-    qwen.max(576)
-}
-
 /// Room for the reply, reasoning included.
 const REPLY_TOKENS: u64 = 4096;
 
-/// The context a request needs: its prompt ([`prompt_tokens`]) and room for the reply; in
+/// The context a request needs: its prompt ([`super::prompt_tokens`]) and room for the reply; in
 /// steps of 1024, at least 8192.
 pub fn context_for(req: &Request) -> u32 {
-    let tokens = prompt_tokens(req) + REPLY_TOKENS;
+    let tokens = super::prompt_tokens(req) + REPLY_TOKENS;
     (tokens.div_ceil(1024) * 1024).clamp(8192, 1 << 20) as u32
-}
-
-/// The tokens a request's prompt takes at most: its text (a token per three characters, an
-/// overestimate for English) and its images ([`image_tokens`]).
-pub fn prompt_tokens(req: &Request) -> u64 {
-    let mut tokens = 0;
-    let mut count = |parts: &[Part]| {
-        for p in parts {
-            tokens += match p {
-                Part::Text(t) => (t.chars().count() as u64).div_ceil(3),
-                Part::Image(i) => image_tokens(i),
-            };
-        }
-    };
-    for t in &req.history {
-        match t {
-            Turn::User(parts) => count(parts),
-            Turn::Model { text, .. } => count(&[Part::Text(text.clone())]),
-        }
-    }
-    count(&req.parts);
-    tokens
 }
 
 /// A turn's parts as messages in their order: the texts between two images in one message,

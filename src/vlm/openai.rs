@@ -121,7 +121,7 @@ impl OpenAi {
         let url = self.url();
         if !is_openai_api(&self.base_url) {
             // The prompt and a modest answer's room.
-            let tokens = super::ollama::prompt_tokens(req) + 1024;
+            let tokens = super::prompt_tokens(req) + 1024;
             self.context.needs(tokens.min(u32::MAX as u64) as u32);
         }
         let mut headers = Vec::new();

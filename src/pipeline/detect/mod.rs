@@ -86,10 +86,7 @@ pub fn carry_prompt(frames: &[RgbdFrame], hints: &[FrameHint], seed: u64) -> Vec
         if us.len() < world.len() / 2 {
             continue;
         }
-        let q = |v: &mut Vec<f64>, f: f64| {
-            v.sort_by(f64::total_cmp);
-            v[((v.len() - 1) as f64 * f).round() as usize]
-        };
+        let q = crate::geometry::quantile;
         let (u0, u1, v0, v1) = (
             q(&mut us, 0.01),
             q(&mut us, 0.99),

@@ -13,7 +13,7 @@
 //! [`ACCEPT_M`] or [`ACCEPT_REL`] of the object's size leaves the free hull.
 
 use crate::contracts::PrimitiveKind;
-use crate::geometry::{convex_hull, polygon_area};
+use crate::geometry::{convex_hull, polygon_area, quantile};
 
 /// A fit explains the points when its residual is below this many metres …
 pub const ACCEPT_M: f64 = 0.004;
@@ -149,11 +149,6 @@ pub fn choose(fits: &[Fit], hint: Option<PrimitiveKind>) -> Option<Fit> {
     } else {
         fits.iter().find(|f| f.kind == PrimitiveKind::Hull).cloned()
     }
-}
-
-fn quantile(v: &mut [f64], q: f64) -> f64 {
-    let n = ((v.len() - 1) as f64 * q).round() as usize;
-    *v.select_nth_unstable_by(n, f64::total_cmp).1
 }
 
 /// Robust extents of the points along `angle` and across it: (lo, hi) of each.
@@ -339,11 +334,10 @@ fn solve3(m: [[f64; 3]; 3], v: [f64; 3]) -> Option<[f64; 3]> {
 
 /// A fitted round shape is plausible only when the camera sees its outside: the centre lies
 /// beyond the visible points, seen from the camera.
-fn seen_from_outside(centre: [f64; 2], radius: f64, xy: &[[f64; 2]], camera: [f64; 2]) -> bool {
+fn seen_from_outside(centre: [f64; 2], xy: &[[f64; 2]], camera: [f64; 2]) -> bool {
     let dist = |p: [f64; 2]| ((p[0] - camera[0]).powi(2) + (p[1] - camera[1]).powi(2)).sqrt();
     let mut d: Vec<f64> = xy.iter().map(|p| dist(*p)).collect();
-    let near = quantile(&mut d, 0.5);
-    dist(centre) > near && dist(centre) > radius
+    dist(centre) > quantile(&mut d, 0.5)
 }
 
 /// An upright cylinder, elliptic in general, with its axes along and across the line of
@@ -579,7 +573,7 @@ fn fit_sphere(pts: &[[f64; 3]], camera: [f64; 3], bx: &Fit) -> Option<Fit> {
     let cam_d =
         ((camera[0] - c[0]).powi(2) + (camera[1] - c[1]).powi(2) + (camera[2] - r).powi(2)).sqrt();
     let xy: Vec<[f64; 2]> = pts.iter().map(|p| [p[0], p[1]]).collect();
-    if cam_d <= r || !seen_from_outside(c, 0.0, &xy, [camera[0], camera[1]]) {
+    if cam_d <= r || !seen_from_outside(c, &xy, [camera[0], camera[1]]) {
         return None;
     }
     let residual = rms(pts, |p| {

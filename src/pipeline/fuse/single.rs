@@ -7,7 +7,7 @@ use nalgebra::Vector3;
 use super::primitive::{choose, fit_all, hint_from_label, Fit};
 use super::FuseFrame;
 use crate::contracts::{FuseMethod, Fused, Primitive};
-use crate::geometry::VoxelGrid;
+use crate::geometry::{quantile, VoxelGrid};
 
 /// Single view: the fitted primitive's extents and volume.
 pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fused, String> {
@@ -61,9 +61,7 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
     // primitive's own axes; the volume is the primitive's.
     let seen = |axis: &Vector3<f64>| {
         let mut t: Vec<f64> = pts.iter().map(|p| p.dot(axis)).collect();
-        t.sort_by(f64::total_cmp);
-        let q = |f: f64| t[((t.len() - 1) as f64 * f).round() as usize];
-        q(0.99) - q(0.01)
+        quantile(&mut t, 0.99) - quantile(&mut t, 0.01)
     };
     let [a, b, height] = fit.extents;
     let (a, b) = (a.max(seen(&e1)), b.max(seen(&e2)));

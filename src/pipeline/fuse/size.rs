@@ -4,7 +4,7 @@
 
 use nalgebra::Vector3;
 
-use crate::geometry::{min_area_rect, OrientedRect, VoxelGrid};
+use crate::geometry::{min_area_rect, quantile, OrientedRect, VoxelGrid};
 
 /// Size from the measured surface points that lie in the carved hull: robust extents along
 /// the grid's axes (the footprint's length and width) and the height of the top. More precise
@@ -46,10 +46,7 @@ pub fn robust_size(grid: &VoxelGrid, points: &[Vector3<f64>]) -> Option<(f64, f6
     if coords[0].len() < 50 {
         return None;
     }
-    let q = |v: &mut [f64], f: f64| -> f64 {
-        let n = ((v.len() - 1) as f64 * f).round() as usize;
-        *v.select_nth_unstable_by(n, f64::total_cmp).1
-    };
+    let q = quantile;
     let (lo, hi) = (0.003, 0.997);
     // The footprint's orientation, refined on the surface points: the angle whose robust
     // extents enclose the smallest area (coarse 3° steps, then 0.1°).
