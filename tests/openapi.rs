@@ -53,20 +53,30 @@ fn truncate(v: &Value) -> String {
     s.chars().take(1500).collect()
 }
 
+/// What a request asks for: "stage 1", "grounding", "ping", "re-ask" or "stage 2".
+fn kind(body: &Value) -> &'static str {
+    let text = body.to_string();
+    if body.get("response_format").is_some() {
+        "stage 1"
+    } else if text.contains("bbox_2d") {
+        "grounding"
+    } else if text.contains("pong") {
+        "ping"
+    } else if body["messages"].as_array().map_or(0, Vec::len) > 1 {
+        "re-ask"
+    } else {
+        "stage 2"
+    }
+}
+
 /// The loopback server's answers, by what is asked.
 fn answer(body: &Value) -> Value {
-    let text = body.to_string();
-    let turns = body["messages"].as_array().map_or(0, Vec::len);
-    let content = if body.get("response_format").is_some() {
-        "{\"tools\": [\"object_detection\", \"scale_estimation\"], \"reason\": \"find it, then measure it\"}"
-    } else if text.contains("bbox_2d") {
-        "[{\"bbox_2d\": [300, 200, 700, 800], \"label\": \"mug\"}]"
-    } else if text.contains("pong") {
-        "pong"
-    } else if turns > 1 {
-        "Answer: 0.36 kg"
-    } else {
-        "A mug, ceramic by the look of it."
+    let content = match kind(body) {
+        "stage 1" => "{\"tools\": [\"object_detection\", \"scale_estimation\"], \"reason\": \"find it, then measure it\"}",
+        "grounding" => "[{\"bbox_2d\": [300, 200, 700, 800], \"label\": \"mug\"}]",
+        "ping" => "pong",
+        "re-ask" => "Answer: 0.36 kg",
+        _ => "A mug, ceramic by the look of it.",
     };
     chat_completion(MODEL, content, None)
 }
@@ -131,20 +141,6 @@ fn every_request_and_reply_validates_against_openais_published_spec() {
     ]);
     let reqs = server.requests();
     let bodies: Vec<Value> = reqs.iter().map(|r| r.json()).collect();
-    let kind = |b: &Value| {
-        let t = b.to_string();
-        if b.get("response_format").is_some() {
-            "stage 1"
-        } else if t.contains("bbox_2d") {
-            "grounding"
-        } else if t.contains("pong") {
-            "ping"
-        } else if b["messages"].as_array().map_or(0, Vec::len) > 1 {
-            "re-ask"
-        } else {
-            "stage 2"
-        }
-    };
     let kinds: std::collections::BTreeSet<&str> = bodies.iter().map(kind).collect();
     assert_eq!(
         kinds,

@@ -91,6 +91,17 @@ fn exchange(h: &Harness, req: Request) -> (Result<Reply, VlmError>, Exchange) {
     h.connection.exchange(&req)
 }
 
+/// Stage 2 in one sentence.
+fn how_heavy() -> Request {
+    Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())])
+}
+
+/// A 64x64 grey PNG of level `c`, base64 (an image model's returned sheet).
+fn grey_png(c: u8) -> String {
+    let img = RgbImage::from_pixel(64, 64, Rgb([c, c, c]));
+    base64::engine::general_purpose::STANDARD.encode(physquant::draw::encode_png(&img).unwrap())
+}
+
 fn assert_no_key(what: &str, text: &str) {
     assert!(!text.contains(KEY), "the API key appears in {what}: {text}");
 }
@@ -256,10 +267,7 @@ fn a_429_is_retried_after_its_retry_after_and_then_succeeds() {
         "m",
     ));
     let t = Instant::now();
-    let (reply, ex) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, ex) = exchange(&a, how_heavy());
     let took = t.elapsed();
     assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
     assert_eq!(ex.attempts, 2);
@@ -276,10 +284,7 @@ fn a_500_that_never_recovers_fails_after_the_bounded_retries() {
         format!("{}/v1", server.url()),
         "m",
     ));
-    let (reply, ex) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, ex) = exchange(&a, how_heavy());
     let err = reply.unwrap_err().to_string();
     assert!(
         err.contains("HTTP 500") && err.contains("CUDA out of memory"),
@@ -303,10 +308,7 @@ fn a_dropped_connection_is_retried_and_the_record_counts_the_attempts() {
         format!("{}/v1", server.url()),
         "m",
     ));
-    let (reply, ex) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, ex) = exchange(&a, how_heavy());
     assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
     assert_eq!(server.requests().len(), 3, "two hang-ups, then the answer");
     assert_eq!(ex.attempts, 3);
@@ -321,10 +323,7 @@ fn a_server_that_keeps_hanging_up_fails_naming_the_attempts() {
         format!("{}/v1", server.url()),
         "m",
     ));
-    let (reply, ex) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, ex) = exchange(&a, how_heavy());
     let err = reply.unwrap_err().to_string();
     assert!(
         err.starts_with(&format!(
@@ -351,10 +350,7 @@ fn retries_stop_at_the_time_budget() {
     s.connection.http.retry_budget = Duration::from_secs(1);
     let a = agent(s);
     let t = Instant::now();
-    let (reply, ex) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, ex) = exchange(&a, how_heavy());
     let took = t.elapsed();
     assert!(reply.unwrap_err().to_string().contains("HTTP 429"));
     assert_eq!(server.requests().len(), 1);
@@ -370,10 +366,7 @@ fn retries_stop_at_the_time_budget() {
     s.connection.http.backoff = Duration::from_millis(200);
     let a = agent(s);
     let t = Instant::now();
-    let (reply, ex) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, ex) = exchange(&a, how_heavy());
     let took = t.elapsed();
     let err = reply.unwrap_err().to_string();
     assert!(err.contains("HTTP 503"), "{err}");
@@ -394,10 +387,7 @@ fn a_reply_slower_than_the_timeout_is_a_timeout_error() {
     s.connection.http.max_retries = 0;
     let a = agent(s);
     let t = Instant::now();
-    let (reply, _) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, _) = exchange(&a, how_heavy());
     let err = reply.unwrap_err();
     assert!(matches!(err, VlmError::Timeout { .. }), "{err}");
     assert!(err.to_string().contains("timed out after 0.3 s"), "{err}");
@@ -420,10 +410,7 @@ fn a_key_echoed_in_an_error_is_redacted() {
         format!("{}/v1", server.url()),
         "m",
     ));
-    let (reply, ex) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, ex) = exchange(&a, how_heavy());
     // The error as the client returns it, word for word: the body it quotes is redacted.
     let err = reply.unwrap_err().to_string();
     assert!(
@@ -513,11 +500,7 @@ fn gemini_keeps_thoughts_and_the_signature_and_sends_them_back_verbatim() {
 
 #[test]
 fn gemini_image_model_returns_the_last_non_thought_image() {
-    let png = |c: u8| {
-        let img = RgbImage::from_pixel(64, 64, Rgb([c, c, c]));
-        base64::engine::general_purpose::STANDARD.encode(physquant::draw::encode_png(&img).unwrap())
-    };
-    let (draft, fin) = (png(10), png(200));
+    let (draft, fin) = (grey_png(10), grey_png(200));
     let server = Server::start(move |_, _| {
         Response::json(gemini_reply(
             "gemini-2.5-flash-image",
@@ -966,12 +949,7 @@ fn a_gemini_model_that_does_not_think_is_asked_again_without_thoughts_and_not_as
         }
     });
     let a = agent(settings(Backend::Gemini, server.url(), "gemini-2.0-flash"));
-    let ask = || {
-        exchange(
-            &a,
-            Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-        )
-    };
+    let ask = || exchange(&a, how_heavy());
     let (reply, ex) = ask();
     assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
     assert_eq!(ex.attempts, 2);
@@ -1011,10 +989,7 @@ fn gemini_429s_wait_for_the_retry_info_in_their_body_unless_the_quota_is_daily()
     });
     let a = agent(settings(Backend::Gemini, server.url(), "gemini-2.5-flash"));
     let t = Instant::now();
-    let (reply, ex) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, ex) = exchange(&a, how_heavy());
     assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
     assert_eq!(ex.attempts, 2);
     assert!(
@@ -1028,10 +1003,7 @@ fn gemini_429s_wait_for_the_retry_info_in_their_body_unless_the_quota_is_daily()
     });
     let a = agent(settings(Backend::Gemini, daily.url(), "gemini-2.5-flash"));
     let t = Instant::now();
-    let (reply, ex) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, ex) = exchange(&a, how_heavy());
     assert!(
         matches!(reply, Err(VlmError::Http { status: 429, .. })),
         "{reply:?}"
@@ -1053,10 +1025,7 @@ fn openai_insufficient_quota_is_not_retried_and_retry_after_ms_is_honoured() {
         format!("{}/v1", broke.url()),
         "gpt-4o",
     ));
-    let (reply, ex) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, ex) = exchange(&a, how_heavy());
     assert!(reply.is_err());
     assert_eq!((ex.attempts, broke.requests().len()), (1, 1));
     let limited = Server::start(|_, n| {
@@ -1074,10 +1043,7 @@ fn openai_insufficient_quota_is_not_retried_and_retry_after_ms_is_honoured() {
         "gpt-4o",
     ));
     let t = Instant::now();
-    let (reply, ex) = exchange(
-        &a,
-        Request::new(Stage::Mass, vec![Part::Text("How heavy?".into())]),
-    );
+    let (reply, ex) = exchange(&a, how_heavy());
     assert_eq!(reply.unwrap().text, "Answer: 0.3 kg");
     assert_eq!(ex.attempts, 2);
     let took = t.elapsed();
@@ -1250,11 +1216,7 @@ fn ollama_keeps_the_order_of_frames_and_text_and_asks_for_the_context_it_needs()
 
 #[test]
 fn a_gemini_image_that_comes_only_in_a_thought_part_is_still_the_sheet() {
-    let png = |c: u8| {
-        let img = RgbImage::from_pixel(64, 64, Rgb([c, c, c]));
-        base64::engine::general_purpose::STANDARD.encode(physquant::draw::encode_png(&img).unwrap())
-    };
-    let only = png(120);
+    let only = grey_png(120);
     let server = Server::start(move |_, _| {
         Response::json(gemini_reply(
             "gemini-2.5-flash-image",
