@@ -162,6 +162,43 @@ impl RunWriter {
     }
 }
 
+/// The summary of a run file: its last `/physquant/estimate` record.
+pub fn read_summary(path: &Path) -> anyhow::Result<Summary> {
+    read_estimate(path).map(|(s, _)| s)
+}
+
+/// The summary of a run file and the log time of its estimate record.
+pub fn read_estimate(path: &Path) -> anyhow::Result<(Summary, u64)> {
+    let src = crate::mcapio::McapSource::open(path)?;
+    let ch = src.channel_by_topic(topics::ESTIMATE).ok_or_else(|| {
+        anyhow::anyhow!(
+            "{} has no {} channel: it is not a run file (write one with replay --results)",
+            path.display(),
+            topics::ESTIMATE
+        )
+    })?;
+    let loc = src.channel_messages(ch.id).last().ok_or_else(|| {
+        anyhow::anyhow!(
+            "{}: the {} channel is empty",
+            path.display(),
+            topics::ESTIMATE
+        )
+    })?;
+    let msg = src.read(loc)?;
+    #[derive(serde::Deserialize)]
+    struct Record {
+        summary: Summary,
+    }
+    let r: Record = serde_json::from_slice(&msg.data).map_err(|e| {
+        anyhow::anyhow!(
+            "{}: the {} record is not readable: {e}",
+            path.display(),
+            topics::ESTIMATE
+        )
+    })?;
+    Ok((r.summary, msg.log_time))
+}
+
 /// The run file as a pipeline recorder.
 pub struct RunRecorder {
     writer: RunWriter,
@@ -277,7 +314,13 @@ impl Recorder for RunRecorder {
                 frames: &replay.frames,
                 summary: &replay.summary,
             },
-        )
+        )?;
+        match &replay.summary.grasp {
+            Some(plan) => self
+                .writer
+                .json(topics::GRASP, "physquant.GraspPlan", t, plan),
+            None => Ok(()),
+        }
     }
 
     fn warning(&mut self, w: &Warning, at: (usize, u64)) -> anyhow::Result<()> {

@@ -62,6 +62,12 @@ fn the_contracts_page_names_every_warning_summary_key_channel_and_entity() {
             topics::VLM,
             topics::ESTIMATE,
             topics::WARNINGS,
+            topics::GRASP,
+            physquant::trial::topics::RECORD,
+            physquant::trial::topics::TELEMETRY,
+            physquant::trial::topics::JOINT_STATES,
+            physquant::trial::topics::CURRENT,
+            physquant::trial::topics::EVENTS,
         ],
     );
     assert!(
@@ -86,6 +92,8 @@ fn the_contracts_page_names_every_warning_summary_key_channel_and_entity() {
             paths::MASS,
             paths::MASS_PER_FRAME,
             paths::WARNINGS,
+            paths::GRASP,
+            paths::OBJECT_PRIMITIVE,
         ],
     );
     assert!(

@@ -9,6 +9,7 @@ mod cli;
 mod contracts_doc;
 mod damage;
 mod golden;
+mod grasp;
 mod import;
 mod mcap_conformance;
 mod openapi;

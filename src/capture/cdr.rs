@@ -141,6 +141,75 @@ impl<'a> Cdr<'a> {
     }
 }
 
+/// A writer of little-endian plain CDR (what ROS 2's default middleware sends), for the
+/// messages physquant writes. Alignment is relative to the body after the encapsulation
+/// header, as readers expect.
+#[derive(Debug, Default)]
+pub struct CdrWriter {
+    body: Vec<u8>,
+}
+
+impl CdrWriter {
+    pub fn new() -> Self {
+        Self::default()
+    }
+
+    fn align(&mut self, n: usize) {
+        while !self.body.len().is_multiple_of(n) {
+            self.body.push(0);
+        }
+    }
+
+    pub fn u32(&mut self, v: u32) -> &mut Self {
+        self.align(4);
+        self.body.extend_from_slice(&v.to_le_bytes());
+        self
+    }
+
+    pub fn i32(&mut self, v: i32) -> &mut Self {
+        self.align(4);
+        self.body.extend_from_slice(&v.to_le_bytes());
+        self
+    }
+
+    pub fn f64(&mut self, v: f64) -> &mut Self {
+        self.align(8);
+        self.body.extend_from_slice(&v.to_le_bytes());
+        self
+    }
+
+    /// A string: its length with the terminating NUL, the bytes, the NUL.
+    pub fn string(&mut self, s: &str) -> &mut Self {
+        self.u32(s.len() as u32 + 1);
+        self.body.extend_from_slice(s.as_bytes());
+        self.body.push(0);
+        self
+    }
+
+    pub fn string_seq(&mut self, v: &[String]) -> &mut Self {
+        self.u32(v.len() as u32);
+        for s in v {
+            self.string(s);
+        }
+        self
+    }
+
+    pub fn f64_seq(&mut self, v: &[f64]) -> &mut Self {
+        self.u32(v.len() as u32);
+        for x in v {
+            self.f64(*x);
+        }
+        self
+    }
+
+    /// The message: the encapsulation header (CDR, little endian) and the body.
+    pub fn finish(&self) -> Vec<u8> {
+        let mut out = vec![0x00, 0x01, 0x00, 0x00];
+        out.extend_from_slice(&self.body);
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -131,6 +131,34 @@ impl ValueEnum for BoxFormat {
     }
 }
 
+impl ValueEnum for crate::contracts::grasp::GripperKind {
+    fn value_variants<'a>() -> &'a [Self] {
+        Self::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        use crate::contracts::grasp::GripperKind as G;
+        let help = match self {
+            G::Xarm => "UFactory xArm Gripper: position and speed only, about 30 N",
+            G::XarmG2 => "xArm Gripper G2: position, speed, force level 1-100",
+            G::XarmBio => "xArm BIO Gripper G2: 71-150 mm, force level 1-100",
+            G::Robotiq2f85 => "Robotiq 2F-85: position, speed, force registers 0-255",
+            G::Generic => "any gripper that takes newtons",
+        };
+        Some(PossibleValue::new(self.name()).help(help))
+    }
+}
+
+impl ValueEnum for crate::contracts::grasp::TrialOutcome {
+    fn value_variants<'a>() -> &'a [Self] {
+        Self::ALL
+    }
+
+    fn to_possible_value(&self) -> Option<PossibleValue> {
+        Some(PossibleValue::new(self.name()))
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -4,12 +4,14 @@
 
 pub mod args;
 pub mod config;
+pub mod grasp;
 pub mod import;
 pub mod inspect;
 pub mod layout;
 pub mod progress;
 pub mod replay;
 pub mod synth;
+pub mod trial;
 pub mod vlm;
 
 use std::io::Write as _;
@@ -51,6 +53,12 @@ pub enum Command {
     /// Bring captures from other formats into a capture MCAP.
     #[command(subcommand)]
     Import(import::ImportCommand),
+    /// Grip-force plans for real grippers from a mass or a run file's estimate.
+    #[command(subcommand)]
+    Grasp(grasp::GraspCommand),
+    /// Grasp trials: record one as MCAP, report on a folder of them.
+    #[command(subcommand)]
+    Trial(trial::TrialCommand),
     /// Model backends: check that one answers.
     #[command(subcommand)]
     Vlm(vlm::VlmCommand),
@@ -65,6 +73,8 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         Command::Vlm(command) => vlm::run(command),
         Command::Import(command) => import::run(command),
         Command::Layout(args) => layout::run(args),
+        Command::Grasp(command) => grasp::run(command),
+        Command::Trial(command) => trial::run(command),
     }
 }
 

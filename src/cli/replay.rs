@@ -65,6 +65,12 @@ pub struct ReplayArgs {
     pub pair_tolerance_ms: f64,
     #[command(flatten)]
     pub topics: TopicArgs,
+    /// Plan the grip force of this gripper for the estimate (the summary's `grasp`, the
+    /// /physquant/grasp channel, the viewer's grasp panel).
+    #[arg(long, value_enum)]
+    pub gripper: Option<crate::contracts::grasp::GripperKind>,
+    #[command(flatten)]
+    pub grip: super::grasp::GripArgs,
 }
 
 /// Everything a replay needs, resolved: flags first, then the run record of a replayed run
@@ -200,6 +206,7 @@ pub fn resolve(args: &ReplayArgs, capture: &Capture) -> anyhow::Result<ReplayCon
             .then(|| (0..capture.frame_count()).collect()),
         tools: tools.clone(),
         prompt_max_side: max_side,
+        grasp: args.gripper.map(|g| args.grip.settings(g)).transpose()?,
         ..ReplaySettings::default()
     };
     let record = RunSettings {
@@ -300,6 +307,18 @@ pub fn render(s: &Summary, rrd: Option<&Path>, results: Option<&Path>) -> String
         s.tools_reason.as_deref().filter(|r| !r.is_empty()),
     ) {
         out.push_str(&format!("  why these tools: {r}\n"));
+    }
+    if let Some(g) = &s.grasp {
+        let verdict = match g.feasible {
+            Some(true) => "feasible",
+            Some(false) => "NOT feasible",
+            None => "gripper limit not known",
+        };
+        out.push_str(&format!(
+            "  grasp ({}): {:.1} N in total, {:.1} N per pad for {:.3} kg, mu {} ({verdict}; \
+             `physquant grasp plan --from RUN.mcap` prints the commands)\n",
+            g.gripper, g.force_total_n, g.force_per_contact_n, g.object.mass_kg, g.mu
+        ));
     }
     if let Some(p) = rrd {
         out.push_str(&format!("  viewer recording: {}\n", p.display()));

@@ -5,6 +5,7 @@
 
 pub mod capture;
 pub mod frame;
+pub mod grasp;
 pub mod model;
 pub mod run;
 pub mod stages;

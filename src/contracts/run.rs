@@ -21,6 +21,8 @@ pub mod topics {
     pub const VLM: &str = "/physquant/vlm";
     pub const ESTIMATE: &str = "/physquant/estimate";
     pub const WARNINGS: &str = "/physquant/warnings";
+    /// The grip-force plan (`replay --gripper`).
+    pub const GRASP: &str = "/physquant/grasp";
 }
 
 /// The metadata record describing a run.

@@ -245,6 +245,9 @@ pub struct Summary {
     pub reasoning: Option<String>,
     pub warnings: Vec<Warning>,
     pub timings_ms: BTreeMap<String, u64>,
+    /// The grip-force plan of `--gripper` (null without one).
+    #[serde(default)]
+    pub grasp: Option<super::grasp::GraspPlan>,
 }
 
 /// What a prompt image is.

@@ -361,6 +361,21 @@ pub fn read_label(label: &str) -> Reading {
     r
 }
 
+/// The outer surface's material a label implies ("sugar box" → paperboard, "mug" →
+/// ceramic), the same choice the mass model makes; None when the label names none.
+pub fn surface_material(label: &str) -> Option<&'static str> {
+    let r = read_label(label);
+    if let Some(m) = r.material {
+        return Some(m.name);
+    }
+    match (r.vessel, r.container) {
+        (Some("glass"), _) => Some("glass"),
+        (Some(_), _) => Some("ceramic"),
+        (None, Some(c)) => Some(c.wall),
+        (None, None) => None,
+    }
+}
+
 /// An envelope to estimate from: its volume, outer surface and height.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Envelope {

@@ -6,6 +6,7 @@
 pub mod agent;
 pub mod detect;
 pub mod fuse;
+pub mod grasp;
 pub mod mass;
 pub mod prompt;
 pub mod record;
@@ -103,6 +104,8 @@ pub struct ReplaySettings {
     /// Longest side of prompt images.
     pub prompt_max_side: u32,
     pub seed: u64,
+    /// `--gripper`: plan the grip force for the estimate.
+    pub grasp: Option<crate::contracts::grasp::GraspSettings>,
 }
 
 impl Default for ReplaySettings {
@@ -115,6 +118,7 @@ impl Default for ReplaySettings {
             tools: ToolsSetting::Auto,
             prompt_max_side: 1024,
             seed: 7,
+            grasp: None,
         }
     }
 }
@@ -242,6 +246,10 @@ pub fn run(
         warnings: warnings.into_vec(),
     };
     let mut replay = summary::replay(&run, &frames, outcome, &prompts, answer.as_ref(), agent);
+    replay.summary.grasp = settings
+        .grasp
+        .as_ref()
+        .and_then(|g| grasp::for_replay(&replay, g));
     clock.time("record", || {
         let exchanges = &trace.exchanges;
         record::run_outputs(recorders, &frames, &replay, &prompts, exchanges, &answer)

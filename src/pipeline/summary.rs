@@ -189,5 +189,6 @@ pub fn build(s: &Stages<'_>) -> Summary {
         reasoning: s.answer.and_then(|a| a.answer.reasoning.clone()),
         warnings: Vec::new(),
         timings_ms: BTreeMap::new(),
+        grasp: None,
     }
 }

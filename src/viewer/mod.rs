@@ -112,6 +112,7 @@ pub mod paths {
     pub const CROSS_SECTION: &str = "stages/cross_section";
     pub const VLM: &str = "stages/vlm";
     pub const GEOMETRY: &str = "stages/geometry";
+    pub const GRASP: &str = "stages/grasp";
     pub const PROMPT: &str = "stages/prompt";
     pub const MASS: &str = "metrics/mass_kg";
     pub const MASS_PER_FRAME: &str = "metrics/mass_kg/single_view";
@@ -148,6 +149,7 @@ pub fn blueprint() -> Blueprint {
     let grounding_doc =
         TextDocumentView::new("grounding").with_origin(format!("{}/grounding", paths::VLM));
     let geometry_doc = TextDocumentView::new("geometry").with_origin(paths::GEOMETRY);
+    let grasp_doc = TextDocumentView::new("grasp").with_origin(paths::GRASP);
     let sections = Spatial2DView::new("cross-section").with_origin(paths::CROSS_SECTION);
     let prompts = Spatial2DView::new("prompt images").with_origin(paths::PROMPT);
     let mass = TimeSeriesView::new("mass (kg)").with_origin("metrics");
@@ -163,6 +165,7 @@ pub fn blueprint() -> Blueprint {
             tools_doc.into(),
             grounding_doc.into(),
             geometry_doc.into(),
+            grasp_doc.into(),
             prompts.into(),
             sections.into(),
         ])
@@ -814,6 +817,10 @@ impl Recorder for ViewerRecorder {
             paths::GEOMETRY.to_owned()
         };
         self.viewer.markdown(&path, &estimate_markdown(replay))?;
+        if let Some(plan) = &replay.summary.grasp {
+            self.viewer
+                .markdown(paths::GRASP, &crate::pipeline::grasp::describe(plan))?;
+        }
         for (stage, doc) in std::mem::take(&mut self.stage_docs) {
             self.viewer
                 .markdown(&format!("{}/{stage}", paths::VLM), &doc)?;

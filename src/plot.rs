@@ -1,0 +1,184 @@
+//! Report plots as PNG, drawn with plotters' bitmap backend: bars (their values in the labels)
+//! with their intervals, and
+//! points in rows by category on a log axis. Text uses the system's sans-serif font.
+
+use std::path::Path;
+
+use plotters::coord::combinators::IntoLogRange;
+use plotters::coord::ranged1d::SegmentValue;
+use plotters::prelude::*;
+
+const SIZE: (u32, u32) = (960, 600);
+const FONT: &str = "sans-serif";
+
+/// Colours of the series, in order (colour-blind safe, Okabe–Ito).
+pub const PALETTE: [RGBColor; 6] = [
+    RGBColor(0, 114, 178),
+    RGBColor(230, 159, 0),
+    RGBColor(0, 158, 115),
+    RGBColor(204, 121, 167),
+    RGBColor(86, 180, 233),
+    RGBColor(213, 94, 0),
+];
+
+/// One bar: its value and, when known, its interval.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Bar {
+    pub label: String,
+    pub value: f64,
+    pub interval: Option<[f64; 2]>,
+}
+
+fn err(path: &Path, e: impl std::fmt::Display) -> anyhow::Error {
+    anyhow::anyhow!("cannot draw the plot {}: {e}", path.display())
+}
+
+/// Vertical bars with their intervals as error bars, on `y` from 0 to `y_max`.
+pub fn bars(
+    path: &Path,
+    title: &str,
+    y_label: &str,
+    bars: &[Bar],
+    y_max: f64,
+) -> anyhow::Result<()> {
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let n = bars.len().max(1);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FONT, 26))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
+        // A segmented range over 0..=k has k + 1 slots: one per bar.
+        .build_cartesian_2d((0..n - 1).into_segmented(), 0.0..y_max)
+        .map_err(|e| err(path, e))?;
+    let labels: Vec<String> = bars
+        .iter()
+        .map(|b| format!("{}: {:.2}", b.label, b.value))
+        .collect();
+    chart
+        .configure_mesh()
+        .disable_x_mesh()
+        .y_desc(y_label)
+        .x_labels(n)
+        .x_label_formatter(&|v| match v {
+            SegmentValue::CenterOf(i) => labels.get(*i).cloned().unwrap_or_default(),
+            _ => String::new(),
+        })
+        .label_style((FONT, 16))
+        .axis_desc_style((FONT, 18))
+        .draw()
+        .map_err(|e| err(path, e))?;
+    for (i, b) in bars.iter().enumerate() {
+        let colour = PALETTE[i % PALETTE.len()];
+        let mut bar = Rectangle::new(
+            [
+                (SegmentValue::Exact(i), 0.0),
+                (SegmentValue::Exact(i + 1), b.value),
+            ],
+            colour.mix(0.75).filled(),
+        );
+        bar.set_margin(0, 0, 24, 24);
+        chart
+            .draw_series(std::iter::once(bar))
+            .map_err(|e| err(path, e))?;
+        if let Some([lo, hi]) = b.interval {
+            chart
+                .draw_series(std::iter::once(ErrorBar::new_vertical(
+                    SegmentValue::CenterOf(i),
+                    lo,
+                    b.value,
+                    hi,
+                    BLACK.stroke_width(2),
+                    14,
+                )))
+                .map_err(|e| err(path, e))?;
+        }
+    }
+    root.present().map_err(|e| err(path, e))?;
+    Ok(())
+}
+
+/// Points in rows, one row per category, along a logarithmic x axis, one colour per series;
+/// dashed vertical lines at `marks`.
+pub fn rows_log_x(
+    path: &Path,
+    title: &str,
+    x_label: &str,
+    categories: &[String],
+    series: &[(String, Vec<(f64, usize)>)],
+    marks: &[f64],
+) -> anyhow::Result<()> {
+    let xs = series.iter().flat_map(|(_, p)| p.iter().map(|q| q.0));
+    let (lo, hi) = xs
+        .chain(marks.iter().copied())
+        .filter(|x| x.is_finite() && *x > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |(a, b), x| (a.min(x), b.max(x)));
+    let (lo, hi) = if lo.is_finite() {
+        (lo / 1.5, hi * 1.5)
+    } else {
+        (0.1, 10.0)
+    };
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let rows = categories.len().max(1);
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FONT, 26))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(90)
+        .build_cartesian_2d((lo..hi).log_scale(), -0.5..rows as f64 - 0.5)
+        .map_err(|e| err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_labels(rows)
+        .y_label_formatter(&|v| {
+            let i = v.round();
+            if (v - i).abs() < 1e-6 && i >= 0.0 {
+                categories.get(i as usize).cloned().unwrap_or_default()
+            } else {
+                String::new()
+            }
+        })
+        .disable_y_mesh()
+        .label_style((FONT, 16))
+        .axis_desc_style((FONT, 18))
+        .draw()
+        .map_err(|e| err(path, e))?;
+    for m in marks {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(*m, -0.5), (*m, rows as f64 - 0.5)],
+                6,
+                4,
+                BLACK.mix(0.5).stroke_width(1),
+            ))
+            .map_err(|e| err(path, e))?;
+    }
+    let k = series.len().max(1) as f64;
+    for (s, (name, points)) in series.iter().enumerate() {
+        let colour = PALETTE[s % PALETTE.len()];
+        // Series side by side within a row, so that equal points stay visible.
+        let dy = (s as f64 - (k - 1.0) / 2.0) * 0.12;
+        chart
+            .draw_series(
+                points
+                    .iter()
+                    .map(|(x, row)| Circle::new((*x, *row as f64 + dy), 7, colour.filled())),
+            )
+            .map_err(|e| err(path, e))?
+            .label(name.clone())
+            .legend(move |(x, y)| Circle::new((x + 8, y), 6, colour.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font((FONT, 16))
+        .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| err(path, e))?;
+    root.present().map_err(|e| err(path, e))?;
+    Ok(())
+}
