@@ -16,7 +16,9 @@
 pub mod capture;
 pub mod cli;
 pub mod contracts;
+pub mod diff;
 pub mod draw;
+pub mod eval;
 pub mod geometry;
 pub mod import;
 pub mod inspect;

@@ -52,10 +52,19 @@ pub fn bars(
         // A segmented range over 0..=k has k + 1 slots: one per bar.
         .build_cartesian_2d((0..n - 1).into_segmented(), 0.0..y_max)
         .map_err(|e| err(path, e))?;
+    // Many bars: smaller labels, without the values (the report's tables hold them).
+    let crowded = bars.len() > 4;
     let labels: Vec<String> = bars
         .iter()
-        .map(|b| format!("{}: {:.2}", b.label, b.value))
+        .map(|b| {
+            if crowded {
+                b.label.clone()
+            } else {
+                format!("{}: {:.2}", b.label, b.value)
+            }
+        })
         .collect();
+    let label_size = if crowded { 12 } else { 16 };
     chart
         .configure_mesh()
         .disable_x_mesh()
@@ -65,7 +74,8 @@ pub fn bars(
             SegmentValue::CenterOf(i) => labels.get(*i).cloned().unwrap_or_default(),
             _ => String::new(),
         })
-        .label_style((FONT, 16))
+        .x_label_style((FONT, label_size))
+        .y_label_style((FONT, 16))
         .axis_desc_style((FONT, 18))
         .draw()
         .map_err(|e| err(path, e))?;
@@ -177,6 +187,151 @@ pub fn rows_log_x(
         .border_style(BLACK)
         .label_font((FONT, 16))
         .position(SeriesLabelPosition::UpperRight)
+        .draw()
+        .map_err(|e| err(path, e))?;
+    root.present().map_err(|e| err(path, e))?;
+    Ok(())
+}
+
+/// Points on log–log axes, one colour per series, with the line y = x and the band within a
+/// factor of `band` of it (dashed).
+pub fn log_log(
+    path: &Path,
+    title: &str,
+    (x_label, y_label): (&str, &str),
+    series: &[(String, Vec<(f64, f64)>)],
+    band: f64,
+) -> anyhow::Result<()> {
+    let all = series
+        .iter()
+        .flat_map(|(_, p)| p.iter().flat_map(|q| [q.0, q.1]));
+    let (lo, hi) = all
+        .filter(|v| v.is_finite() && *v > 0.0)
+        .fold((f64::INFINITY, 0.0f64), |(a, b), v| (a.min(v), b.max(v)));
+    let (lo, hi) = if lo.is_finite() {
+        (lo / (band * 1.2), hi * band * 1.2)
+    } else {
+        (0.01, 10.0)
+    };
+    let root = BitMapBackend::new(path, (800, 760)).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FONT, 24))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(72)
+        .build_cartesian_2d((lo..hi).log_scale(), (lo..hi).log_scale())
+        .map_err(|e| err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .draw()
+        .map_err(|e| err(path, e))?;
+    chart
+        .draw_series(LineSeries::new([(lo, lo), (hi, hi)], BLACK.stroke_width(1)))
+        .map_err(|e| err(path, e))?
+        .label("exact")
+        .legend(|(x, y)| PathElement::new([(x, y), (x + 18, y)], BLACK));
+    for f in [band, 1.0 / band] {
+        chart
+            .draw_series(DashedLineSeries::new(
+                [(lo, lo * f), (hi, hi * f)],
+                6,
+                4,
+                BLACK.mix(0.5).stroke_width(1),
+            ))
+            .map_err(|e| err(path, e))?;
+    }
+    for (s, (name, points)) in series.iter().enumerate() {
+        let colour = PALETTE[s % PALETTE.len()];
+        chart
+            .draw_series(points.iter().map(|p| Circle::new(*p, 5, colour.filled())))
+            .map_err(|e| err(path, e))?
+            .label(name.clone())
+            .legend(move |(x, y)| Circle::new((x + 8, y), 5, colour.filled()));
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font((FONT, 14))
+        .position(SeriesLabelPosition::UpperLeft)
+        .draw()
+        .map_err(|e| err(path, e))?;
+    root.present().map_err(|e| err(path, e))?;
+    Ok(())
+}
+
+/// A named line: (x, y, interval of y) points.
+pub type Curve = (String, Vec<(f64, f64, Option<[f64; 2]>)>);
+
+/// Lines through (x, y) points with vertical interval bars, one colour per series.
+pub fn lines(
+    path: &Path,
+    title: &str,
+    (x_label, y_label): (&str, &str),
+    series: &[Curve],
+    y_max: f64,
+) -> anyhow::Result<()> {
+    let xs = series.iter().flat_map(|(_, p)| p.iter().map(|q| q.0));
+    let (lo, hi) = xs.fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), x| {
+        (a.min(x), b.max(x))
+    });
+    let (lo, hi) = if lo.is_finite() {
+        (lo - 1.0, hi + 1.0)
+    } else {
+        (0.0, 1.0)
+    };
+    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    root.fill(&WHITE).map_err(|e| err(path, e))?;
+    let mut chart = ChartBuilder::on(&root)
+        .caption(title, (FONT, 24))
+        .margin(16)
+        .x_label_area_size(48)
+        .y_label_area_size(64)
+        .build_cartesian_2d(lo..hi, 0.0..y_max)
+        .map_err(|e| err(path, e))?;
+    chart
+        .configure_mesh()
+        .x_label_formatter(&|v| format!("{v:.0}"))
+        .x_desc(x_label)
+        .y_desc(y_label)
+        .label_style((FONT, 15))
+        .axis_desc_style((FONT, 17))
+        .draw()
+        .map_err(|e| err(path, e))?;
+    for (s, (name, points)) in series.iter().enumerate() {
+        let colour = PALETTE[s % PALETTE.len()];
+        chart
+            .draw_series(LineSeries::new(
+                points.iter().map(|p| (p.0, p.1)),
+                colour.stroke_width(2),
+            ))
+            .map_err(|e| err(path, e))?
+            .label(name.clone())
+            .legend(move |(x, y)| PathElement::new([(x, y), (x + 18, y)], colour.stroke_width(2)));
+        chart
+            .draw_series(
+                points
+                    .iter()
+                    .map(|p| Circle::new((p.0, p.1), 5, colour.filled())),
+            )
+            .map_err(|e| err(path, e))?;
+        chart
+            .draw_series(points.iter().filter_map(|p| {
+                p.2.map(|[a, b]| ErrorBar::new_vertical(p.0, a, p.1, b, colour.stroke_width(1), 10))
+            }))
+            .map_err(|e| err(path, e))?;
+    }
+    chart
+        .configure_series_labels()
+        .background_style(WHITE.mix(0.9))
+        .border_style(BLACK)
+        .label_font((FONT, 14))
+        .position(SeriesLabelPosition::LowerRight)
         .draw()
         .map_err(|e| err(path, e))?;
     root.present().map_err(|e| err(path, e))?;

@@ -8,6 +8,8 @@ mod bad_inputs;
 mod cli;
 mod contracts_doc;
 mod damage;
+mod diff;
+mod eval;
 mod golden;
 mod grasp;
 mod import;

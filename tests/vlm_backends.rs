@@ -36,6 +36,7 @@ fn settings(backend: Backend, base_url: String, model: &str) -> Setup {
                 max_retries: 2,
                 retry_budget: Duration::from_secs(20),
                 backoff: Duration::from_millis(20),
+                pacer: None,
             },
             concurrency: 4,
             temperature: None,

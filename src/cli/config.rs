@@ -170,6 +170,7 @@ pub fn resolve(p: &Profile, recorded_from: Option<PathBuf>) -> anyhow::Result<Mo
                 max_retries: p.max_retries.unwrap_or(4),
                 retry_budget: Duration::from_secs_f64((timeout * 2.0).max(30.0)),
                 backoff: Duration::from_millis(500),
+                pacer: None,
             },
             concurrency: p.concurrency.unwrap_or(4).clamp(1, 64),
             temperature: p.temperature,

@@ -4,6 +4,8 @@
 
 pub mod args;
 pub mod config;
+pub mod diff;
+pub mod eval;
 pub mod grasp;
 pub mod import;
 pub mod inspect;
@@ -56,6 +58,13 @@ pub enum Command {
     /// Grip-force plans for real grippers from a mass or a run file's estimate.
     #[command(subcommand)]
     Grasp(grasp::GraspCommand),
+    /// The paper's evaluation over captures with ground truth: every configuration of a
+    /// cross product, metrics with bootstrap intervals, a report with plots; `eval merge`
+    /// combines shards.
+    Eval(eval::EvalArgs),
+    /// Two run files stage by stage: frames, masks, boxes, scale, size, tools, prompt
+    /// images, model exchanges, estimate, warnings.
+    Diff(diff::DiffArgs),
     /// Grasp trials: record one as MCAP, report on a folder of them.
     #[command(subcommand)]
     Trial(trial::TrialCommand),
@@ -75,6 +84,8 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         Command::Layout(args) => layout::run(args),
         Command::Grasp(command) => grasp::run(command),
         Command::Trial(command) => trial::run(command),
+        Command::Eval(args) => eval::run(args),
+        Command::Diff(args) => diff::run(args),
     }
 }
 

@@ -110,6 +110,8 @@ pub struct HttpSettings {
     pub retry_budget: Duration,
     /// First backoff; doubled each retry, with jitter.
     pub backoff: Duration,
+    /// A requests-per-minute limit shared by the calls of an evaluation.
+    pub pacer: Option<std::sync::Arc<Pacer>>,
 }
 
 impl Default for HttpSettings {
@@ -119,7 +121,42 @@ impl Default for HttpSettings {
             max_retries: 4,
             retry_budget: Duration::from_secs(180),
             backoff: Duration::from_millis(500),
+            pacer: None,
         }
+    }
+}
+
+/// A requests-per-minute limit shared by every call that holds it: requests start at least
+/// `60 s / rpm` apart.
+#[derive(Debug)]
+pub struct Pacer {
+    interval: Duration,
+    next: std::sync::Mutex<Instant>,
+}
+
+impl PartialEq for Pacer {
+    fn eq(&self, other: &Self) -> bool {
+        std::ptr::eq(self, other)
+    }
+}
+
+impl Pacer {
+    pub fn per_minute(rpm: f64) -> Self {
+        Self {
+            interval: Duration::from_secs_f64(60.0 / rpm.max(1e-6)),
+            next: std::sync::Mutex::new(Instant::now()),
+        }
+    }
+
+    /// Waits for this request's turn.
+    pub async fn wait(&self) {
+        let slot = {
+            let mut next = self.next.lock().unwrap_or_else(|e| e.into_inner());
+            let slot = (*next).max(Instant::now());
+            *next = slot + self.interval;
+            slot
+        };
+        tokio::time::sleep_until(tokio::time::Instant::from_std(slot)).await;
     }
 }
 
@@ -246,6 +283,9 @@ pub async fn post_json(
     let mut attempt = 0u32;
     loop {
         attempt += 1;
+        if let Some(p) = &settings.pacer {
+            p.wait().await;
+        }
         let mut req = http
             .post(url)
             .timeout(settings.timeout)

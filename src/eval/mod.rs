@@ -1,0 +1,385 @@
+//! `physquant eval`: the paper's evaluation over a set of captures with ground truth, for
+//! every configuration of a cross product (backends or profiles × tools × frame counts ×
+//! prompt sets).
+//!
+//! Each (sample, configuration) is one job; its result is one line of `results.jsonl`,
+//! written and flushed as it finishes, so an interrupted evaluation keeps every finished line
+//! and `--resume` redoes none of them. `--shard I/N` keeps the jobs whose hash falls in shard
+//! I; `merge` reads the lines of many folders. The summary, the report and the plots are
+//! computed from the lines alone, sorted, so a merged evaluation gives the same summary as an
+//! unsharded one.
+
+pub mod metrics;
+pub mod report;
+pub mod run;
+
+use std::path::{Path, PathBuf};
+
+use serde::{Deserialize, Serialize};
+use sha2::{Digest, Sha256};
+
+use crate::contracts::model::Exchange;
+use crate::contracts::{Backend, PromptSet, ToolsSetting};
+
+/// One capture with its truth.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Sample {
+    /// The capture, as the manifest names it (relative to the manifest).
+    pub capture: String,
+    /// Where it is on disk.
+    #[serde(skip)]
+    pub path: PathBuf,
+    pub object: Option<String>,
+    pub mass_kg: f64,
+    pub roi: Option<[f64; 4]>,
+    pub point: Option<[f64; 2]>,
+    pub category: Option<String>,
+    /// True extents, sorted descending, metres.
+    pub size_m: Option<[f64; 3]>,
+}
+
+/// One configuration of the cross product.
+#[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
+pub struct ConfigSpec {
+    /// The backend or the profile named on the command line ("geometry", "openai",
+    /// "profile:qwen").
+    pub source: String,
+    pub backend: Backend,
+    pub model: Option<String>,
+    pub tools: String,
+    pub frames: Option<usize>,
+    /// The prompt set (null for the geometry backend, which sends none).
+    pub prompts: Option<PromptSet>,
+}
+
+impl ConfigSpec {
+    /// A short readable name: `openai:qwen3-vl tools=auto frames=15 prompts=paper`.
+    pub fn name(&self) -> String {
+        let mut s = self.source.clone();
+        if let Some(m) = &self.model {
+            s.push_str(&format!(":{m}"));
+        }
+        s.push_str(&format!(" tools={}", self.tools));
+        s.push_str(&format!(
+            " frames={}",
+            self.frames.map(|f| f.to_string()).unwrap_or("15".into())
+        ));
+        if let Some(p) = self.prompts {
+            s.push_str(&format!(" prompts={p}"));
+        }
+        s
+    }
+
+    /// A stable identifier: the first 12 hex digits of the SHA-256 of its name.
+    pub fn id(&self) -> String {
+        digest(&self.name())[..12].to_owned()
+    }
+
+    pub fn tools_setting(&self) -> ToolsSetting {
+        crate::contracts::ToolsSetting::parse(&self.tools).unwrap_or_default()
+    }
+}
+
+pub fn digest(s: &str) -> String {
+    digest_bytes(s.as_bytes())
+}
+
+/// SHA-256 of bytes, in hex.
+pub fn digest_bytes(b: &[u8]) -> String {
+    Sha256::digest(b)
+        .iter()
+        .map(|b| format!("{b:02x}"))
+        .collect()
+}
+
+/// The shard of a job: a hash of the capture and the configuration, modulo `n`.
+pub fn shard_of(capture: &str, config_id: &str, n: u32) -> u32 {
+    let d = Sha256::digest(format!("{capture}\n{config_id}").as_bytes());
+    let v = u64::from_le_bytes([d[0], d[1], d[2], d[3], d[4], d[5], d[6], d[7]]);
+    (v % n.max(1) as u64) as u32
+}
+
+/// One line of `results.jsonl`: one sample under one configuration.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResultLine {
+    pub capture: String,
+    /// Where the capture was read from (for replaying the worst samples).
+    pub path: String,
+    pub roi: Option<[f64; 4]>,
+    pub point: Option<[f64; 2]>,
+    pub object: Option<String>,
+    pub category: Option<String>,
+    pub config_id: String,
+    pub config: ConfigSpec,
+    /// The estimate (null when no mass was parsed).
+    pub mass_kg: Option<f64>,
+    pub true_mass_kg: f64,
+    pub parsed: bool,
+    /// min(m/m̂, m̂/m); null when unparsed.
+    pub mnre: Option<f64>,
+    /// Why the sample has no estimate (the replay failed), else null.
+    pub error: Option<String>,
+    /// The 3D size, sorted descending (m).
+    pub size_m: Option<[f64; 3]>,
+    pub true_size_m: Option<[f64; 3]>,
+    /// Mean relative error of the three sorted extents against the truth.
+    pub size_error: Option<f64>,
+    pub warnings: Vec<String>,
+    pub elapsed_ms: u64,
+    /// The model exchanges (so the worst samples can be replayed offline for the viewer).
+    #[serde(default)]
+    pub exchanges: Vec<Exchange>,
+}
+
+impl ResultLine {
+    /// The job's key.
+    pub fn key(&self) -> (String, String) {
+        (self.capture.clone(), self.config_id.clone())
+    }
+}
+
+/// `size_m` of a manifest or capture: three sorted extents, or D,H (a round shape: D, D, H)
+/// or D (a sphere).
+pub fn sorted_size(v: &[f64]) -> Option<[f64; 3]> {
+    let mut e = match v {
+        [a, b, c] => [*a, *b, *c],
+        [d, h] => [*d, *d, *h],
+        [d] => [*d, *d, *d],
+        _ => return None,
+    };
+    if e.iter().any(|x| !x.is_finite() || *x <= 0.0) {
+        return None;
+    }
+    e.sort_by(|a, b| b.total_cmp(a));
+    Some(e)
+}
+
+#[derive(Debug, Deserialize)]
+struct ManifestRow {
+    #[serde(alias = "capture")]
+    path: String,
+    #[serde(default)]
+    object: Option<String>,
+    mass_kg: f64,
+    #[serde(default)]
+    roi: Option<serde_json::Value>,
+    #[serde(default)]
+    point: Option<serde_json::Value>,
+    #[serde(default)]
+    category: Option<String>,
+    #[serde(default)]
+    size_m: Option<serde_json::Value>,
+}
+
+/// Numbers from a JSON list or a "a,b,c" string.
+fn numbers(v: &serde_json::Value, field: &str, at: &str) -> Result<Vec<f64>, String> {
+    let parsed: Option<Vec<f64>> = match v {
+        serde_json::Value::Array(a) => a.iter().map(serde_json::Value::as_f64).collect(),
+        serde_json::Value::String(s) if s.trim().is_empty() => Some(Vec::new()),
+        serde_json::Value::String(s) => s.split(',').map(|x| x.trim().parse().ok()).collect(),
+        serde_json::Value::Null => Some(Vec::new()),
+        _ => None,
+    };
+    parsed.ok_or_else(|| format!("{at}: `{field}` must be a list of numbers or \"a,b,...\""))
+}
+
+fn sample_of(row: ManifestRow, base: &Path, at: &str) -> Result<Sample, String> {
+    if !row.mass_kg.is_finite() || row.mass_kg <= 0.0 {
+        return Err(format!("{at}: `mass_kg` must be a positive number"));
+    }
+    let roi = match &row.roi {
+        Some(v) => match numbers(v, "roi", at)?.as_slice() {
+            [] => None,
+            [a, b, c, d] => Some([*a, *b, *c, *d]),
+            _ => return Err(format!("{at}: `roi` needs four numbers x0,y0,x1,y1")),
+        },
+        None => None,
+    };
+    let point = match &row.point {
+        Some(v) => match numbers(v, "point", at)?.as_slice() {
+            [] => None,
+            [u, v] => Some([*u, *v]),
+            _ => return Err(format!("{at}: `point` needs two numbers u,v")),
+        },
+        None => None,
+    };
+    let size_m = match &row.size_m {
+        Some(v) => {
+            let n = numbers(v, "size_m", at)?;
+            if n.is_empty() {
+                None
+            } else {
+                Some(sorted_size(&n).ok_or_else(|| {
+                    format!("{at}: `size_m` needs 1 to 3 positive lengths in metres")
+                })?)
+            }
+        }
+        None => None,
+    };
+    Ok(Sample {
+        path: base.join(&row.path),
+        capture: row.path,
+        object: row.object.filter(|o| !o.is_empty()),
+        mass_kg: row.mass_kg,
+        roi,
+        point,
+        category: row.category.filter(|c| !c.is_empty()),
+        size_m,
+    })
+}
+
+/// Splits a CSV line on commas outside double quotes.
+fn csv_fields(line: &str) -> Vec<String> {
+    let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
+    let mut chars = line.chars().peekable();
+    while let Some(c) = chars.next() {
+        match c {
+            '"' if quoted && chars.peek() == Some(&'"') => {
+                cur.push('"');
+                chars.next();
+            }
+            '"' => quoted = !quoted,
+            ',' if !quoted => out.push(std::mem::take(&mut cur)),
+            c => cur.push(c),
+        }
+    }
+    out.push(cur);
+    out.into_iter().map(|f| f.trim().to_owned()).collect()
+}
+
+/// Reads a manifest: JSONL (one object per line) or CSV with a header row.
+pub fn read_manifest(path: &Path) -> Result<Vec<Sample>, String> {
+    let text = std::fs::read_to_string(path)
+        .map_err(|e| format!("cannot read the manifest {}: {e}", path.display()))?;
+    let base = path.parent().unwrap_or(Path::new("."));
+    let name = path.display().to_string();
+    let csv = path
+        .extension()
+        .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
+    let mut out = Vec::new();
+    let mut header: Option<Vec<String>> = None;
+    for (i, line) in text.lines().enumerate() {
+        let at = format!("{name}:{}", i + 1);
+        if line.trim().is_empty() || line.trim_start().starts_with('#') {
+            continue;
+        }
+        let row: ManifestRow = if csv {
+            let fields = csv_fields(line);
+            let Some(h) = &header else {
+                header = Some(fields);
+                continue;
+            };
+            let mut obj = serde_json::Map::new();
+            for (k, v) in h.iter().zip(fields) {
+                let value = if k == "mass_kg" {
+                    v.parse::<f64>()
+                        .map(serde_json::Value::from)
+                        .map_err(|_| format!("{at}: `mass_kg` {v:?} is not a number"))?
+                } else {
+                    serde_json::Value::String(v)
+                };
+                obj.insert(k.clone(), value);
+            }
+            serde_json::from_value(serde_json::Value::Object(obj))
+                .map_err(|e| format!("{at}: {e}"))?
+        } else {
+            serde_json::from_str(line).map_err(|e| format!("{at}: {e}"))?
+        };
+        out.push(sample_of(row, base, &at)?);
+    }
+    if out.is_empty() {
+        return Err(format!("{name} lists no captures"));
+    }
+    Ok(out)
+}
+
+/// The captures of a folder whose `physquant.capture` metadata holds `mass_kg`; the others
+/// are returned by name, to be reported.
+pub fn read_dir(dir: &Path) -> Result<(Vec<Sample>, Vec<String>), String> {
+    let entries = std::fs::read_dir(dir)
+        .map_err(|e| format!("cannot read the folder {}: {e}", dir.display()))?;
+    let mut paths: Vec<PathBuf> = entries
+        .flatten()
+        .map(|e| e.path())
+        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
+        .collect();
+    paths.sort();
+    let (mut out, mut skipped) = (Vec::new(), Vec::new());
+    for p in paths {
+        let name = p
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_default();
+        let meta = crate::mcapio::McapSource::open(&p).ok().and_then(|s| {
+            s.metadata_named(crate::contracts::capture::CAPTURE_METADATA)
+                .map(|m| crate::contracts::CaptureMeta::from_map(&m.metadata, &mut Vec::new()))
+        });
+        match meta {
+            Some(m) if m.mass_kg.is_some_and(|k| k > 0.0) => out.push(Sample {
+                capture: name,
+                path: p.clone(),
+                object: m.object.clone(),
+                mass_kg: m.mass_kg.unwrap_or_default(),
+                roi: None,
+                point: None,
+                category: m.category.clone(),
+                size_m: m.size_m.as_deref().and_then(sorted_size),
+            }),
+            _ => skipped.push(format!(
+                "{}: no mass_kg in its physquant.capture metadata",
+                p.display()
+            )),
+        }
+    }
+    if out.is_empty() {
+        return Err(format!(
+            "{} holds no capture with a mass_kg in its metadata",
+            dir.display()
+        ));
+    }
+    Ok((out, skipped))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn manifests_read_as_csv_and_jsonl() {
+        let dir = std::env::temp_dir().join(format!("pq-manifest-{}", std::process::id()));
+        std::fs::create_dir_all(&dir).unwrap();
+        let csv = dir.join("m.csv");
+        std::fs::write(
+            &csv,
+            "path,object,mass_kg,roi,category,size_m\na.mcap,mug,0.35,\"10,20,30,40\",kitchen,\"0.08,0.1\"\n",
+        )
+        .unwrap();
+        let s = read_manifest(&csv).unwrap();
+        assert_eq!(s[0].roi, Some([10.0, 20.0, 30.0, 40.0]));
+        assert_eq!(s[0].size_m, Some([0.1, 0.08, 0.08]));
+        assert_eq!(s[0].path, dir.join("a.mcap"));
+        let jl = dir.join("m.jsonl");
+        std::fs::write(
+            &jl,
+            "{\"capture\": \"b.mcap\", \"object\": \"box\", \"mass_kg\": 0.2, \"roi\": [1, 2, 3, 4]}\n",
+        )
+        .unwrap();
+        let s = read_manifest(&jl).unwrap();
+        assert_eq!(s[0].capture, "b.mcap");
+        std::fs::write(&jl, "{\"path\": \"b.mcap\", \"mass_kg\": -1}\n").unwrap();
+        let e = read_manifest(&jl).unwrap_err();
+        assert!(e.contains("m.jsonl:1") && e.contains("mass_kg"), "{e}");
+        std::fs::remove_dir_all(&dir).ok();
+    }
+
+    #[test]
+    fn shards_partition_the_jobs() {
+        let n = 3;
+        let mut counts = [0; 3];
+        for i in 0..300 {
+            counts[shard_of(&format!("c{i}.mcap"), "abc", n) as usize] += 1;
+        }
+        assert!(counts.iter().all(|c| *c > 70), "{counts:?}");
+        assert_eq!(shard_of("x", "y", 3), shard_of("x", "y", 3));
+    }
+}

@@ -1,0 +1,286 @@
+//! Running the jobs of an evaluation: a bounded number of samples in flight, each line of
+//! `results.jsonl` written whole and flushed as its job finishes, finished jobs skipped on
+//! `--resume`, a shard's share of the jobs only.
+
+use std::collections::{BTreeSet, VecDeque};
+use std::io::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use super::{shard_of, ConfigSpec, ResultLine, Sample};
+use crate::capture::{Capture, CaptureOptions};
+use crate::contracts::model::Exchange;
+use crate::contracts::TargetHint;
+use crate::pipeline::agent::{Agent, AgentSettings, Model};
+use crate::pipeline::{self, Recorder, ReplaySettings};
+
+/// One configuration, ready to run: its model (None: the geometry backend).
+pub struct ConfigRun {
+    pub spec: ConfigSpec,
+    pub model: Option<(Box<dyn Model>, AgentSettings)>,
+}
+
+/// What to run and where.
+pub struct Plan {
+    pub samples: Vec<Sample>,
+    pub configs: Vec<ConfigRun>,
+    pub out: PathBuf,
+    pub resume: bool,
+    /// (I, N): only the jobs of shard I of N.
+    pub shard: Option<(u32, u32)>,
+    /// Samples in flight at once.
+    pub concurrency: usize,
+}
+
+/// What a run did.
+#[derive(Debug, Default, Clone, PartialEq)]
+pub struct RunStats {
+    /// Jobs of this shard.
+    pub jobs: usize,
+    /// Finished before (skipped by --resume).
+    pub already: usize,
+    /// Run now.
+    pub ran: usize,
+    /// Of those, replays that failed (their line holds the error).
+    pub failed: usize,
+}
+
+pub const RESULTS: &str = "results.jsonl";
+
+/// The output folder holds results and `--resume` was not given (a usage error).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct ResultsExist(pub String);
+
+/// The finished lines of a results file. A last line cut short by an interruption is
+/// dropped (and cut from the file when `repair`); any other unreadable line is an error.
+pub fn read_results(path: &Path, repair: bool) -> anyhow::Result<Vec<ResultLine>> {
+    let text = match std::fs::read_to_string(path) {
+        Ok(t) => t,
+        Err(e) if e.kind() == std::io::ErrorKind::NotFound => return Ok(Vec::new()),
+        Err(e) => anyhow::bail!("cannot read {}: {e}", path.display()),
+    };
+    let mut out = Vec::new();
+    let mut good_len = 0usize;
+    let mut offset = 0usize;
+    let lines: Vec<&str> = text.split_inclusive('\n').collect();
+    for (i, raw) in lines.iter().enumerate() {
+        let complete = raw.ends_with('\n');
+        let line = raw.trim_end();
+        offset += raw.len();
+        if line.is_empty() {
+            good_len = offset;
+            continue;
+        }
+        match serde_json::from_str::<ResultLine>(line) {
+            Ok(l) if complete => {
+                out.push(l);
+                good_len = offset;
+            }
+            _ if i + 1 == lines.len() => {
+                tracing::warn!(
+                    "{}: the last line was cut short (an interrupted run); it is redone",
+                    path.display()
+                );
+            }
+            Err(e) => anyhow::bail!("{}: line {}: not a result line: {e}", path.display(), i + 1),
+            Ok(_) => unreachable!("only the last line can lack its newline"),
+        }
+    }
+    if repair && good_len < text.len() {
+        let f = std::fs::OpenOptions::new().write(true).open(path)?;
+        f.set_len(good_len as u64)?;
+    }
+    Ok(out)
+}
+
+/// Keeps the model's exchanges of one replay.
+#[derive(Default)]
+struct Exchanges(std::sync::Arc<Mutex<Vec<Exchange>>>);
+
+impl Recorder for Exchanges {
+    fn exchange(&mut self, ex: &Exchange, _log_time_ns: u64) -> anyhow::Result<()> {
+        self.0
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .push(ex.clone());
+        Ok(())
+    }
+}
+
+/// The replay settings of a sample under a configuration.
+pub fn settings(
+    sample: &Sample,
+    spec: &ConfigSpec,
+    agent: Option<&AgentSettings>,
+) -> ReplaySettings {
+    ReplaySettings {
+        object: sample.object.clone(),
+        hint: TargetHint {
+            roi: sample.roi,
+            point: sample.point,
+        },
+        frames: spec.frames,
+        tools: spec.tools_setting(),
+        prompt_max_side: agent.map(|a| a.max_image_side).unwrap_or(1024),
+        ..ReplaySettings::default()
+    }
+}
+
+/// Replays one sample under one configuration.
+pub fn one(sample: &Sample, config: &ConfigRun, extra: Vec<Box<dyn Recorder>>) -> ResultLine {
+    let started = Instant::now();
+    let spec = &config.spec;
+    let mut line = ResultLine {
+        capture: sample.capture.clone(),
+        path: sample.path.display().to_string(),
+        roi: sample.roi,
+        point: sample.point,
+        object: sample.object.clone(),
+        category: sample.category.clone(),
+        config_id: spec.id(),
+        config: spec.clone(),
+        mass_kg: None,
+        true_mass_kg: sample.mass_kg,
+        parsed: false,
+        mnre: None,
+        error: None,
+        size_m: None,
+        true_size_m: sample.size_m,
+        size_error: None,
+        warnings: Vec::new(),
+        elapsed_ms: 0,
+        exchanges: Vec::new(),
+    };
+    let kept = std::sync::Arc::new(Mutex::new(Vec::new()));
+    let result = Capture::open(&sample.path, &CaptureOptions::default())
+        .map_err(anyhow::Error::from)
+        .and_then(|cap| {
+            let agent = config
+                .model
+                .as_ref()
+                .map(|(m, a)| Agent::new(m.as_ref(), a.clone()));
+            let s = settings(sample, spec, config.model.as_ref().map(|(_, a)| a));
+            let mut recorders: Vec<Box<dyn Recorder>> = vec![Box::new(Exchanges(kept.clone()))];
+            recorders.extend(extra);
+            let replay = pipeline::run(&cap, &s, agent.as_ref(), &mut recorders);
+            for r in recorders {
+                r.finish()?;
+            }
+            replay
+        });
+    match result {
+        Ok(replay) => {
+            let s = replay.summary;
+            line.parsed = s.parsed && s.mass_kg.is_some();
+            line.mass_kg = s.mass_kg.filter(|_| line.parsed);
+            line.mnre = crate::pipeline::summary::min_ratio(line.mass_kg, Some(sample.mass_kg));
+            line.size_m = s
+                .size_m
+                .and_then(|z| super::sorted_size(&[z.length, z.width, z.height]));
+            line.size_error = match (line.size_m, sample.size_m) {
+                (Some(e), Some(t)) => {
+                    Some((0..3).map(|i| (e[i] / t[i] - 1.0).abs()).sum::<f64>() / 3.0)
+                }
+                _ => None,
+            };
+            line.warnings = s
+                .warnings
+                .iter()
+                .map(|w| w.code.name().to_owned())
+                .collect();
+        }
+        Err(e) => line.error = Some(format!("{e:#}")),
+    }
+    line.exchanges = std::mem::take(&mut *kept.lock().unwrap_or_else(|e| e.into_inner()));
+    line.elapsed_ms = started.elapsed().as_millis() as u64;
+    line
+}
+
+/// Runs every job of the plan not finished before, `plan.concurrency` at a time; `progress`
+/// is told (done, total) after each.
+pub fn execute(
+    plan: &Plan,
+    progress: &(dyn Fn(usize, usize, &ResultLine) + Sync),
+) -> anyhow::Result<RunStats> {
+    std::fs::create_dir_all(&plan.out)
+        .map_err(|e| anyhow::anyhow!("cannot create {}: {e}", plan.out.display()))?;
+    let path = plan.out.join(RESULTS);
+    let finished = read_results(&path, plan.resume)?;
+    if !finished.is_empty() && !plan.resume {
+        return Err(ResultsExist(format!(
+            "{} already holds {} results: pass --resume to finish that evaluation, or choose \
+             another --out",
+            path.display(),
+            finished.len()
+        ))
+        .into());
+    }
+    let done: BTreeSet<(String, String)> = finished.iter().map(ResultLine::key).collect();
+    let mut stats = RunStats::default();
+    let mut queue = VecDeque::new();
+    for (c, config) in plan.configs.iter().enumerate() {
+        let id = config.spec.id();
+        for (s, sample) in plan.samples.iter().enumerate() {
+            if let Some((i, n)) = plan.shard {
+                if shard_of(&sample.capture, &id, n) != i {
+                    continue;
+                }
+            }
+            stats.jobs += 1;
+            if done.contains(&(sample.capture.clone(), id.clone())) {
+                stats.already += 1;
+            } else {
+                queue.push_back((s, c));
+            }
+        }
+    }
+    let total = queue.len();
+    let queue = Mutex::new(queue);
+    let file = std::fs::OpenOptions::new()
+        .create(true)
+        .append(true)
+        .open(&path)
+        .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
+    let sink = Mutex::new((file, 0usize, 0usize));
+    let workers = plan.concurrency.clamp(1, total.max(1));
+    let failure: Mutex<Option<anyhow::Error>> = Mutex::new(None);
+    std::thread::scope(|scope| {
+        for _ in 0..workers {
+            scope.spawn(|| loop {
+                let next = queue.lock().unwrap_or_else(|e| e.into_inner()).pop_front();
+                let Some((s, c)) = next else { break };
+                let line = one(&plan.samples[s], &plan.configs[c], Vec::new());
+                let text = match serde_json::to_string(&line) {
+                    Ok(t) => t + "\n",
+                    Err(e) => {
+                        *failure.lock().unwrap_or_else(|e| e.into_inner()) = Some(e.into());
+                        break;
+                    }
+                };
+                let mut guard = sink.lock().unwrap_or_else(|e| e.into_inner());
+                let (f, n, failed) = &mut *guard;
+                // One write of the whole line, then a flush: a kill leaves whole lines only
+                // (or a cut last line, which --resume drops and redoes).
+                if let Err(e) = f.write_all(text.as_bytes()).and_then(|_| f.flush()) {
+                    *failure.lock().unwrap_or_else(|e| e.into_inner()) =
+                        Some(anyhow::anyhow!("cannot write {}: {e}", path.display()));
+                    break;
+                }
+                *n += 1;
+                if line.error.is_some() {
+                    *failed += 1;
+                }
+                progress(*n, total, &line);
+            });
+        }
+    });
+    if let Some(e) = failure.into_inner().unwrap_or_else(|e| e.into_inner()) {
+        return Err(e);
+    }
+    let (_, ran, failed) = sink.into_inner().unwrap_or_else(|e| e.into_inner());
+    stats.ran = ran;
+    stats.failed = failed;
+    Ok(stats)
+}

@@ -1,0 +1,168 @@
+//! `physquant diff`: two replays that differ in their frame count, and a model run against
+//! its recorded replay (which must not differ).
+
+use std::path::Path;
+use std::process::Command;
+
+use serde_json::Value;
+
+use crate::common::server::{chat_completion, Response, Server};
+use crate::common::TempDir;
+
+fn mug() -> std::path::PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR")).join("recordings/mug.mcap")
+}
+
+fn run(dir: &Path, args: &[&str]) -> std::process::Output {
+    let out = Command::new(crate::common::bin())
+        .args(args)
+        .current_dir(dir)
+        .env_remove("OPENAI_API_KEY")
+        .output()
+        .unwrap();
+    assert!(
+        out.status.code().is_some_and(|c| c == 0 || c == 3),
+        "{args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
+fn diff(dir: &Path, a: &str, b: &str) -> Value {
+    let out = run(dir, &["diff", a, b, "--json"]);
+    serde_json::from_slice(&out.stdout).unwrap()
+}
+
+#[test]
+fn two_frame_counts_differ_in_their_frames_and_what_follows_only() {
+    let tmp = TempDir::new("diff-frames");
+    let m = mug().display().to_string();
+    run(
+        tmp.path(),
+        &[
+            "replay",
+            &m,
+            "--frames",
+            "5",
+            "--results",
+            "a.mcap",
+            "--save",
+            "a.rrd",
+        ],
+    );
+    run(
+        tmp.path(),
+        &[
+            "replay",
+            &m,
+            "--frames",
+            "3",
+            "--results",
+            "b.mcap",
+            "--save",
+            "b.rrd",
+        ],
+    );
+    let d = diff(tmp.path(), "a.mcap", "b.mcap");
+    let lines: Vec<&str> = d["differences"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|v| v.as_str().unwrap())
+        .collect();
+    assert_eq!(d["frames_a"], serde_json::json!([0, 6, 12, 17, 23]));
+    assert_eq!(d["frames_b"], serde_json::json!([0, 12, 23]));
+    assert_eq!(
+        lines[0], "frames used: [0, 6, 12, 17, 23] → [0, 12, 23]",
+        "{lines:?}"
+    );
+    // The frames both used were detected and measured alike.
+    for f in d["per_frame"].as_array().unwrap() {
+        assert_eq!(f["mask_iou"], 1.0, "{f}");
+        assert_eq!(f["box_shift_px"], 0.0, "{f}");
+    }
+    assert_eq!(d["per_frame"].as_array().unwrap().len(), 3);
+    assert!(!lines.iter().any(|l| l.starts_with("frame ")), "{lines:?}");
+    // What the fewer views change: the fused size and what follows from it.
+    for l in &lines[1..] {
+        assert!(
+            [
+                "size ",
+                "volume",
+                "estimate",
+                "prompt image cross_section",
+                "prompt image scale_estimation"
+            ]
+            .iter()
+            .any(|p| l.starts_with(p)),
+            "unexpected difference {l:?}"
+        );
+    }
+    assert!(lines.iter().any(|l| l.starts_with("estimate")));
+    // The same run against itself: nothing; the recording holds both sides.
+    let same = run(tmp.path(), &["diff", "a.mcap", "a.mcap", "--save", "d.rrd"]);
+    assert!(String::from_utf8_lossy(&same.stdout).contains("no differences"));
+    let text = format!("{:?}", crate::common::decode_rrd(&tmp.join("d.rrd")));
+    assert!(text.contains("a/camera/rgb") && text.contains("b/camera/rgb"));
+}
+
+#[test]
+fn a_model_run_and_its_recorded_replay_do_not_differ() {
+    let server = Server::start(|req, _| {
+        let body: Value = serde_json::from_slice(&req.body).unwrap();
+        let content = if body["response_format"]["json_schema"]["name"] == "tool_selection" {
+            "{\"tools\": [\"scale_estimation\"], \"reason\": \"size\"}"
+        } else {
+            "A glazed mug.\n\nAnswer: 0.33 kg"
+        };
+        Response::json(chat_completion("m", content, None))
+    });
+    let tmp = TempDir::new("diff-recorded");
+    let m = mug().display().to_string();
+    let url = format!("{}/v1", server.url());
+    run(
+        tmp.path(),
+        &[
+            "replay",
+            &m,
+            "--backend",
+            "openai",
+            "--base-url",
+            &url,
+            "--model",
+            "m",
+            "--num-ctx",
+            "32768",
+            "--results",
+            "model.mcap",
+            "--save",
+            "model.rrd",
+        ],
+    );
+    let asked = server.requests().len();
+    assert!(asked >= 2);
+    run(
+        tmp.path(),
+        &[
+            "replay",
+            "model.mcap",
+            "--results",
+            "again.mcap",
+            "--save",
+            "again.rrd",
+        ],
+    );
+    assert_eq!(
+        server.requests().len(),
+        asked,
+        "the recorded replay asks no model"
+    );
+    let d = diff(tmp.path(), "model.mcap", "again.mcap");
+    assert_eq!(d["differences"], serde_json::json!([]), "{d}");
+    assert_eq!(d["sources"][0], "openai m");
+    assert!(
+        d["sources"][1].as_str().unwrap().starts_with("recorded"),
+        "{d}"
+    );
+    assert!(d["exchanges"].as_array().unwrap().len() >= 2);
+}
