@@ -247,9 +247,8 @@ fn digest(bytes: &[u8]) -> String {
     crate::eval::digest_bytes(bytes)[..16].to_owned()
 }
 
-/// Compares two runs.
-pub fn compare(a: &RunView, b: &RunView) -> RunDiff {
-    let mut d = Vec::new();
+/// Settings other than the frame count (compared as the frames used).
+fn compare_settings(a: &RunView, b: &RunView, d: &mut Vec<String>) {
     let (sa, sb) = (&a.record.settings, &b.record.settings);
     let settings = |s: &crate::contracts::run::RunSettings| {
         // The frame count is compared as the frames used: a replayed run file keeps its
@@ -264,11 +263,10 @@ pub fn compare(a: &RunView, b: &RunView) -> RunDiff {
             d.push(format!("setting {k}: {va} → {}", jb[k]));
         }
     }
-    let frames_a: Vec<usize> = a.frames.keys().copied().collect();
-    let frames_b: Vec<usize> = b.frames.keys().copied().collect();
-    if frames_a != frames_b {
-        d.push(format!("frames used: {frames_a:?} → {frames_b:?}"));
-    }
+}
+
+/// Per frame used by both runs: mask IoU, box shift, the scale extents.
+fn compare_frames(a: &RunView, b: &RunView, d: &mut Vec<String>) -> Vec<FrameDiff> {
     let mut per_frame = Vec::new();
     for (n, fa) in &a.frames {
         let Some(fb) = b.frames.get(n) else { continue };
@@ -310,6 +308,88 @@ pub fn compare(a: &RunView, b: &RunView) -> RunDiff {
             extent_b_m: fb.extent_m,
         });
     }
+    per_frame
+}
+
+/// Each prompt image by digest.
+fn compare_images(a: &RunView, b: &RunView, d: &mut Vec<String>) -> Vec<ImageDiff> {
+    let names: BTreeSet<&String> = a
+        .prompt_images
+        .keys()
+        .chain(b.prompt_images.keys())
+        .collect();
+    names
+        .into_iter()
+        .map(|n| {
+            let (x, y) = (
+                a.prompt_images.get(n).map(|v| digest(v)),
+                b.prompt_images.get(n).map(|v| digest(v)),
+            );
+            let same = x == y;
+            if !same {
+                d.push(format!(
+                    "prompt image {n}: {} → {}",
+                    x.as_deref().unwrap_or("none"),
+                    y.as_deref().unwrap_or("none")
+                ));
+            }
+            ImageDiff {
+                name: n.clone(),
+                a: x,
+                b: y,
+                same,
+            }
+        })
+        .collect()
+}
+
+/// The model exchanges in order: request and reply changed or not.
+fn compare_exchanges(a: &RunView, b: &RunView, d: &mut Vec<String>) -> Vec<ExchangeDiff> {
+    if a.exchanges.len() != b.exchanges.len() {
+        d.push(format!(
+            "model exchanges: {} → {}",
+            a.exchanges.len(),
+            b.exchanges.len()
+        ));
+    }
+    a.exchanges
+        .iter()
+        .zip(&b.exchanges)
+        .map(|(x, y)| {
+            let e = ExchangeDiff {
+                stage: x.stage.name().to_owned(),
+                frame: x.frame,
+                prompt_changed: x.request_digest != y.request_digest || x.stage != y.stage,
+                reply_a: x.reply_text.clone(),
+                reply_b: y.reply_text.clone(),
+                reply_changed: x.reply_text != y.reply_text,
+            };
+            let at = format!(
+                "{}{}",
+                e.stage,
+                e.frame.map(|f| format!(" (frame {f})")).unwrap_or_default()
+            );
+            if e.prompt_changed {
+                d.push(format!("model exchange {at}: the request changed"));
+            }
+            if e.reply_changed {
+                d.push(format!("model exchange {at}: the reply changed"));
+            }
+            e
+        })
+        .collect()
+}
+
+/// Compares two runs.
+pub fn compare(a: &RunView, b: &RunView) -> RunDiff {
+    let mut d = Vec::new();
+    compare_settings(a, b, &mut d);
+    let frames_a: Vec<usize> = a.frames.keys().copied().collect();
+    let frames_b: Vec<usize> = b.frames.keys().copied().collect();
+    if frames_a != frames_b {
+        d.push(format!("frames used: {frames_a:?} → {frames_b:?}"));
+    }
+    let per_frame = compare_frames(a, b, &mut d);
     let (ma, mb) = (&a.summary, &b.summary);
     let size = |s: &Summary| s.size_m.map(|z| [z.length, z.width, z.height]);
     if let (Some(x), Some(y)) = (size(ma), size(mb)) {
@@ -337,68 +417,8 @@ pub fn compare(a: &RunView, b: &RunView) -> RunDiff {
     if tools(ma) != tools(mb) {
         d.push(format!("tools: {:?} → {:?}", tools(ma), tools(mb)));
     }
-    let names: BTreeSet<&String> = a
-        .prompt_images
-        .keys()
-        .chain(b.prompt_images.keys())
-        .collect();
-    let prompt_images: Vec<ImageDiff> = names
-        .into_iter()
-        .map(|n| {
-            let (x, y) = (
-                a.prompt_images.get(n).map(|v| digest(v)),
-                b.prompt_images.get(n).map(|v| digest(v)),
-            );
-            let same = x == y;
-            if !same {
-                d.push(format!(
-                    "prompt image {n}: {} → {}",
-                    x.as_deref().unwrap_or("none"),
-                    y.as_deref().unwrap_or("none")
-                ));
-            }
-            ImageDiff {
-                name: n.clone(),
-                a: x,
-                b: y,
-                same,
-            }
-        })
-        .collect();
-    if a.exchanges.len() != b.exchanges.len() {
-        d.push(format!(
-            "model exchanges: {} → {}",
-            a.exchanges.len(),
-            b.exchanges.len()
-        ));
-    }
-    let exchanges: Vec<ExchangeDiff> = a
-        .exchanges
-        .iter()
-        .zip(&b.exchanges)
-        .map(|(x, y)| {
-            let e = ExchangeDiff {
-                stage: x.stage.name().to_owned(),
-                frame: x.frame,
-                prompt_changed: x.request_digest != y.request_digest || x.stage != y.stage,
-                reply_a: x.reply_text.clone(),
-                reply_b: y.reply_text.clone(),
-                reply_changed: x.reply_text != y.reply_text,
-            };
-            let at = format!(
-                "{}{}",
-                e.stage,
-                e.frame.map(|f| format!(" (frame {f})")).unwrap_or_default()
-            );
-            if e.prompt_changed {
-                d.push(format!("model exchange {at}: the request changed"));
-            }
-            if e.reply_changed {
-                d.push(format!("model exchange {at}: the reply changed"));
-            }
-            e
-        })
-        .collect();
+    let prompt_images = compare_images(a, b, &mut d);
+    let exchanges = compare_exchanges(a, b, &mut d);
     if differs(ma.mass_kg, mb.mass_kg) {
         d.push(format!(
             "estimate: {} → {}",
