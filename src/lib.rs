@@ -22,6 +22,7 @@ pub mod eval;
 pub mod geometry;
 pub mod import;
 pub mod inspect;
+pub mod interrupt;
 pub mod mcapio;
 pub mod pipeline;
 pub mod plot;

@@ -19,6 +19,7 @@ mod real_fixtures;
 mod recordings;
 mod replay;
 mod segmentation;
+mod signals;
 mod viewer;
 mod vlm_backends;
 mod vlm_replay;

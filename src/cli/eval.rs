@@ -315,7 +315,18 @@ fn finish(
     let worst_lines = report::worst(lines, worst);
     let mut with_files = Vec::new();
     for (rank, l) in worst_lines.iter().enumerate() {
-        let files = crate::eval::report::replay_for_viewer(out, rank + 1, l).map_err(|e| {
+        let files = crate::eval::report::replay_for_viewer(out, rank + 1, l);
+        // A stop asked for now leaves results.jsonl whole; the report is written next time.
+        if let Some(i) = files.as_ref().err().and_then(crate::interrupt::of) {
+            return Err(anyhow::Error::from(i).context(format!(
+                "evaluation stopped while replaying its worst samples; {} is whole: `eval merge \
+                 {} --out {}` writes the report",
+                out.join(RESULTS).display(),
+                out.display(),
+                out.display()
+            )));
+        }
+        let files = files.map_err(|e| {
             eprintln!(
                 "warning: the worst sample {} ({}) could not be replayed: {e:#}",
                 l.capture,

@@ -362,6 +362,26 @@ fn recorders(
     Ok(recorders)
 }
 
+/// What an interrupted replay says it kept.
+fn stopped(args: &ReplayArgs, sink: &Sink) -> String {
+    let mut kept = Vec::new();
+    if let Sink::Save(p) = sink {
+        kept.push(p.display().to_string());
+    }
+    if let Some(p) = &args.results {
+        kept.push(p.display().to_string());
+    }
+    let what = if kept.is_empty() {
+        String::new()
+    } else {
+        format!(
+            "; {} finished with the frames measured so far",
+            kept.join(" and ")
+        )
+    };
+    format!("replay of {} stopped{what}", args.file.display())
+}
+
 pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
     let opts = CaptureOptions {
         topics: args.topics.overrides(),
@@ -391,7 +411,17 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
         Sink::Save(args.save.clone().unwrap_or_else(|| default_rrd(&args.file)))
     };
     let mut recorders = recorders(&args, &capture, &cfg.record, &sink)?;
-    let replay = pipeline::run(&capture, &cfg.pipeline, agent.as_ref(), &mut recorders)?;
+    let replay = match pipeline::run(&capture, &cfg.pipeline, agent.as_ref(), &mut recorders) {
+        Ok(replay) => replay,
+        // Ctrl-C or SIGTERM: the open files are finished with what was done, so both reopen.
+        Err(e) if crate::interrupt::of(&e).is_some() => {
+            for r in recorders {
+                r.finish()?;
+            }
+            return Err(e.context(stopped(&args, &sink)));
+        }
+        Err(e) => return Err(e),
+    };
     for r in recorders {
         r.finish()?;
     }

@@ -508,7 +508,7 @@ pub fn replay_for_viewer(
         Box::new(crate::viewer::ViewerRecorder::new(viewer)),
         Box::new(crate::results::RunRecorder::new(writer, &record)),
     ];
-    let line = super::run::one(&sample, &config, recorders);
+    let line = super::run::one(&sample, &config, recorders)?;
     if let Some(e) = line.error {
         anyhow::bail!("{e}");
     }

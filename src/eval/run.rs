@@ -12,6 +12,7 @@ use super::{shard_of, ConfigSpec, ResultLine, Sample};
 use crate::capture::{Capture, CaptureOptions};
 use crate::contracts::model::Exchange;
 use crate::contracts::TargetHint;
+use crate::interrupt::Interrupted;
 use crate::pipeline::agent::{Agent, AgentSettings, Model};
 use crate::pipeline::{self, Recorder, ReplaySettings};
 
@@ -128,8 +129,13 @@ pub fn settings(
     }
 }
 
-/// Replays one sample under one configuration.
-pub fn one(sample: &Sample, config: &ConfigRun, extra: Vec<Box<dyn Recorder>>) -> ResultLine {
+/// Replays one sample under one configuration; `Err` when a stop was asked for during it
+/// (the sample is then not finished, and no line may be written for it).
+pub fn one(
+    sample: &Sample,
+    config: &ConfigRun,
+    extra: Vec<Box<dyn Recorder>>,
+) -> Result<ResultLine, Interrupted> {
     let started = Instant::now();
     let spec = &config.spec;
     let mut line = ResultLine {
@@ -191,11 +197,16 @@ pub fn one(sample: &Sample, config: &ConfigRun, extra: Vec<Box<dyn Recorder>>) -
                 .map(|w| w.code.name().to_owned())
                 .collect();
         }
-        Err(e) => line.error = Some(format!("{e:#}")),
+        Err(e) => {
+            if let Some(i) = crate::interrupt::of(&e) {
+                return Err(i);
+            }
+            line.error = Some(format!("{e:#}"));
+        }
     }
     line.exchanges = std::mem::take(&mut *kept.lock().unwrap_or_else(|e| e.into_inner()));
     line.elapsed_ms = started.elapsed().as_millis() as u64;
-    line
+    Ok(line)
 }
 
 /// Runs every job of the plan not finished before, `plan.concurrency` at a time; `progress`
@@ -249,9 +260,14 @@ pub fn execute(
     std::thread::scope(|scope| {
         for _ in 0..workers {
             scope.spawn(|| loop {
+                if crate::interrupt::requested().is_some() {
+                    break;
+                }
                 let next = queue.lock().unwrap_or_else(|e| e.into_inner()).pop_front();
                 let Some((s, c)) = next else { break };
-                let line = one(&plan.samples[s], &plan.configs[c], Vec::new());
+                let Ok(line) = one(&plan.samples[s], &plan.configs[c], Vec::new()) else {
+                    break;
+                };
                 let text = match serde_json::to_string(&line) {
                     Ok(t) => t + "\n",
                     Err(e) => {
@@ -280,6 +296,15 @@ pub fn execute(
         return Err(e);
     }
     let (_, ran, failed) = sink.into_inner().unwrap_or_else(|e| e.into_inner());
+    if let Some(i) = crate::interrupt::requested() {
+        return Err(anyhow::Error::from(i).context(format!(
+            "evaluation stopped; {} holds every finished line ({} now, {} before): run it \
+             again with --resume to finish",
+            path.display(),
+            ran,
+            stats.already
+        )));
+    }
     stats.ran = ran;
     stats.failed = failed;
     Ok(stats)

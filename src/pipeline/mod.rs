@@ -287,5 +287,6 @@ fn decode(
             picks.len()
         );
     }
+    crate::interrupt::check()?;
     Ok(frames)
 }

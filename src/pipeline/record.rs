@@ -61,6 +61,8 @@ pub fn frames(
             }
         }
     }
+    // What was measured is recorded; a stop asked for during it ends the run here.
+    crate::interrupt::check()?;
     Ok(())
 }
 
@@ -73,6 +75,8 @@ pub fn run_outputs(
     exchanges: &[Exchange],
     answer: &Option<Answered>,
 ) -> anyhow::Result<()> {
+    // An interrupted run has no answer to record: the model calls were given up.
+    crate::interrupt::check()?;
     let last = frames.last().map(|f| (f.index, f.log_time_ns));
     let last_t = last.map(|l| l.1).unwrap_or(0);
     let ref_t = prompts

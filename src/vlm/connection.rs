@@ -332,9 +332,18 @@ impl Model for Connection {
                     (slot, answer)
                 });
             }
-            while let Some(r) = set.join_next().await {
-                if let Ok((slot, answer)) = r {
-                    slots[slot] = Some(answer);
+            // A stop asked for (Ctrl-C, SIGTERM) gives up the calls in flight at once.
+            loop {
+                tokio::select! {
+                    r = set.join_next() => match r {
+                        Some(Ok((slot, answer))) => slots[slot] = Some(answer),
+                        Some(Err(_)) => {}
+                        None => break,
+                    },
+                    _ = crate::interrupt::wait() => {
+                        set.abort_all();
+                        break;
+                    }
                 }
             }
         });
@@ -345,9 +354,11 @@ impl Model for Connection {
             .zip(asked)
             .map(|(answer, req)| {
                 answer.unwrap_or_else(|| {
-                    let lost = Err(VlmError::Config(
-                        "the call was lost (its task failed)".into(),
-                    ));
+                    let why = match crate::interrupt::requested() {
+                        Some(i) => format!("the call was given up: {i}"),
+                        None => "the call was lost (its task failed)".into(),
+                    };
+                    let lost = Err(VlmError::Config(why));
                     let ex = record(
                         &req,
                         req.digest(),

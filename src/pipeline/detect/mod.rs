@@ -121,6 +121,7 @@ pub fn detect(
     file: &str,
     warnings: &mut Warnings,
 ) -> anyhow::Result<Vec<Option<Detection>>> {
+    crate::interrupt::check()?;
     let segs: Vec<Option<Segmentation>> = frames
         .par_iter()
         .zip(hints)

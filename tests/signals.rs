@@ -1,0 +1,218 @@
+//! Ctrl-C (SIGINT) and SIGTERM while a model call is in flight: `replay` finishes its `.rrd`
+//! and run file so that both reopen with the real readers, and `eval` keeps every finished
+//! line so that `--resume` does only the rest.
+
+use std::path::{Path, PathBuf};
+use std::process::{Child, Command, Stdio};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use crate::common::server::{chat_completion, Response, Server};
+use crate::common::TempDir;
+
+fn recording(name: &str) -> PathBuf {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("recordings")
+        .join(name)
+}
+
+fn model(url: &str) -> Vec<String> {
+    [
+        "--backend",
+        "openai",
+        "--base-url",
+        &format!("{url}/v1"),
+        "--model",
+        "m",
+        "--tools",
+        "none",
+        "--frames",
+        "3",
+        "--num-ctx",
+        "32768",
+        "--timeout-s",
+        "60",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect()
+}
+
+fn spawn(dir: &Path, args: &[String]) -> Child {
+    Command::new(crate::common::bin())
+        .args(args)
+        .current_dir(dir)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::piped())
+        .spawn()
+        .expect("run physquant")
+}
+
+fn wait_for(what: &str, mut done: impl FnMut() -> bool) {
+    let started = Instant::now();
+    while !done() {
+        assert!(started.elapsed() < Duration::from_secs(60), "{what}");
+        std::thread::sleep(Duration::from_millis(20));
+    }
+}
+
+fn signal(child: &Child, name: &str) {
+    let ok = Command::new("kill")
+        .args([&format!("-{name}"), &child.id().to_string()])
+        .status()
+        .expect("kill")
+        .success();
+    assert!(ok, "kill -{name}");
+}
+
+/// The exit code and stderr, within `limit` of the signal (a model call of 60 s is in flight,
+/// so finishing on time means it was given up).
+fn finish(mut child: Child, limit: Duration) -> (Option<i32>, String) {
+    let started = Instant::now();
+    loop {
+        if child.try_wait().unwrap().is_some() {
+            break;
+        }
+        if started.elapsed() > limit {
+            child.kill().ok();
+            panic!("still running {limit:?} after the signal");
+        }
+        std::thread::sleep(Duration::from_millis(20));
+    }
+    let out = child.wait_with_output().unwrap();
+    (
+        out.status.code(),
+        String::from_utf8_lossy(&out.stderr).into_owned(),
+    )
+}
+
+#[test]
+fn sigint_during_a_model_call_finishes_the_recording_and_the_run_file() {
+    let tmp = TempDir::new("signal-replay");
+    let server = Server::start(|_, _| {
+        Response::json(chat_completion("m", "Answer: 0.3 kg", None))
+            .delayed(Duration::from_secs(60))
+    });
+    let mut args: Vec<String> = [
+        "replay",
+        &recording("mug.mcap").display().to_string(),
+        "--save",
+        "run.rrd",
+        "--results",
+        "run.mcap",
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    args.extend(model(&server.url()));
+    let child = spawn(tmp.path(), &args);
+    wait_for("the mass request never came", || {
+        !server.requests().is_empty()
+    });
+    signal(&child, "INT");
+    let (code, err) = finish(child, Duration::from_secs(10));
+    assert_eq!(code, Some(130), "{err}");
+    for words in ["interrupted by SIGINT", "run.rrd and run.mcap finished"] {
+        assert!(err.contains(words), "{words:?} not in {err}");
+    }
+    assert!(!err.contains("panicked"), "{err}");
+
+    // The recording reopens with Rerun's own decoder and holds the frames measured.
+    let msgs = crate::common::decode_rrd(&tmp.join("run.rrd"));
+    let text = format!("{msgs:?}");
+    assert!(text.contains("camera"), "no camera entity in the recording");
+    assert!(msgs.len() > 5, "{} messages", msgs.len());
+
+    // The run file: in place (no .partial), read by the mcap crate and by physquant.
+    assert!(!tmp.join("run.mcap.partial").exists());
+    let bytes = std::fs::read(tmp.join("run.mcap")).unwrap();
+    let mut topics = std::collections::BTreeMap::<String, usize>::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.expect("every message of the run file reads");
+        *topics.entry(m.channel.topic.clone()).or_default() += 1;
+    }
+    assert_eq!(topics.get("/physquant/detection"), Some(&3), "{topics:?}");
+    assert_eq!(
+        topics.get("/physquant/estimate"),
+        None,
+        "an interrupted run has no estimate"
+    );
+    let summary = mcap::Summary::read(&bytes)
+        .unwrap()
+        .expect("a summary section");
+    assert!(summary.stats.is_some());
+    let src = physquant::mcapio::McapSource::open(tmp.join("run.mcap")).unwrap();
+    assert!(src.warnings().is_empty(), "{:?}", src.warnings());
+}
+
+#[test]
+fn sigterm_during_eval_keeps_every_finished_line_and_resume_does_the_rest() {
+    let tmp = TempDir::new("signal-eval");
+    let manifest = tmp.join("m.csv");
+    let mut csv = String::from("path,object,mass_kg\n");
+    for (name, object, mass) in [
+        ("box", "box", 0.2),
+        ("mug", "mug", 0.35),
+        ("glass", "glass", 0.25),
+    ] {
+        csv.push_str(&format!(
+            "{},{object},{mass}\n",
+            recording(&format!("{name}.mcap")).display()
+        ));
+    }
+    std::fs::write(&manifest, csv).unwrap();
+    // The first request is answered at once; later ones hang until `fast` is set.
+    let fast = Arc::new(AtomicBool::new(false));
+    let server = {
+        let fast = fast.clone();
+        Server::start(move |_, n| {
+            let r = Response::json(chat_completion("m", "Answer: 0.3 kg", None));
+            if n == 0 || fast.load(Ordering::SeqCst) {
+                r
+            } else {
+                r.delayed(Duration::from_secs(60))
+            }
+        })
+    };
+    let mut args: Vec<String> = ["eval", &manifest.display().to_string()]
+        .iter()
+        .map(|s| s.to_string())
+        .collect();
+    args.extend(model(&server.url()));
+    args.extend(["--concurrency", "1", "--worst", "0", "--out", "out"].map(String::from));
+    let child = spawn(tmp.path(), &args);
+    wait_for("the second sample's request never came", || {
+        server.requests().len() >= 2
+    });
+    signal(&child, "TERM");
+    let (code, err) = finish(child, Duration::from_secs(10));
+    assert_eq!(code, Some(143), "{err}");
+    for words in ["interrupted by SIGTERM", "--resume", "1 now"] {
+        assert!(err.contains(words), "{words:?} not in {err}");
+    }
+    let results = tmp.join("out/results.jsonl");
+    let kept = std::fs::read_to_string(&results).unwrap();
+    assert_eq!(kept.lines().count(), 1, "{kept}");
+    let line: serde_json::Value = serde_json::from_str(kept.lines().next().unwrap()).unwrap();
+    assert_eq!(line["mass_kg"], 0.3);
+
+    // Resumed: the two unfinished samples are asked for, once each, and nothing else.
+    fast.store(true, Ordering::SeqCst);
+    let before = server.requests().len();
+    args.push("--resume".into());
+    let out = Command::new(crate::common::bin())
+        .args(&args)
+        .current_dir(tmp.path())
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert_eq!(server.requests().len() - before, 2);
+    let all = std::fs::read_to_string(&results).unwrap();
+    assert_eq!(all.lines().count(), 3, "{all}");
+    assert!(tmp.join("out/summary.json").exists());
+}
