@@ -2,22 +2,27 @@
 //! pipeline and inspect every stage.
 //!
 //! The house, bottom to top (dependencies point down only):
-//! - [`geometry`] and [`contracts`]: math on pixels and points; the typed records every stage
-//!   takes and gives, and what is written of them. [`draw`] rasterises.
+//! - [`geometry`] (math on pixels and points) and [`interrupt`] (a stop asked for by a
+//!   signal) at the bottom; [`contracts`]: the typed records every stage takes and gives, and
+//!   what is written of them. [`draw`] rasterises.
 //! - [`pipeline`]: the method as an ordered list of stages; it sees frames through
 //!   [`pipeline::FrameSource`], models through [`pipeline::agent::Model`], and hands every
 //!   output to [`pipeline::Recorder`]s.
 //! - Adapters at the edges: [`mcapio`] and [`capture`] (MCAP in), [`viewer`] (Rerun),
-//!   [`results`] (the run file), [`vlm`] (model HTTP), [`import`], [`synth`], [`inspect`].
+//!   [`results`] (the run file), [`vlm`] (model HTTP), [`import`], [`synth`], [`inspect`],
+//!   [`settings`] (`physquant.toml`), [`eval`] and [`diff`] (analyses of many runs, of two).
 //! - [`cli`] on top: arguments, settings resolved once, one module per command.
 //!
 //! ARCHITECTURE.md has the codemap and the invariants.
 
 pub mod capture;
+#[cfg(feature = "viewer")]
 pub mod cli;
 pub mod contracts;
+#[cfg(feature = "viewer")]
 pub mod diff;
 pub mod draw;
+#[cfg(feature = "viewer")]
 pub mod eval;
 pub mod geometry;
 pub mod import;
@@ -27,7 +32,9 @@ pub mod mcapio;
 pub mod pipeline;
 pub mod plot;
 pub mod results;
+pub mod settings;
 pub mod synth;
 pub mod trial;
+#[cfg(feature = "viewer")]
 pub mod viewer;
 pub mod vlm;

@@ -38,6 +38,140 @@ fn row(what: &'static str, args: &[&str], exit: i32, words: &[&'static str]) -> 
     }
 }
 
+/// A ROS 2 `sensor_msgs/msg/Image` as its fields.
+#[derive(Clone)]
+struct RosImage {
+    sec: i32,
+    nanosec: u32,
+    frame_id: String,
+    height: u32,
+    width: u32,
+    encoding: String,
+    big_endian: u8,
+    step: u32,
+    data: Vec<u8>,
+}
+
+impl RosImage {
+    fn read(data: &[u8]) -> RosImage {
+        let mut c = physquant::capture::cdr::Cdr::new(data).unwrap();
+        RosImage {
+            sec: c.i32("sec").unwrap(),
+            nanosec: c.u32("nanosec").unwrap(),
+            frame_id: c.string("frame_id").unwrap(),
+            height: c.u32("height").unwrap(),
+            width: c.u32("width").unwrap(),
+            encoding: c.string("encoding").unwrap(),
+            big_endian: c.u8("is_bigendian").unwrap(),
+            step: c.u32("step").unwrap(),
+            data: c.bytes("data").unwrap().to_vec(),
+        }
+    }
+
+    fn cdr(&self) -> Vec<u8> {
+        let mut w = physquant::capture::cdr::CdrWriter::new();
+        w.i32(self.sec)
+            .u32(self.nanosec)
+            .string(&self.frame_id)
+            .u32(self.height)
+            .u32(self.width)
+            .string(&self.encoding)
+            .u8(self.big_endian)
+            .u32(self.step)
+            .bytes(&self.data);
+        w.finish()
+    }
+
+    /// The same message as ROS 1 serialises it: no encapsulation header, a `seq` first, no
+    /// alignment, strings without their NUL.
+    fn ros1(&self) -> Vec<u8> {
+        let mut v = Vec::new();
+        let string = |v: &mut Vec<u8>, s: &str| {
+            v.extend_from_slice(&(s.len() as u32).to_le_bytes());
+            v.extend_from_slice(s.as_bytes());
+        };
+        v.extend_from_slice(&7u32.to_le_bytes());
+        v.extend_from_slice(&(self.sec as u32).to_le_bytes());
+        v.extend_from_slice(&self.nanosec.to_le_bytes());
+        string(&mut v, &self.frame_id);
+        v.extend_from_slice(&self.height.to_le_bytes());
+        v.extend_from_slice(&self.width.to_le_bytes());
+        string(&mut v, &self.encoding);
+        v.push(self.big_endian);
+        v.extend_from_slice(&self.step.to_le_bytes());
+        v.extend_from_slice(&(self.data.len() as u32).to_le_bytes());
+        v.extend_from_slice(&self.data);
+        v
+    }
+}
+
+/// The ROS 1 definition of `sensor_msgs/Image`, as a ROS 1 bag converted carelessly keeps it.
+const ROS1_IMAGE: &str = "std_msgs/Header header\nuint32 height\nuint32 width\nstring encoding\n\
+uint8 is_bigendian\nuint32 step\nuint8[] data\n\
+================================================================================\n\
+MSG: std_msgs/Header\nuint32 seq\ntime stamp\nstring frame_id\n";
+
+/// What to change in the real RealSense capture.
+enum Edit {
+    /// Each color image, rewritten.
+    Color(fn(RosImage) -> RosImage),
+    /// Each depth image, rewritten.
+    Depth(fn(RosImage) -> RosImage),
+    /// The images as ROS 1 data under a ROS 1 definition, with the ROS 2 type name kept.
+    Ros1Images,
+}
+
+/// The real RealSense D435 capture (ROS 2) with one edit, written to `dir/name`.
+fn realsense_with(dir: &Path, name: &str, edit: Edit) -> String {
+    let src = crate::common::fixtures().join("ros2/realsense_d435/rs_d435_ros2.mcap");
+    let bytes = std::fs::read(src).unwrap();
+    let path = dir.join(name);
+    let mut w = mcap::WriteOptions::new()
+        .compression(Some(mcap::Compression::Zstd))
+        .create(std::io::BufWriter::new(
+            std::fs::File::create(&path).unwrap(),
+        ))
+        .unwrap();
+    let mut channels = std::collections::BTreeMap::new();
+    for m in mcap::MessageStream::new(&bytes).unwrap() {
+        let m = m.unwrap();
+        let schema = m.channel.schema.as_ref().unwrap();
+        let is_image = schema.name == "sensor_msgs/msg/Image";
+        let is_color = m.channel.topic.contains("Color");
+        let ros1 = is_image && matches!(edit, Edit::Ros1Images);
+        let id = *channels.entry(m.channel.topic.clone()).or_insert_with(|| {
+            let data: &[u8] = if ros1 {
+                ROS1_IMAGE.as_bytes()
+            } else {
+                &schema.data
+            };
+            let sid = w.add_schema(&schema.name, &schema.encoding, data).unwrap();
+            w.add_channel(
+                sid,
+                &m.channel.topic,
+                &m.channel.message_encoding,
+                &m.channel.metadata,
+            )
+            .unwrap()
+        });
+        let data = match (&edit, is_image, is_color) {
+            (Edit::Color(f), true, true) => f(RosImage::read(&m.data)).cdr(),
+            (Edit::Depth(f), true, false) => f(RosImage::read(&m.data)).cdr(),
+            (Edit::Ros1Images, true, _) => RosImage::read(&m.data).ros1(),
+            _ => m.data.to_vec(),
+        };
+        let header = mcap::records::MessageHeader {
+            channel_id: id,
+            sequence: m.sequence,
+            log_time: m.log_time,
+            publish_time: m.publish_time,
+        };
+        w.write_to_known_channel(&header, &data).unwrap();
+    }
+    w.finish().unwrap();
+    path.display().to_string()
+}
+
 #[test]
 fn every_bad_input_gets_its_exit_code_and_says_what_is_wrong() {
     let tmp = crate::common::TempDir::new("bad-inputs");
@@ -223,6 +357,97 @@ fn every_bad_input_gets_its_exit_code_and_says_what_is_wrong() {
             &["too little depth", "no object found", "--roi"],
         ),
     ];
+    let tall = realsense_with(
+        dir,
+        "tall.mcap",
+        Edit::Color(|i| RosImage {
+            height: i.height * 2,
+            ..i
+        }),
+    );
+    let yuv = realsense_with(
+        dir,
+        "yuv.mcap",
+        Edit::Color(|i| RosImage {
+            encoding: "yuv422_yuy2".into(),
+            ..i
+        }),
+    );
+    let huge = realsense_with(
+        dir,
+        "huge.mcap",
+        Edit::Color(|i| RosImage {
+            width: 100_000,
+            height: 100_000,
+            step: 300_000,
+            ..i
+        }),
+    );
+    let nan = realsense_with(
+        dir,
+        "nan.mcap",
+        Edit::Depth(|i| RosImage {
+            encoding: "32FC1".into(),
+            step: i.width * 4,
+            data: f32::NAN.to_le_bytes().repeat((i.width * i.height) as usize),
+            ..i
+        }),
+    );
+    let ros1 = realsense_with(dir, "ros1.mcap", Edit::Ros1Images);
+    rows.extend([
+        row(
+            "an image whose declared size does not match its data",
+            &["replay", &tall],
+            1,
+            &[
+                "tall.mcap",
+                "640x960",
+                "the message has 921600",
+                "could be decoded",
+            ],
+        ),
+        row(
+            "an unsupported image encoding",
+            &["replay", &yuv],
+            1,
+            &["yuv.mcap", "yuv422_yuy2"],
+        ),
+        row(
+            "an absurd image size",
+            &["replay", &huge],
+            1,
+            &["huge.mcap", "100000x100000", "16384-pixel limit"],
+        ),
+        row(
+            "NaN depth everywhere",
+            &["replay", &nan],
+            1,
+            &["nan.mcap", "too little depth", "--roi"],
+        ),
+        row(
+            "ROS 1 message definitions under ROS 2 type names",
+            &["replay", &ros1],
+            1,
+            &[
+                "ros1.mcap",
+                "ROS 1",
+                "sensor_msgs/msg/Image",
+                "/device_0/sensor_1/Color_0/image/data",
+            ],
+        ),
+        row(
+            "more frames than a run holds at once",
+            &["replay", &recording("mug.mcap"), "--frames", "100000"],
+            2,
+            &["--frames", "at most 120", "held in memory"],
+        ),
+        row(
+            "a prompt box on empty table (an empty mask)",
+            &["replay", &recording("mug.mcap"), "--roi", "0,0,40,30"],
+            3,
+            &["roi_fallback", "nothing stands out of the support plane"],
+        ),
+    ]);
     rows.push(row(
         "a ROS 2 bag without camera images",
         &["replay", &bag],
@@ -280,5 +505,5 @@ fn every_bad_input_gets_its_exit_code_and_says_what_is_wrong() {
         assert!(!err.contains("panicked"), "{}: {err}", r.what);
     }
     assert!(failures.is_empty(), "{}", failures.join("\n---\n"));
-    assert_eq!(rows.len(), 20, "every row ran");
+    assert_eq!(rows.len(), 27, "every row ran");
 }

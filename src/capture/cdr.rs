@@ -160,6 +160,18 @@ impl CdrWriter {
         }
     }
 
+    pub fn u8(&mut self, v: u8) -> &mut Self {
+        self.body.push(v);
+        self
+    }
+
+    /// A `uint8[]`: its length, then the bytes.
+    pub fn bytes(&mut self, v: &[u8]) -> &mut Self {
+        self.u32(v.len() as u32);
+        self.body.extend_from_slice(v);
+        self
+    }
+
     pub fn u32(&mut self, v: u32) -> &mut Self {
         self.align(4);
         self.body.extend_from_slice(&v.to_le_bytes());

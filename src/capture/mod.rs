@@ -137,8 +137,23 @@ fn describe_available(topics: &[TopicInfo]) -> String {
     } else {
         String::new()
     };
+    // Each reason a topic could not be read, once, with the topics it applies to.
+    let mut unreadable: Vec<(&str, Vec<&str>)> = Vec::new();
+    for t in topics {
+        let Some(e) = t.peek_error.as_deref() else {
+            continue;
+        };
+        match unreadable.iter_mut().find(|(r, _)| *r == e) {
+            Some((_, ts)) => ts.push(&t.topic),
+            None => unreadable.push((e, vec![&t.topic])),
+        }
+    }
+    let why: String = unreadable
+        .iter()
+        .map(|(r, ts)| format!("; unreadable {}: {r}", ts.join(", ")))
+        .collect();
     format!(
-        "the file has {} topics: {}{more}",
+        "the file has {} topics: {}{more}{why}",
         topics.len(),
         list.join(", ")
     )

@@ -92,6 +92,17 @@ pub fn describe_topics(src: &McapSource) -> Vec<TopicInfo> {
             camera: None,
             peek_error: None,
         };
+        let ros1 = src
+            .schema(ch.schema_id)
+            .filter(|_| ch.message_encoding == "cdr")
+            .and_then(|s| ros1_definition(&s.name, &s.data));
+        if let Some(why) = ros1 {
+            // Its messages are not CDR either: nothing of the channel is read.
+            info.kind = MessageKind::Other;
+            info.peek_error = Some(why);
+            out.push(info);
+            continue;
+        }
         let peek_image = kind.is_raw_image() || kind.is_compressed_image();
         if let Some(first) = msgs
             .first()
@@ -133,6 +144,41 @@ pub fn describe_topics(src: &McapSource) -> Vec<TopicInfo> {
     }
     out.sort_by(|a, b| a.topic.cmp(&b.topic));
     out
+}
+
+/// Why a schema with a ROS 2 type name (`pkg/msg/Type`) holds a ROS 1 definition, if it
+/// does: ROS 1's `std_msgs/Header` begins with `uint32 seq`, which ROS 2 removed, and ROS 1
+/// writes `time`/`duration` where ROS 2 has `builtin_interfaces/Time`. A bag converted without
+/// its types translated keeps them, and its messages are ROS 1 serialised, not CDR.
+pub fn ros1_definition(name: &str, data: &[u8]) -> Option<String> {
+    if !name.contains("/msg/") {
+        return None;
+    }
+    let text = String::from_utf8_lossy(data);
+    let mut section = "";
+    for line in text.lines() {
+        let line = line.trim();
+        if let Some(s) = line.strip_prefix("MSG: ") {
+            section = s.trim();
+            continue;
+        }
+        let is_header = section == "std_msgs/Header" || section == "Header";
+        let ros1_field = (is_header
+            && line.split_whitespace().collect::<Vec<_>>() == ["uint32", "seq"])
+            || line
+                .split_whitespace()
+                .next()
+                .is_some_and(|t| t == "time" || t == "duration");
+        if ros1_field {
+            return Some(format!(
+                "the schema {name} holds a ROS 1 definition under a ROS 2 type name (it has \
+                 `{line}`, which ROS 2 messages do not); its messages are ROS 1 data, not CDR. \
+                 Convert the bag with its types translated (rosbags-convert with \
+                 --src-typestore ros1_noetic --dst-typestore ros2_humble)"
+            ));
+        }
+    }
+    None
 }
 
 fn topic_says_depth(topic: &str) -> bool {

@@ -58,6 +58,18 @@ pub fn frame_count(s: &str) -> Result<usize, String> {
     }
 }
 
+/// `replay --frames N` and `eval --frames`: 1 to [`MAX_FRAMES`](crate::pipeline::sample::MAX_FRAMES).
+pub fn sample_count(s: &str) -> Result<usize, String> {
+    let n = frame_count(s)?;
+    let max = crate::pipeline::sample::MAX_FRAMES;
+    if n > max {
+        return Err(format!(
+            "at most {max}: the sampled frames are held in memory at once (the paper uses 15)"
+        ));
+    }
+    Ok(n)
+}
+
 /// `--prompt-max-side PX`, 64 to 4096.
 pub fn prompt_side(s: &str) -> Result<u32, String> {
     match s.trim().parse::<u32>() {

@@ -57,7 +57,7 @@ pub struct RunArgs {
     #[arg(long, value_delimiter = ',', default_value = "auto")]
     pub tools: Vec<String>,
     /// Frame counts, comma separated (default: the paper's 15).
-    #[arg(long, value_delimiter = ',')]
+    #[arg(long, value_delimiter = ',', value_parser = super::args::sample_count)]
     pub frames: Vec<usize>,
     /// Prompt sets, comma separated (model backends only).
     #[arg(long, value_delimiter = ',', default_value = "paper")]
@@ -176,9 +176,6 @@ fn configurations(a: &RunArgs) -> anyhow::Result<Vec<ConfigRun>> {
     } else {
         a.frames.iter().map(|f| Some(*f)).collect()
     };
-    if frames.contains(&Some(0)) {
-        return Err(usage("--frames: each count must be at least 1"));
-    }
     let mut out = Vec::new();
     for (source, profile) in entries(a)? {
         let backend = profile.backend.unwrap_or_default();

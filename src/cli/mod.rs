@@ -3,7 +3,8 @@
 //! `main` the exit code.
 
 pub mod args;
-pub mod config;
+pub use crate::settings as config;
+pub use crate::settings::{usage, UsageError};
 pub mod diff;
 pub mod eval;
 pub mod grasp;
@@ -225,15 +226,6 @@ impl Outcome {
             Outcome::Warnings(w.len())
         }
     }
-}
-
-/// An error in the arguments (exit code 2).
-#[derive(Debug, thiserror::Error)]
-#[error("{0}")]
-pub struct UsageError(pub String);
-
-pub fn usage(msg: impl Into<String>) -> anyhow::Error {
-    UsageError(msg.into()).into()
 }
 
 pub fn is_usage_error(err: &anyhow::Error) -> bool {

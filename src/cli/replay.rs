@@ -33,7 +33,7 @@ pub struct ReplayArgs {
     #[arg(long, value_name = "U,V", value_parser = args::point)]
     pub point: Option<[f64; 2]>,
     /// Use N evenly spaced frames (default: the paper's 15, spread over the capture).
-    #[arg(long, value_name = "N", value_parser = args::frame_count)]
+    #[arg(long, value_name = "N", value_parser = args::sample_count)]
     pub frames: Option<usize>,
     /// Prompt tools: auto, none, or a comma list of object_detection, scale_estimation,
     /// cross_section. Default: auto (or the run file's setting).

@@ -17,6 +17,11 @@ use crate::contracts::{Warning, WarningCode, WarningStage, Warnings};
 /// The paper's frame count.
 pub const PAPER_FRAMES: usize = 15;
 
+/// The most frames a run samples: every sampled frame is held decoded at once (color,
+/// depth and their source messages; about 20 MB each at 1920x1440), so this bounds a run's
+/// memory whatever the capture's length.
+pub const MAX_FRAMES: usize = 120;
+
 /// How many frames to look at either side of a target when preferring a sharp one.
 pub const NEIGHBOURS: usize = 2;
 

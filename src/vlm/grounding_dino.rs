@@ -64,35 +64,13 @@ impl GroundingDino {
             seed,
         )
         .await?;
-        let preds = v
-            .get("predictions")
-            .and_then(Value::as_array)
-            .ok_or_else(|| {
-                VlmError::Protocol {
-                    url: url.clone(),
-                    detail: "no `predictions` array".into(),
-                }
-                .after(attempts)
-            })?;
-        let mut best: Option<DinoBox> = None;
-        for p in preds {
-            let f = |k: &str| p.get(k).and_then(Value::as_f64);
-            let (Some(x), Some(y), Some(w), Some(h)) = (f("x"), f("y"), f("width"), f("height"))
-            else {
-                continue;
-            };
-            let c = f("confidence").unwrap_or(0.0);
-            if c < BOX_THRESHOLD || w <= 0.0 || h <= 0.0 {
-                continue;
+        let best = best_prediction(&v).map_err(|detail| {
+            VlmError::Protocol {
+                url: url.clone(),
+                detail,
             }
-            let b = DinoBox {
-                bbox: [x - w / 2.0, y - h / 2.0, x + w / 2.0, y + h / 2.0],
-                confidence: c,
-            };
-            if best.is_none_or(|o| c > o.confidence) {
-                best = Some(b);
-            }
-        }
+            .after(attempts)
+        })?;
         Ok((best, attempts))
     }
 
@@ -141,4 +119,33 @@ impl GroundingDino {
         );
         (result.ok().map(|(r, _)| r), ex)
     }
+}
+
+/// The most confident box of a Roboflow Inference reply (`predictions`: centre `x`, `y`,
+/// `width`, `height`, `confidence`) above the threshold, in corner form; predictions that
+/// lack a field or have no area are passed over.
+pub fn best_prediction(v: &Value) -> Result<Option<DinoBox>, String> {
+    let preds = v
+        .get("predictions")
+        .and_then(Value::as_array)
+        .ok_or_else(|| "no `predictions` array".to_owned())?;
+    let mut best: Option<DinoBox> = None;
+    for p in preds {
+        let f = |k: &str| p.get(k).and_then(Value::as_f64).filter(|x| x.is_finite());
+        let (Some(x), Some(y), Some(w), Some(h)) = (f("x"), f("y"), f("width"), f("height")) else {
+            continue;
+        };
+        let c = f("confidence").unwrap_or(0.0);
+        if c < BOX_THRESHOLD || w <= 0.0 || h <= 0.0 {
+            continue;
+        }
+        let b = DinoBox {
+            bbox: [x - w / 2.0, y - h / 2.0, x + w / 2.0, y + h / 2.0],
+            confidence: c,
+        };
+        if best.is_none_or(|o| c > o.confidence) {
+            best = Some(b);
+        }
+    }
+    Ok(best)
 }

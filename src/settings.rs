@@ -21,10 +21,22 @@ use std::time::Duration;
 
 use serde::Deserialize;
 
-use super::usage;
 use crate::contracts::{Backend, BoxFormat, DetectorKind};
 use crate::pipeline::agent::AgentSettings;
 use crate::vlm::{HttpSettings, ModelConfig};
+
+/// An error in the arguments or settings (exit code 2).
+#[derive(Debug, thiserror::Error)]
+#[error("{0}")]
+pub struct UsageError(pub String);
+
+pub fn usage(msg: impl Into<String>) -> anyhow::Error {
+    UsageError(msg.into()).into()
+}
+
+/// The longest timeout a setting may ask for (a day): beyond it a number is a mistake, and
+/// durations of 1e300 seconds do not exist.
+pub const MAX_TIMEOUT_S: f64 = 86_400.0;
 
 #[derive(Debug, Clone, Default, Deserialize)]
 #[serde(deny_unknown_fields)]
@@ -103,12 +115,17 @@ pub fn load_config(path: Option<&Path>) -> anyhow::Result<ConfigFile> {
     let text = std::fs::read_to_string(&p)
         .map_err(|e| anyhow::anyhow!("cannot read {}: {e}", p.display()))?;
     // A config file the user wrote wrong is a settings error, as a wrong flag is (exit 2).
-    toml::from_str(&text).map_err(|e| {
+    parse_config(&text).map_err(|e| {
         usage(format!(
             "{} is not a valid physquant.toml: {e}",
             p.display()
         ))
     })
+}
+
+/// The text of a `physquant.toml`.
+pub fn parse_config(text: &str) -> Result<ConfigFile, toml::de::Error> {
+    toml::from_str(text)
 }
 
 /// The named profile of the config file (an unknown name is a usage error naming the ones
@@ -153,8 +170,11 @@ pub fn resolve(p: &Profile, recorded_from: Option<PathBuf>) -> anyhow::Result<Mo
         _ => None,
     };
     let timeout = p.timeout_s.unwrap_or(120.0);
-    if !(timeout > 0.0 && timeout.is_finite()) {
-        return Err(usage("the timeout must be a positive number of seconds"));
+    if !(timeout > 0.0 && timeout <= MAX_TIMEOUT_S) {
+        return Err(usage(format!(
+            "the timeout must be a positive number of seconds, at most {MAX_TIMEOUT_S} \
+             (got {timeout})"
+        )));
     }
     let max_image_side = p.max_image_side.unwrap_or(1024).clamp(64, 4096);
     Ok(ModelSide {
@@ -215,7 +235,7 @@ mod tests {
 
     #[test]
     fn the_readmes_profiles_parse() {
-        let readme = include_str!("../../README.md");
+        let readme = include_str!("../README.md");
         let start = readme.find("```toml\n").expect("a toml block") + 8;
         let end = start + readme[start..].find("```").unwrap();
         let c: ConfigFile = toml::from_str(&readme[start..end]).unwrap();
