@@ -211,6 +211,27 @@ mod tests {
     use super::*;
 
     #[test]
+    fn timeouts_beyond_a_day_or_not_positive_are_refused_not_a_panic() {
+        // A regression: 1e300 s passed the finiteness check and Duration::from_secs_f64
+        // panicked on it.
+        for t in [1e300, 86_401.0, 0.0, -1.0, f64::NAN, f64::INFINITY] {
+            let p = Profile {
+                backend: Some(Backend::Openai),
+                timeout_s: Some(t),
+                ..Profile::default()
+            };
+            let e = resolve(&p, None).unwrap_err();
+            assert!(e.downcast_ref::<UsageError>().is_some(), "{t}: {e}");
+        }
+        let ok = Profile {
+            backend: Some(Backend::Openai),
+            timeout_s: Some(86_400.0),
+            ..Profile::default()
+        };
+        assert!(resolve(&ok, None).is_ok());
+    }
+
+    #[test]
     fn profiles_reject_unknown_keys_and_merge_under_flags() {
         let c: ConfigFile =
             toml::from_str("[profiles.a]\nbackend = \"ollama\"\nmodel = \"m\"\n").unwrap();

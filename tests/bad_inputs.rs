@@ -503,6 +503,14 @@ fn every_bad_input_gets_its_exit_code_and_says_what_is_wrong() {
             ));
         }
         assert!(!err.contains("panicked"), "{}: {err}", r.what);
+        // Each cause is said once: no part of a message repeats the one before it (as in
+        // "No such file or directory (os error 2): No such file or directory (os error 2)").
+        for line in err.lines() {
+            let parts: Vec<&str> = line.split(": ").collect();
+            if let Some(w) = parts.windows(2).find(|w| w[0] == w[1]) {
+                failures.push(format!("{}: {:?} said twice in {line}", r.what, w[0]));
+            }
+        }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n---\n"));
     assert_eq!(rows.len(), 27, "every row ran");
