@@ -44,13 +44,15 @@ pub fn bars(
     let root = BitMapBackend::new(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let n = bars.len().max(1);
+    // A segmented range over 0..=k has k + 1 slots: one per bar. A single bar goes in the
+    // middle of three (a range 0..=0 has no width at all).
+    let (slots, offset) = if n == 1 { (0..2, 1) } else { (0..n - 1, 0) };
     let mut chart = ChartBuilder::on(&root)
         .caption(title, (FONT, 26))
         .margin(16)
         .x_label_area_size(48)
         .y_label_area_size(64)
-        // A segmented range over 0..=k has k + 1 slots: one per bar.
-        .build_cartesian_2d((0..n - 1).into_segmented(), 0.0..y_max)
+        .build_cartesian_2d(slots.into_segmented(), 0.0..y_max)
         .map_err(|e| err(path, e))?;
     // Many bars: smaller labels, without the values (the report's tables hold them).
     let crowded = bars.len() > 4;
@@ -69,9 +71,12 @@ pub fn bars(
         .configure_mesh()
         .disable_x_mesh()
         .y_desc(y_label)
-        .x_labels(n)
+        .x_labels(n + 2 * offset)
         .x_label_formatter(&|v| match v {
-            SegmentValue::CenterOf(i) => labels.get(*i).cloned().unwrap_or_default(),
+            SegmentValue::CenterOf(i) => i
+                .checked_sub(offset)
+                .and_then(|i| labels.get(i).cloned())
+                .unwrap_or_default(),
             _ => String::new(),
         })
         .x_label_style((FONT, label_size))
@@ -79,8 +84,9 @@ pub fn bars(
         .axis_desc_style((FONT, 18))
         .draw()
         .map_err(|e| err(path, e))?;
-    for (i, b) in bars.iter().enumerate() {
-        let colour = PALETTE[i % PALETTE.len()];
+    for (k, b) in bars.iter().enumerate() {
+        let colour = PALETTE[k % PALETTE.len()];
+        let i = k + offset;
         let mut bar = Rectangle::new(
             [
                 (SegmentValue::Exact(i), 0.0),
@@ -195,6 +201,27 @@ pub fn rows_log_x(
 
 /// Points on log–log axes, one colour per series, with the line y = x and the band within a
 /// factor of `band` of it (dashed).
+/// A log axis's label: 1, 2 and 5 times a power of ten, written short (`0.05`, `0.2`, `1`,
+/// `20`); other grid lines stay unlabelled.
+fn log_tick(v: f64) -> String {
+    if !(v.is_finite() && v > 0.0) {
+        return String::new();
+    }
+    let decade = 10f64.powf(v.log10().floor());
+    let m = v / decade;
+    match [1.0, 2.0, 5.0, 10.0]
+        .iter()
+        .find(|k| (m / **k - 1.0).abs() < 0.02)
+    {
+        Some(k) => {
+            let x = k * decade;
+            let digits = (-x.log10().floor()).max(0.0) as usize;
+            format!("{x:.digits$}")
+        }
+        None => String::new(),
+    }
+}
+
 pub fn log_log(
     path: &Path,
     title: &str,
@@ -226,6 +253,8 @@ pub fn log_log(
         .configure_mesh()
         .x_desc(x_label)
         .y_desc(y_label)
+        .x_label_formatter(&|v| log_tick(*v))
+        .y_label_formatter(&|v| log_tick(*v))
         .label_style((FONT, 15))
         .axis_desc_style((FONT, 17))
         .draw()
@@ -336,4 +365,44 @@ pub fn lines(
         .map_err(|e| err(path, e))?;
     root.present().map_err(|e| err(path, e))?;
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    #[test]
+    fn a_single_bar_stands_in_the_middle_of_the_plot() {
+        // A regression: with one bar the segmented axis had no width and the bar was drawn
+        // half outside the plot, at its left edge.
+        let path = std::env::temp_dir().join(format!("pq-one-bar-{}.png", std::process::id()));
+        let bar = super::Bar {
+            label: "all".into(),
+            value: 0.9,
+            interval: None,
+        };
+        super::bars(&path, "one", "MnRE", &[bar], 1.0).unwrap();
+        let img = image::open(&path).unwrap().to_rgb8();
+        std::fs::remove_file(&path).ok();
+        let (w, h) = img.dimensions();
+        let centre = img.get_pixel(w / 2, h * 3 / 4);
+        assert_ne!(centre.0, [255, 255, 255], "no bar in the middle");
+        let left = img.get_pixel(100, h * 3 / 4);
+        assert!(
+            left.0.iter().all(|c| *c > 200),
+            "a bar at the left edge: {left:?}"
+        );
+    }
+
+    #[test]
+    fn log_ticks_are_one_two_five_written_short() {
+        let t = super::log_tick;
+        assert_eq!(t(0.1), "0.1");
+        assert_eq!(t(0.30000000000000004), "");
+        assert_eq!(t(0.2), "0.2");
+        assert_eq!(t(0.05), "0.05");
+        assert_eq!(t(0.7000000000001), "");
+        assert_eq!(t(0.9999999999), "1");
+        assert_eq!(t(1.0), "1");
+        assert_eq!(t(20.0), "20");
+        assert_eq!(t(0.0), "");
+    }
 }

@@ -38,6 +38,16 @@ pub struct Sample {
     pub size_m: Option<[f64; 3]>,
 }
 
+/// See [`ConfigSpec::order`].
+pub type OrderKey = (
+    String,
+    Option<String>,
+    String,
+    usize,
+    Option<PromptSet>,
+    String,
+);
+
 /// One configuration of the cross product.
 #[derive(Debug, Clone, PartialEq, Eq, PartialOrd, Ord, Hash, Serialize, Deserialize)]
 pub struct ConfigSpec {
@@ -68,6 +78,19 @@ impl ConfigSpec {
             s.push_str(&format!(" prompts={p}"));
         }
         s
+    }
+
+    /// The order of reports and summaries: source, model, tools, then the frame count as a
+    /// number (5 before 15), then the prompt set; the name last, so that no two tie.
+    pub fn order(&self) -> OrderKey {
+        (
+            self.source.clone(),
+            self.model.clone(),
+            self.tools.clone(),
+            self.frames.unwrap_or(crate::pipeline::sample::PAPER_FRAMES),
+            self.prompts,
+            self.name(),
+        )
     }
 
     /// A stable identifier: the first 12 hex digits of the SHA-256 of its name.
@@ -342,6 +365,22 @@ pub fn read_dir(dir: &Path) -> Result<(Vec<Sample>, Vec<String>), String> {
 
 #[cfg(test)]
 mod tests {
+    #[test]
+    fn configurations_are_ordered_by_their_frame_count_as_a_number() {
+        let spec = |f: usize| super::ConfigSpec {
+            source: "geometry".into(),
+            backend: crate::contracts::Backend::Geometry,
+            model: None,
+            tools: "auto".into(),
+            frames: Some(f),
+            prompts: None,
+        };
+        let mut v = vec![spec(15), spec(5), spec(1), spec(10)];
+        v.sort_by_key(|c| c.order());
+        let frames: Vec<usize> = v.iter().filter_map(|c| c.frames).collect();
+        assert_eq!(frames, [1, 5, 10, 15]);
+    }
+
     use super::*;
 
     #[test]

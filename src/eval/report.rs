@@ -56,7 +56,7 @@ pub struct EvalSummary {
 
 /// The lines in their canonical order: by configuration name, then capture; one per key.
 pub fn canonical(mut lines: Vec<ResultLine>) -> Vec<ResultLine> {
-    lines.sort_by(|a, b| (a.config.name(), &a.capture).cmp(&(b.config.name(), &b.capture)));
+    lines.sort_by(|a, b| (a.config.order(), &a.capture).cmp(&(b.config.order(), &b.capture)));
     lines.dedup_by(|a, b| a.key() == b.key());
     lines
 }
@@ -84,9 +84,9 @@ fn salt(id: &str) -> u64 {
 
 /// The summary of canonical lines.
 pub fn summarise(lines: &[ResultLine]) -> EvalSummary {
-    let mut by_config: BTreeMap<String, Vec<&ResultLine>> = BTreeMap::new();
+    let mut by_config: BTreeMap<super::OrderKey, Vec<&ResultLine>> = BTreeMap::new();
     for l in lines {
-        by_config.entry(l.config.name()).or_default().push(l);
+        by_config.entry(l.config.order()).or_default().push(l);
     }
     let configs = by_config
         .into_values()
