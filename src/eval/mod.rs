@@ -375,7 +375,7 @@ mod tests {
             frames: Some(f),
             prompts: None,
         };
-        let mut v = vec![spec(15), spec(5), spec(1), spec(10)];
+        let mut v = [spec(15), spec(5), spec(1), spec(10)];
         v.sort_by_key(|c| c.order());
         let frames: Vec<usize> = v.iter().filter_map(|c| c.frames).collect();
         assert_eq!(frames, [1, 5, 10, 15]);
