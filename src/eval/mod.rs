@@ -319,14 +319,8 @@ pub fn read_manifest(path: &Path) -> Result<Vec<Sample>, String> {
 /// The captures of a folder whose `physquant.capture` metadata holds `mass_kg`; the others
 /// are returned by name, to be reported.
 pub fn read_dir(dir: &Path) -> Result<(Vec<Sample>, Vec<String>), String> {
-    let entries = std::fs::read_dir(dir)
+    let paths = crate::mcapio::files_in(dir)
         .map_err(|e| format!("cannot read the folder {}: {e}", dir.display()))?;
-    let mut paths: Vec<PathBuf> = entries
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .collect();
-    paths.sort();
     let (mut out, mut skipped) = (Vec::new(), Vec::new());
     for p in paths {
         let name = p

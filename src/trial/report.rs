@@ -165,14 +165,8 @@ pub type Trials = Vec<(String, TrialRecord)>;
 
 /// Reads every `.mcap` of `dir` (sorted by name); files that are not trials are skipped.
 pub fn read_dir(dir: &Path) -> anyhow::Result<(Trials, Vec<String>)> {
-    let entries = std::fs::read_dir(dir)
+    let paths = crate::mcapio::files_in(dir)
         .map_err(|e| anyhow::anyhow!("cannot read the folder {}: {e}", dir.display()))?;
-    let mut paths: Vec<PathBuf> = entries
-        .flatten()
-        .map(|e| e.path())
-        .filter(|p| p.extension().is_some_and(|x| x == "mcap"))
-        .collect();
-    paths.sort();
     let (mut trials, mut skipped) = (Vec::new(), Vec::new());
     for p in paths {
         match read_record(&p) {
