@@ -7,39 +7,25 @@
 
 mod common;
 
-use std::process::Command;
-
-fn replay(exe: &str, capture: &std::path::Path, tag: &str) -> (f64, f64, usize) {
+fn replay(capture: &std::path::Path, tag: &str) -> (f64, f64, usize) {
     let out = common::data_dir();
-    let (res, wall, peak) = common::run_measured(
-        Command::new(exe)
-            .arg("replay")
-            .arg(capture)
-            .arg("--save")
-            .arg(out.join(format!("large_{tag}.rrd")))
-            .arg("--results")
-            .arg(out.join(format!("large_{tag}.mcap")))
-            .arg("--json"),
+    let (summary, wall, peak) = common::replay_measured(
+        capture,
+        &out.join(format!("large_{tag}.rrd")),
+        &out.join(format!("large_{tag}.mcap")),
     );
-    assert!(
-        res.status.code().is_some_and(|c| c == 0 || c == 3),
-        "{}",
-        String::from_utf8_lossy(&res.stderr)
-    );
-    let summary: serde_json::Value = serde_json::from_slice(&res.stdout).expect("summary");
     let frames = summary["frames_used"].as_array().map(Vec::len).unwrap_or(0);
     (wall, peak, frames)
 }
 
 fn main() {
-    let exe = env!("CARGO_BIN_EXE_physquant");
     let base = common::base_capture();
     let base_len = std::fs::metadata(&base).expect("base").len();
     let times = (2_000_000_000u64).div_ceil(base_len).max(1);
     let big = common::repeated_capture(&base, times);
     let big_len = std::fs::metadata(&big).expect("large").len();
-    let (w0, p0, f0) = replay(exe, &base, "base");
-    let (w1, p1, f1) = replay(exe, &big, "2gb");
+    let (w0, p0, f0) = replay(&base, "base");
+    let (w1, p1, f1) = replay(&big, "2gb");
     println!("large-capture benchmark (replay, 15 frames sampled, .rrd and run file)");
     println!(
         "  {:>8.1} MB, {:>5} frames: wall {w0:.2} s, peak RSS {p0:.1} MB ({f0} frames used)",

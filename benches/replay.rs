@@ -7,32 +7,14 @@
 
 mod common;
 
-use std::process::Command;
-
 fn main() {
     let base = common::base_capture();
     let out = common::data_dir();
-    let exe = env!("CARGO_BIN_EXE_physquant");
     let mut runs = Vec::new();
     for i in 0..7 {
         let rrd = out.join(format!("replay_{i}.rrd"));
         let run = out.join(format!("replay_{i}.mcap"));
-        let (res, wall, peak) = common::run_measured(
-            Command::new(exe)
-                .arg("replay")
-                .arg(&base)
-                .arg("--save")
-                .arg(&rrd)
-                .arg("--results")
-                .arg(&run)
-                .arg("--json"),
-        );
-        assert!(
-            res.status.code().is_some_and(|c| c == 0 || c == 3),
-            "{}",
-            String::from_utf8_lossy(&res.stderr)
-        );
-        let summary: serde_json::Value = serde_json::from_slice(&res.stdout).expect("summary");
+        let (summary, wall, peak) = common::replay_measured(&base, &rrd, &run);
         let size = |p: &std::path::Path| {
             std::fs::metadata(p)
                 .map(|m| m.len() as f64 / 1e6)

@@ -5,6 +5,7 @@
 use std::path::{Path, PathBuf};
 use std::time::Duration;
 
+use crate::common::recording;
 use crate::common::server::{chat_completion, Response, Server};
 
 struct Row {
@@ -13,14 +14,6 @@ struct Row {
     exit: i32,
     /// Words the stderr must hold, all of them.
     words: Vec<&'static str>,
-}
-
-fn recording(name: &str) -> String {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("recordings")
-        .join(name)
-        .display()
-        .to_string()
 }
 
 fn write(dir: &Path, name: &str, bytes: &[u8]) -> String {

@@ -2,6 +2,8 @@
 
 use std::process::{Command, Output, Stdio};
 
+use crate::common::recording;
+
 fn run(args: &[&str]) -> Output {
     Command::new(crate::common::bin())
         .args(args)
@@ -11,10 +13,6 @@ fn run(args: &[&str]) -> Output {
 
 fn text(b: &[u8]) -> String {
     String::from_utf8_lossy(b).into_owned()
-}
-
-fn recording(name: &str) -> String {
-    format!("{}/recordings/{name}", env!("CARGO_MANIFEST_DIR"))
 }
 
 #[test]

@@ -2,20 +2,14 @@
 //! and run file so that both reopen with the real readers, and `eval` keeps every finished
 //! line so that `--resume` does only the rest.
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
 use std::process::{Child, Command, Stdio};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::Arc;
 use std::time::{Duration, Instant};
 
 use crate::common::server::{chat_completion, Response, Server};
-use crate::common::TempDir;
-
-fn recording(name: &str) -> PathBuf {
-    Path::new(env!("CARGO_MANIFEST_DIR"))
-        .join("recordings")
-        .join(name)
-}
+use crate::common::{recording, TempDir};
 
 fn model(url: &str) -> Vec<String> {
     [
@@ -96,7 +90,7 @@ fn sigint_during_a_model_call_finishes_the_recording_and_the_run_file() {
     });
     let mut args: Vec<String> = [
         "replay",
-        &recording("mug.mcap").display().to_string(),
+        &recording("mug.mcap"),
         "--save",
         "run.rrd",
         "--results",
@@ -158,7 +152,7 @@ fn sigterm_during_eval_keeps_every_finished_line_and_resume_does_the_rest() {
     ] {
         csv.push_str(&format!(
             "{},{object},{mass}\n",
-            recording(&format!("{name}.mcap")).display()
+            recording(&format!("{name}.mcap"))
         ));
     }
     std::fs::write(&manifest, csv).unwrap();
@@ -201,11 +195,8 @@ fn sigterm_during_eval_keeps_every_finished_line_and_resume_does_the_rest() {
     fast.store(true, Ordering::SeqCst);
     let before = server.requests().len();
     args.push("--resume".into());
-    let out = Command::new(crate::common::bin())
-        .args(&args)
-        .current_dir(tmp.path())
-        .output()
-        .unwrap();
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    let out = crate::common::run_in(tmp.path(), &args);
     assert!(
         out.status.success(),
         "{}",

@@ -77,6 +77,28 @@ pub fn repeated_capture(base: &Path, times: u64) -> PathBuf {
     path
 }
 
+/// `physquant replay CAPTURE --save RRD --results RUN --json` as a user runs it: its summary,
+/// wall time and peak resident memory (MB). Exit code 0 or 3 (warnings) is required.
+pub fn replay_measured(capture: &Path, rrd: &Path, run: &Path) -> (serde_json::Value, f64, f64) {
+    let (res, wall, peak) = run_measured(
+        std::process::Command::new(env!("CARGO_BIN_EXE_physquant"))
+            .arg("replay")
+            .arg(capture)
+            .arg("--save")
+            .arg(rrd)
+            .arg("--results")
+            .arg(run)
+            .arg("--json"),
+    );
+    assert!(
+        res.status.code().is_some_and(|c| c == 0 || c == 3),
+        "{}",
+        String::from_utf8_lossy(&res.stderr)
+    );
+    let summary = serde_json::from_slice(&res.stdout).expect("summary");
+    (summary, wall, peak)
+}
+
 /// Runs a command and returns its output, wall time and peak resident memory (MB): the
 /// child's own VmHWM (reset at exec, never decreasing), read until it exits.
 pub fn run_measured(cmd: &mut std::process::Command) -> (std::process::Output, f64, f64) {

@@ -42,6 +42,15 @@ impl Drop for TempDir {
     }
 }
 
+/// A capture of `recordings/`, as an argument.
+pub fn recording(name: &str) -> String {
+    Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("recordings")
+        .join(name)
+        .display()
+        .to_string()
+}
+
 /// The physquant binary built for the tests.
 pub fn bin() -> PathBuf {
     PathBuf::from(env!("CARGO_BIN_EXE_physquant"))
