@@ -1,6 +1,8 @@
 //! Report plots as PNG, drawn with plotters' bitmap backend: bars (their values in the labels)
 //! with their intervals, and
-//! points in rows by category on a log axis. Text uses the system's sans-serif font.
+//! points in rows by category on a log axis. Text is drawn in DejaVu Sans, embedded in the
+//! binary (`assets/fonts`, Bitstream Vera licence, which allows redistribution), so that the
+//! plots are the same on every machine, with fonts installed or none at all.
 
 use std::path::Path;
 
@@ -29,6 +31,24 @@ pub struct Bar {
     pub interval: Option<[f64; 2]>,
 }
 
+/// The embedded font, registered once as plotters' "sans-serif".
+static FONT_BYTES: &[u8] = include_bytes!("../assets/fonts/DejaVuSans.ttf");
+
+fn register_font() {
+    static ONCE: std::sync::Once = std::sync::Once::new();
+    ONCE.call_once(|| {
+        for style in [FontStyle::Normal, FontStyle::Bold] {
+            // The bytes are a valid TrueType font (checked by the plot tests).
+            plotters::style::register_font(FONT, style, FONT_BYTES).ok();
+        }
+    });
+}
+
+fn backend(path: &Path, size: (u32, u32)) -> BitMapBackend<'_> {
+    register_font();
+    BitMapBackend::new(path, size)
+}
+
 fn err(path: &Path, e: impl std::fmt::Display) -> anyhow::Error {
     anyhow::anyhow!("cannot draw the plot {}: {e}", path.display())
 }
@@ -41,7 +61,7 @@ pub fn bars(
     bars: &[Bar],
     y_max: f64,
 ) -> anyhow::Result<()> {
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    let root = backend(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let n = bars.len().max(1);
     // A segmented range over 0..=k has k + 1 slots: one per bar. A single bar goes in the
@@ -135,7 +155,7 @@ pub fn rows_log_x(
     } else {
         (0.1, 10.0)
     };
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    let root = backend(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let rows = categories.len().max(1);
     let mut chart = ChartBuilder::on(&root)
@@ -240,7 +260,7 @@ pub fn log_log(
     } else {
         (0.01, 10.0)
     };
-    let root = BitMapBackend::new(path, (800, 760)).into_drawing_area();
+    let root = backend(path, (800, 760)).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, (FONT, 24))
@@ -314,7 +334,7 @@ pub fn lines(
     } else {
         (0.0, 1.0)
     };
-    let root = BitMapBackend::new(path, SIZE).into_drawing_area();
+    let root = backend(path, SIZE).into_drawing_area();
     root.fill(&WHITE).map_err(|e| err(path, e))?;
     let mut chart = ChartBuilder::on(&root)
         .caption(title, (FONT, 24))
