@@ -184,6 +184,26 @@ impl CaptureWriter {
         self.frames
     }
 
+    /// Another metadata record (beside `physquant.capture`).
+    pub fn metadata(
+        &mut self,
+        name: &str,
+        values: std::collections::BTreeMap<String, String>,
+    ) -> anyhow::Result<()> {
+        self.out.metadata(name, values)
+    }
+
+    /// An attachment (a file carried in the capture, such as a ground-truth image).
+    pub fn attach(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        log_time_ns: u64,
+        data: &[u8],
+    ) -> anyhow::Result<()> {
+        self.out.attach(name, media_type, log_time_ns, data)
+    }
+
     pub fn finish(self) -> anyhow::Result<PathBuf> {
         self.out.finish()
     }

@@ -14,9 +14,16 @@ pub struct SynthArgs {
     /// Output MCAP file.
     #[arg(required_unless_present = "suite", conflicts_with = "suite")]
     pub out: Option<PathBuf>,
-    /// Write the benchmark suite (15 objects and manifest.jsonl) into DIR.
+    /// Write a benchmark suite into DIR with its manifest.jsonl: 15 single objects, or with
+    /// `--scene clutter` five clutter scenes with every object as a target.
     #[arg(long, value_name = "DIR")]
     pub suite: Option<PathBuf>,
+    /// What to render: one object on a table, orbited; or a cluttered table of objects
+    /// (touching neighbours, a can on a can, a ball in a bowl, a two-coloured object, a box
+    /// face-on, a box cut by the image edge) seen by a stereo depth camera, with per-object
+    /// truth masks, sizes and masses.
+    #[arg(long, value_enum, default_value = "object")]
+    pub scene: SceneKind,
     #[arg(long, value_enum, default_value = "box")]
     pub shape: ShapeKind,
     /// W,D,H for a box; D,H for cylinder, mug, bottle and glass; D for a sphere (metres).
@@ -53,6 +60,13 @@ pub struct SynthArgs {
     /// Print the ground truth as JSON.
     #[arg(long)]
     pub json: bool,
+}
+
+/// `--scene`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, ValueEnum)]
+pub enum SceneKind {
+    Object,
+    Clutter,
 }
 
 impl ValueEnum for ShapeKind {
@@ -98,7 +112,53 @@ fn spec(args: &SynthArgs) -> anyhow::Result<SynthSpec> {
     Ok(spec)
 }
 
+/// `--scene clutter`: one scene, or the clutter suite.
+fn clutter(args: SynthArgs) -> anyhow::Result<Outcome> {
+    let progress = Progress::new("rendering");
+    let frames = args.frames.unwrap_or(1);
+    if let Some(dir) = &args.suite {
+        let manifest = synth::clutter::write_suite(dir, frames, &mut |name, k, n| {
+            progress.set_label(&format!("{name:>16}"));
+            progress.update(k, n);
+        })?;
+        print(&format!("{}\n", manifest.display()))?;
+        return Ok(Outcome::Clean);
+    }
+    let out = args
+        .out
+        .ok_or_else(|| usage("synth --scene clutter needs OUT.mcap (or --suite DIR)"))?;
+    let spec = synth::clutter::ClutterSpec {
+        seed: args.seed,
+        frames,
+        jpeg_quality: args.jpeg_quality,
+    };
+    let truth = synth::clutter::write_clutter(&spec, &out, &mut |k, n| progress.update(k, n))?;
+    if args.json {
+        print_json(&truth)?;
+    } else {
+        let mut text = format!("{}: clutter scene {}, {} frame(s)\n", out.display(), spec.seed, frames);
+        for o in &truth.objects {
+            text.push_str(&format!(
+                "  {:>2} {:<16} {:<16} {:.3} kg, {}{}\n",
+                o.id,
+                o.name,
+                o.object,
+                o.mass_kg,
+                o.relation,
+                o.roi
+                    .map(|r| format!(", box {:.0},{:.0},{:.0},{:.0}", r[0], r[1], r[2], r[3]))
+                    .unwrap_or_else(|| ", not in view".into())
+            ));
+        }
+        print(&text)?;
+    }
+    Ok(Outcome::Clean)
+}
+
 pub fn run(args: SynthArgs) -> anyhow::Result<Outcome> {
+    if args.scene == SceneKind::Clutter {
+        return clutter(args);
+    }
     let mut spec = spec(&args)?;
     let progress = Progress::new("rendering");
     if let Some(dir) = &args.suite {

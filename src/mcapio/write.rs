@@ -187,6 +187,26 @@ impl McapOut {
         Ok(())
     }
 
+    /// An attachment (a file carried in the MCAP, such as a ground-truth image).
+    pub fn attach(
+        &mut self,
+        name: &str,
+        media_type: &str,
+        log_time_ns: u64,
+        data: &[u8],
+    ) -> anyhow::Result<()> {
+        self.writer()?
+            .attach(&mcap::Attachment {
+                log_time: log_time_ns,
+                create_time: log_time_ns,
+                name: name.to_owned(),
+                media_type: media_type.to_owned(),
+                data: std::borrow::Cow::Borrowed(data),
+            })
+            .with_context(|| format!("cannot write the attachment {name}"))?;
+        Ok(())
+    }
+
     /// Writes the summary and moves the file into place.
     pub fn finish(mut self) -> anyhow::Result<PathBuf> {
         let mut writer = self.writer.take().context("already finished")?;

@@ -192,5 +192,6 @@ pub fn default_for(shape: super::shapes::ShapeKind) -> &'static str {
         Mug => "ceramic",
         Bottle => "hdpe",
         Glass => "glass",
+        Bowl => "ceramic",
     }
 }

@@ -6,6 +6,7 @@
 //! camera's optical centre. Written with Foxglove schemas, zstd chunks, a summary and
 //! indexes, plus the `physquant.capture` metadata record holding the ground truth.
 
+pub mod clutter;
 pub mod materials;
 pub mod render;
 pub mod shapes;

@@ -18,16 +18,19 @@ pub enum ShapeKind {
     Mug,
     Bottle,
     Glass,
+    /// An open bowl: a wide frustum narrowing to its foot, with its cavity.
+    Bowl,
 }
 
 impl ShapeKind {
-    pub const ALL: [ShapeKind; 6] = [
+    pub const ALL: [ShapeKind; 7] = [
         ShapeKind::Box,
         ShapeKind::Cylinder,
         ShapeKind::Sphere,
         ShapeKind::Mug,
         ShapeKind::Bottle,
         ShapeKind::Glass,
+        ShapeKind::Bowl,
     ];
 
     pub fn name(self) -> &'static str {
@@ -38,6 +41,7 @@ impl ShapeKind {
             ShapeKind::Mug => "mug",
             ShapeKind::Bottle => "bottle",
             ShapeKind::Glass => "glass",
+            ShapeKind::Bowl => "bowl",
         }
     }
 
@@ -62,6 +66,7 @@ impl ShapeKind {
             ShapeKind::Mug => vec![0.082, 0.095],
             ShapeKind::Bottle => vec![0.065, 0.21],
             ShapeKind::Glass => vec![0.07, 0.10],
+            ShapeKind::Bowl => vec![0.16, 0.06],
         }
     }
 }
@@ -209,7 +214,7 @@ impl Object {
                 o.height_m = h;
                 o.bound_r = r;
             }
-            ShapeKind::Mug | ShapeKind::Glass => o.add_cup(kind, size_m, wall_m),
+            ShapeKind::Mug | ShapeKind::Glass | ShapeKind::Bowl => o.add_cup(kind, size_m, wall_m),
             ShapeKind::Bottle => o.add_bottle(size_m, wall_m),
         }
         Ok(o)
@@ -220,10 +225,10 @@ impl Object {
     fn add_cup(&mut self, kind: ShapeKind, size_m: &[f64], wall_m: f64) {
         let o = self;
         let (r_top, h) = (size_m[0] / 2.0, size_m[1]);
-        let r_bot = if kind == ShapeKind::Glass {
-            0.88 * r_top
-        } else {
-            r_top
+        let r_bot = match kind {
+            ShapeKind::Glass => 0.88 * r_top,
+            ShapeKind::Bowl => 0.55 * r_top,
+            _ => r_top,
         };
         let t = wall_m.clamp(0.0003, 0.4 * r_bot);
         // Glasses have a heavy base; a mug's bottom is a little thicker than its wall.
