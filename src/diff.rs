@@ -23,6 +23,10 @@ use crate::mcapio::McapSource;
 pub struct FrameView {
     pub log_time: u64,
     pub bbox: Option<[f64; 4]>,
+    /// Which prompt defined the target (`user_roi`, `model`, ...).
+    pub box_from: Option<String>,
+    /// A grounding model's box kept beside the user's prompt.
+    pub model_box: Option<[f64; 4]>,
     pub mask: Option<Mask>,
     pub extent_m: [Option<f64>; 2],
 }
@@ -78,16 +82,20 @@ pub fn read(path: &Path) -> anyhow::Result<RunView> {
         let Some(n) = v["frame"].as_u64() else {
             continue;
         };
-        let bbox = v["detection"]["bbox_px"].as_array().and_then(|a| {
-            let b: Vec<f64> = a.iter().filter_map(|x| x.as_f64()).collect();
-            (b.len() == 4).then(|| [b[0], b[1], b[2], b[3]])
-        });
+        let four = |v: &serde_json::Value| {
+            v.as_array().and_then(|a| {
+                let b: Vec<f64> = a.iter().filter_map(|x| x.as_f64()).collect();
+                (b.len() == 4).then(|| [b[0], b[1], b[2], b[3]])
+            })
+        };
         by_time.insert(t, n as usize);
         frames.insert(
             n as usize,
             FrameView {
                 log_time: t,
-                bbox,
+                bbox: four(&v["detection"]["bbox_px"]),
+                box_from: v["detection"]["target_from"].as_str().map(str::to_owned),
+                model_box: four(&v["detection"]["model_box_px"]),
                 ..FrameView::default()
             },
         );
@@ -289,6 +297,25 @@ fn compare_frames(a: &RunView, b: &RunView, d: &mut Vec<String>) -> Vec<FrameDif
             d.push(format!(
                 "frame {n}: box moved {:.1} px",
                 box_shift_px.unwrap_or(0.0)
+            ));
+        }
+        if fa.box_from != fb.box_from {
+            let name = |v: &Option<String>| v.clone().unwrap_or_else(|| "unknown".into());
+            d.push(format!(
+                "frame {n}: the target's box came from {}, now from {}",
+                name(&fa.box_from),
+                name(&fb.box_from)
+            ));
+        }
+        if fa.model_box != fb.model_box {
+            let b = |v: &Option<[f64; 4]>| match v {
+                Some(r) => format!("[{:.0}, {:.0}, {:.0}, {:.0}]", r[0], r[1], r[2], r[3]),
+                None => "none".into(),
+            };
+            d.push(format!(
+                "frame {n}: the model's box beside the prompt {} → {}",
+                b(&fa.model_box),
+                b(&fb.model_box)
             ));
         }
         for (k, axis) in ["X", "Y"].iter().enumerate() {

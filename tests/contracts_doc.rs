@@ -94,6 +94,7 @@ fn the_contracts_page_names_every_warning_summary_key_channel_and_entity() {
             paths::WARNINGS,
             paths::GRASP,
             paths::OBJECT_PRIMITIVE,
+            paths::OBJECT_FREE_SPACE,
         ],
     );
     assert!(

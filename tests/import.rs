@@ -347,10 +347,13 @@ fn the_tabletop_folder_imports_nine_pairs_with_its_intrinsics() {
             "400,150,600,330",
             "--object",
             "box of crackers",
+            "--frames",
+            "1",
             "--json",
         ],
     );
-    // A labelled box that stands clear: nothing to warn about, exit 0.
+    // A labelled box that stands clear: nothing to warn about, exit 0. (The folder's nine
+    // frames are nine different tables: the box is drawn on the first, so only it is used.)
     assert_eq!(
         o.status.code(),
         Some(0),

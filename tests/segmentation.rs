@@ -176,6 +176,7 @@ fn segment(file: &str, roi: [f64; 4]) -> (Mask, image::RgbImage) {
             point: None,
         },
         box_from: None,
+        model_box: None,
     }];
     let mut w = Warnings::new();
     let d = detect::detect(std::slice::from_ref(&frame), &hints, 7, file, &mut w)
@@ -340,6 +341,7 @@ fn in_clutter_the_box_gets_its_own_object_and_not_its_neighbours() {
                     point: None,
                 },
                 box_from: None,
+                model_box: None,
             }];
             let d = detect::detect(
                 std::slice::from_ref(&frame),
@@ -421,6 +423,7 @@ fn a_prompt_on_the_first_frame_follows_the_object_through_the_poses() {
             point: None,
         },
         box_from: None,
+        model_box: None,
     };
     let carried = carry_prompt(&frames, &vec![prompt; frames.len()], 7);
     let iou = |a: [f64; 4], b: [f64; 4]| {

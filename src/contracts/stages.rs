@@ -30,6 +30,20 @@ named_enum! {
 }
 
 named_enum! {
+    /// Which prompt defined a frame's target.
+    pub enum TargetFrom {
+        /// The user's `--roi` (or a manifest's `roi`).
+        UserRoi = "user_roi",
+        /// The user's `--point`.
+        UserPoint = "user_point",
+        /// A grounding model's (or Grounding DINO's) box: nobody gave a prompt.
+        Model = "model",
+        /// No prompt: the embedded depth detector chose the target.
+        Detector = "detector",
+    }
+}
+
+named_enum! {
     /// Where an extreme point's depth came from.
     pub enum DepthSource {
         /// The paper's 5x5 median.
@@ -87,6 +101,52 @@ pub struct Primitive {
     pub axes: [[f64; 3]; 3],
     /// Full lengths along the axes.
     pub extents_m: [f64; 3],
+    /// Height of its base above the support plane: 0 when it stands on the plane, the
+    /// height of what it rests on otherwise (a can on a can).
+    #[serde(default)]
+    pub base_height_m: f64,
+    /// The extent the view cannot see (its depth along the line of sight), and how it was
+    /// chosen.
+    #[serde(default)]
+    pub hidden: Option<HiddenExtent>,
+    /// Fits that were refused, with why.
+    #[serde(default)]
+    pub refused: Vec<RefusedFit>,
+}
+
+named_enum! {
+    /// How the hidden extent of a single view was chosen.
+    pub enum HiddenFrom {
+        /// The silhouette: the far edge of a visible top face (where free space begins).
+        Silhouette = "silhouette",
+        /// The label's shape class: a round thing is as deep as it is wide.
+        LabelShape = "label_shape",
+        /// The fit itself (a circle's arc, a sphere's cap).
+        Fit = "fit",
+        /// Nothing tells: what is seen, with the interval up to the free-space bound.
+        Unknown = "unknown",
+    }
+}
+
+/// The extent along the line of sight of a single view.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct HiddenExtent {
+    /// Which of the primitive's axes (0 or 1) it is.
+    pub axis: usize,
+    /// What the visible points span along it.
+    pub seen_m: f64,
+    /// The largest extent the camera's free space and the prompt box allow (null: unbounded).
+    pub bound_m: Option<f64>,
+    /// The extent used.
+    pub chosen_m: f64,
+    pub from: HiddenFrom,
+}
+
+/// A primitive fit that was not used, and why.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RefusedFit {
+    pub kind: PrimitiveKind,
+    pub reason: String,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -131,6 +191,10 @@ pub struct Fused {
     pub surface_m2: f64,
     /// Enclosed volume (cavities filled).
     pub volume_m3: f64,
+    /// The range of volumes the views allow (a single view's hidden extent from what is seen
+    /// to the free-space bound); null when the volume is measured all round.
+    #[serde(default)]
+    pub volume_range_m3: Option<[f64; 2]>,
     /// The carved volume before filling (multi-view only).
     pub carved_volume_m3: Option<f64>,
     pub length_m: f64,
@@ -168,6 +232,64 @@ pub struct MassEstimate {
     pub label: Option<String>,
 }
 
+impl TargetFrom {
+    fn detector() -> Self {
+        Self::Detector
+    }
+}
+
+/// One frame's target in the summary: which box it used and where that box came from.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct FrameTarget {
+    pub frame: usize,
+    /// Which prompt defined the target (the `box_from` of the contract).
+    pub box_from: TargetFrom,
+    /// The target's box as found (the mask's box).
+    pub bbox_px: [f64; 4],
+    /// The prompt box it was cut in (null for a point or no prompt).
+    pub prompt_box_px: Option<[f64; 4]>,
+    /// A grounding model's box beside the user's prompt (null when none was asked).
+    pub model_box_px: Option<[f64; 4]>,
+    /// How it was separated from its neighbours (null without a cut).
+    pub separation: Option<String>,
+}
+
+/// How the target was told apart from what touches it (the graph cut's surface patches).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Separation {
+    /// Surface patches the target was made of.
+    pub target_patches: usize,
+    /// Patches of other objects set apart at concave creases and depth steps.
+    pub neighbour_patches: usize,
+    /// Share of the cut's cells in a concave crease band.
+    pub crease_share: f64,
+    /// Height above the support plane of what the target stands on, when it stands on
+    /// another object (a can on a can): its size is measured from there.
+    #[serde(default)]
+    pub rests_on_m: Option<f64>,
+}
+
+impl Separation {
+    /// One line for people.
+    pub fn describe(&self) -> String {
+        let base = match (self.target_patches, self.neighbour_patches) {
+            (0, _) => "colour alone (no depth surface of its own in the box)".to_owned(),
+            (t, 0) => format!("{t} surface patch(es) of its own; no neighbour touches it"),
+            (t, n) => format!(
+                "{t} surface patch(es) of its own; {n} of neighbouring objects set apart at \
+                 concave creases and depth steps"
+            ),
+        };
+        match self.rests_on_m {
+            Some(h) => format!(
+                "{base}; it stands on another object, cut at the contact {:.1} cm above the plane",
+                h * 100.0
+            ),
+            None => base,
+        }
+    }
+}
+
 /// What detection found in one frame.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Detection {
@@ -180,6 +302,19 @@ pub struct Detection {
     pub plane: Plane,
     pub plane_threshold_m: f64,
     pub components: usize,
+    /// How the target was separated from its neighbours (the graph cut of a prompt).
+    #[serde(default)]
+    pub separation: Option<Separation>,
+    /// A grounding model's box for this frame when the user's prompt defined the target
+    /// (shown beside it, never put in its place).
+    #[serde(default)]
+    pub model_box_px: Option<[f64; 4]>,
+    /// The prompt box the target was cut in (the user's or the model's), which bounds it.
+    #[serde(default)]
+    pub prompt_box_px: Option<[f64; 4]>,
+    /// Which prompt defined the target.
+    #[serde(default = "TargetFrom::detector")]
+    pub target_from: TargetFrom,
     /// Target mask on the depth grid.
     #[serde(skip)]
     pub mask: Mask,
@@ -248,6 +383,14 @@ pub struct Summary {
     /// The grip-force plan of `--gripper` (null without one).
     #[serde(default)]
     pub grasp: Option<super::grasp::GraspPlan>,
+    /// How the reference frame's target was separated from its neighbours (null without a
+    /// prompt's cut).
+    #[serde(default)]
+    pub separation: Option<String>,
+    /// Each frame's target: which box it used, where the box came from, a model's box beside
+    /// the user's.
+    #[serde(default)]
+    pub detections: Vec<FrameTarget>,
 }
 
 /// What a prompt image is.

@@ -73,6 +73,15 @@ named_enum! {
         RoiFallback = "roi_fallback",
         ObjectPartiallyOutside = "object_partially_outside",
         GroundingFailed = "grounding_failed",
+        /// A grounding model's box does not agree with the user's --roi or --point (which
+        /// stays the target).
+        GroundingDisagrees = "grounding_disagrees",
+        /// The cut found an implausible mask (it fills the prompt box, or spills out of it).
+        CutImplausible = "cut_implausible",
+        /// A size was larger than the prompt box allows at the object's depth, and was
+        /// bounded by it.
+        SizeBounded = "size_bounded",
+
         DepthThroughObject = "depth_through_object",
         DepthHoles = "depth_holes",
         ScaleFailed = "scale_failed",

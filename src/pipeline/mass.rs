@@ -160,6 +160,104 @@ pub const PRIORS: &[Prior] = &[
     p!(&["vase"], "ceramic or glass", 2400.0, 0.17, 2.0),
     // 40 g spoon, bounding 18 x 4 x 2 cm (144 cm³): 280 kg/m³.
     p!(&["spoon", "fork", "knife", "cutlery"], "stainless steel", 7900.0, 0.035, 2.0),
+
+    // Tools. Hand tools are steel (7850) with plastic or wooden handles; the fill is the
+    // typical tool's mass over its bounding envelope, from manufacturers' catalogue data.
+    // 12 V drill-drivers: 0.9–1.3 kg with battery in about 20 x 6 x 20 cm (2.4 L), 18 V ones
+    // 1.3–1.8 kg in 21 x 8 x 22 cm (3.7 L): 400–540 kg/m³ (a plastic shell around a motor,
+    // a gearbox and battery cells).
+    p!(&["drill", "power drill", "cordless drill", "drill driver", "impact driver", "electric drill"], "plastic shell around motor, gears and battery", 1500.0, 0.31, 1.5),
+    // A 16 oz claw hammer: 0.45 kg head and a handle, 0.6 kg in 33 x 13 x 3 cm (1.3 L).
+    p!(&["hammer", "claw hammer", "mallet"], "steel head on a handle", 7850.0, 0.06, 1.6),
+    // 0.1 kg screwdriver in 20 x 3 x 3 cm (0.18 L).
+    p!(&["screwdriver"], "steel shaft, plastic handle", 1200.0, 0.46, 1.5),
+    // 0.2 kg combination wrench 20 x 4 x 1 cm (80 cm³); pliers 0.25 kg in 20 x 6 x 2 cm.
+    p!(&["wrench", "spanner", "pliers"], "forged steel", 7850.0, 0.2, 1.6),
+    // 0.3 kg 5 m tape measure in 8 x 8 x 4 cm (0.26 L).
+    p!(&["tape measure", "measuring tape"], "steel tape in a plastic case", 1150.0, 1.0, 1.3),
+    // Clamps: a 150 mm bar clamp 0.5 kg in 30 x 12 x 3 cm (1.1 L); C-clamps are solid iron.
+    p!(&["clamp", "bar clamp", "c clamp", "spring clamp"], "steel and plastic", 7850.0, 0.06, 2.0),
+    // 0.12 kg two-AA flashlight with batteries, D 3 cm x 16 cm (0.11 L).
+    p!(&["flashlight", "torch"], "aluminium or plastic tube with batteries", 1100.0, 1.0, 1.5),
+    // 23 g AA cell, D 14.5 mm x 50.5 mm (IEC 60086 size): 2760 kg/m³.
+    p!(&["battery", "aa battery", "batteries"], "alkaline cell", 2760.0, 1.0, 1.2),
+    // 0.3 kg glue gun in 20 x 4 x 17 cm (1.4 L): 220 kg/m³.
+    p!(&["glue gun", "hot glue gun"], "plastic and heater", 1100.0, 0.2, 1.6),
+
+    // Electronics and appliances: mass over the outer envelope from manufacturers'
+    // specifications of typical products.
+    // 1.4 kg 13" laptop, 30 x 21 x 1.6 cm (1.0 L).
+    p!(&["laptop", "notebook computer"], "electronics in a shell", 1400.0, 1.0, 1.3),
+    // 0.5 kg 11" tablet, 25 x 18 x 0.6 cm (0.27 L).
+    p!(&["tablet", "ipad"], "electronics and glass", 1850.0, 1.0, 1.2),
+    // 0.7 kg full-size keyboard, 44 x 13 x 3 cm (1.7 L).
+    p!(&["keyboard"], "plastic keys on a plate", 410.0, 1.0, 1.5),
+    // 0.25 kg over-ear headphones, 18 x 16 x 8 cm (2.3 L).
+    p!(&["headphones", "headset"], "plastic, foam and drivers", 110.0, 1.0, 1.8),
+    // 0.2 kg 10 Ah power bank, 10 x 6.5 x 2.3 cm (0.15 L).
+    p!(&["power bank", "charger"], "lithium cells in a case", 1330.0, 1.0, 1.3),
+    // 0.2 kg game controller, 16 x 10 x 6 cm (0.96 L).
+    p!(&["controller", "game controller", "gamepad", "joystick"], "electronics and plastic", 210.0, 1.0, 1.5),
+    // 1.0 kg empty 1.7 L electric kettle, 22 x 16 x 24 cm (8.4 L).
+    p!(&["kettle", "electric kettle"], "steel or plastic shell", 120.0, 1.0, 1.7),
+    // 1.5 kg two-slice toaster, 28 x 17 x 19 cm (9 L).
+    p!(&["toaster"], "steel shell and heaters", 165.0, 1.0, 1.6),
+    // 0.5 kg hair dryer, 25 x 9 x 22 cm (5 L).
+    p!(&["hair dryer", "hairdryer", "blow dryer"], "plastic shell and motor", 100.0, 1.0, 1.8),
+    // 0.55 kg portable speaker, 18 x 7 x 7 cm (0.9 L).
+    p!(&["speaker", "bluetooth speaker"], "electronics, magnet and plastic", 610.0, 1.0, 1.5),
+    // 0.5 kg camera body, 13 x 10 x 8 cm (1 L).
+    p!(&["camera"], "electronics in a metal body", 480.0, 1.0, 1.5),
+    // 30 g A60 bulb, D 6 cm x 11 cm (0.3 L).
+    p!(&["light bulb", "bulb"], "glass and metal", 100.0, 1.0, 1.8),
+    // 0.4 kg home router, 20 x 14 x 4 cm (1.1 L).
+    p!(&["router", "modem"], "electronics in a plastic case", 360.0, 1.0, 1.6),
+
+    // Toys.
+    // 40 g 1:64 die-cast car, 7 x 3 x 2.5 cm (52 cm³).
+    p!(&["toy car", "die cast car", "model car"], "zinc alloy and plastic", 770.0, 1.0, 1.6),
+    // 0.1 kg 15 cm action figure in a 15 x 6 x 4 cm envelope (0.36 L).
+    p!(&["action figure", "figurine", "doll"], "plastic", 280.0, 1.0, 1.8),
+    // 80 g 57 mm puzzle cube (185 cm³).
+    p!(&["rubik", "rubiks cube", "puzzle cube"], "ABS", 430.0, 1.0, 1.3),
+
+    // Sports things (regulation masses and sizes).
+    // FIFA size 5: 410–450 g, 68–70 cm circumference (D 22 cm, 5.6 L): 77 kg/m³.
+    p!(&["soccer ball", "football"], "inflated leather or PU", 77.0, 1.0, 1.15),
+    // FIBA size 7: 567–650 g, 74.9–78 cm circumference (D 24.3 cm, 7.5 L): 81 kg/m³.
+    p!(&["basketball"], "inflated rubber", 81.0, 1.0, 1.15),
+    // FIVB: 260–280 g, 65–67 cm circumference (D 21 cm, 4.9 L): 55 kg/m³.
+    p!(&["volleyball"], "inflated leather", 55.0, 1.0, 1.15),
+    // MLB: 5–5.25 oz (142–149 g), 9–9.25 in circumference (D 7.4 cm, 212 cm³): 690 kg/m³.
+    p!(&["baseball", "softball", "cricket ball"], "cork, yarn and leather", 690.0, 1.0, 1.2),
+    // NHL: 6 oz (170 g), 3 in x 1 in (116 cm³): 1470 kg/m³.
+    p!(&["hockey puck", "puck"], "vulcanised rubber", 1470.0, 1.0, 1.05),
+    // WFDF ultimate disc: 175 g, D 27 cm x 3.2 cm (1.8 L): 96 kg/m³.
+    p!(&["frisbee", "flying disc"], "polyethylene", 96.0, 1.0, 1.3),
+    // A table tennis bat: 0.09 kg in 26 x 15 x 2.5 cm (0.98 L).
+    p!(&["paddle", "bat", "racket", "racquet"], "wood or composite", 90.0, 1.0, 1.8),
+
+    // Office things.
+    // A ream of A4 at 80 g/m²: 500 x 0.0624 m² x 80 g = 2.5 kg in 29.7 x 21 x 5 cm (3.1 L).
+    p!(&["ream", "ream of paper", "paper", "printer paper"], "paper", 800.0, 1.0, 1.15),
+    // 0.1 kg pocket calculator, 15 x 8 x 1.5 cm (0.18 L).
+    p!(&["calculator"], "electronics and plastic", 550.0, 1.0, 1.4),
+    // Vinyl erasers: PVC about 1400 kg/m³.
+    p!(&["eraser", "rubber eraser"], "vinyl", 1400.0, 1.0, 1.2),
+    // 0.45 kg 2-ring binder, 32 x 29 x 4 cm (3.7 L) empty.
+    p!(&["binder", "folder", "file folder"], "board and steel rings", 120.0, 1.0, 1.8),
+    // Pads of paper: paper at about 750 kg/m³ (a 76 mm pad of 100 sheets, 45 g, 7.6 x 7.6 x 1 cm).
+    p!(&["sticky notes", "notepad", "post it"], "paper", 750.0, 1.0, 1.2),
+
+    // Kitchen things that are not vessels.
+    // 2.5 kg 26 cm cast-iron skillet in 26 x 44 x 5 cm (5.7 L); a 1 kg aluminium pan 200.
+    p!(&["skillet", "frying pan", "pan"], "cast iron or aluminium", 7200.0, 0.045, 2.0),
+    // 60 g spatula, 30 x 7 x 2 cm (0.42 L).
+    p!(&["spatula", "ladle", "whisk"], "nylon or steel", 140.0, 1.0, 1.8),
+    // 1.5 kg 30 x 20 x 2 cm wooden chopping board: wood at full fill.
+    p!(&["cutting board", "chopping board"], "wood or plastic", 700.0, 1.0, 1.4),
+    // 0.3 kg empty 2 L plastic pitcher, bounding 2.6 L.
+    p!(&["pitcher"], "plastic", 950.0, 0.12, 1.6),
 ];
 
 /// The prior for labels no entry matches: the median effective density of the table, with a
@@ -289,7 +387,7 @@ pub const CONTENTS: &[Contents] = &[
 /// Vessels: open shells whose mass is their walls (the envelope's cavity counts in the
 /// envelope, not in the mass). Material: ceramic unless the label says otherwise.
 const VESSELS: &[&str] = &[
-    "bowl", "mug", "cup", "plate", "vase", "pot", "dish", "teacup",
+    "bowl", "mug", "cup", "plate", "vase", "pot", "dish", "teacup", "pitcher", "bucket",
 ];
 
 /// What a label says the object is.
@@ -550,6 +648,25 @@ pub fn estimate(label: Option<&str>, env: &Envelope) -> MassEstimate {
     }
 }
 
+/// The label's words that no table knows (neither a prior's key, a container, contents, a
+/// material nor a vessel), for the warning.
+pub fn unknown_words(label: &str) -> Vec<String> {
+    let known = |w: &String| {
+        let one = |k: &str| words(k).iter().any(|x| x == w);
+        PRIORS.iter().any(|p| p.keys.iter().any(|k| one(k)))
+            || CONTAINERS.iter().any(|c| c.words.iter().any(|k| one(k)))
+            || CONTENTS.iter().any(|c| c.words.iter().any(|k| one(k)))
+            || WALLS.iter().any(|c| c.words.iter().any(|k| one(k)))
+            || VESSELS.iter().any(|v| one(v))
+    };
+    let mut out: Vec<String> = words(label).into_iter().filter(|w| !known(w)).collect();
+    out.dedup();
+    if out.is_empty() {
+        out.push(label.to_owned());
+    }
+    out
+}
+
 /// Whether any rule understands the label.
 fn understood(label: &str) -> bool {
     let r = read_label(label);
@@ -569,11 +686,26 @@ pub fn label_warning(label: Option<&str>) -> Option<Warning> {
             WarningStage::Mass,
             WarningCode::UnknownObjectLabel,
             format!(
-                "no density prior matches {l:?}: the generic prior is used, with a wide interval"
+                "no density prior matches {l:?} (not understood: {}): the generic prior is used, \
+                 with a wide interval",
+                unknown_words(l).join(", ")
             ),
         )),
         _ => None,
     }
+}
+
+/// The estimate's interval widened by the range of volumes the views allow (a single view's
+/// unseen depth): the prior's spread around each end of the range.
+pub fn widened(mut e: MassEstimate, f: &Fused) -> MassEstimate {
+    if let Some([lo, hi]) = f.volume_range_m3 {
+        let v = f.volume_m3.max(1e-12);
+        e.interval_kg = [
+            e.interval_kg[0] * (lo / v).min(1.0),
+            e.interval_kg[1] * (hi / v).max(1.0),
+        ];
+    }
+    e
 }
 
 impl Envelope {
@@ -595,7 +727,7 @@ pub fn stage(
     warnings: &mut Warnings,
 ) -> (Option<MassEstimate>, Vec<(usize, f64)>) {
     warnings.extend(label_warning(label));
-    let estimate = fused.map(|f| estimate(label, &Envelope::of(f)));
+    let estimate = fused.map(|f| widened(estimate(label, &Envelope::of(f)), f));
     let singles = single_view_shapes(contributions, label)
         .into_iter()
         .map(|(frame, f)| (frame, self::estimate(label, &Envelope::of(&f)).mass_kg))

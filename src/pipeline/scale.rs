@@ -376,6 +376,7 @@ mod tests {
 
     fn sized(l: f64, w: f64, h: f64) -> Fused {
         Fused {
+            volume_range_m3: None,
             method: crate::contracts::FuseMethod::SingleView,
             primitive: None,
             surface_m2: 0.0,

@@ -4,6 +4,7 @@
 
 use std::collections::BTreeMap;
 
+use crate::contracts::stages::FrameTarget;
 use crate::contracts::units::format_kg;
 use crate::contracts::{
     Backend, CaptureMeta, Extent, FrameOutput, Fused, MassEstimate, PromptSet, RgbdFrame,
@@ -190,5 +191,25 @@ pub fn build(s: &Stages<'_>) -> Summary {
         warnings: Vec::new(),
         timings_ms: BTreeMap::new(),
         grasp: None,
+        separation: s
+            .reference
+            .and_then(|r| s.outputs[r].detection.as_ref())
+            .and_then(|d| d.separation.as_ref())
+            .map(|sep| sep.describe()),
+        detections: s
+            .outputs
+            .iter()
+            .filter_map(|o| {
+                let d = o.detection.as_ref()?;
+                Some(FrameTarget {
+                    frame: o.index,
+                    box_from: d.target_from,
+                    bbox_px: d.bbox_px,
+                    prompt_box_px: d.prompt_box_px,
+                    model_box_px: d.model_box_px,
+                    separation: d.separation.as_ref().map(|sep| sep.describe()),
+                })
+            })
+            .collect(),
     }
 }

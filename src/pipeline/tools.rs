@@ -4,7 +4,10 @@
 
 use crate::contracts::model::Image;
 use crate::contracts::stages::PromptImage;
-use crate::contracts::{DetectionSource, DetectorKind, RgbdFrame, TargetHint, Tool, ToolsSetting};
+use crate::contracts::{
+    DetectionSource, DetectorKind, RgbdFrame, TargetHint, Tool, ToolsSetting, Warning,
+    WarningCode, WarningStage,
+};
 
 use super::agent::{self, Agent, MassAnswer, Trace};
 use super::detect::FrameHint;
@@ -39,8 +42,11 @@ pub fn choose(
     }
 }
 
-/// What is known of the target in each frame: the model's (or Grounding DINO's) box when one
-/// grounds it, else the user's box; the user's point.
+/// What is known of the target in each frame. A user's `--roi` or `--point` is the target in
+/// every frame; a model's (or Grounding DINO's) box is still asked for when the object
+/// detection tool is chosen, kept beside it and compared with it (a warning
+/// `grounding_disagrees` when they do not agree), never put in its place. Without a user
+/// prompt the grounded box is the target.
 pub fn frame_hints(
     agent: Option<&Agent<'_>>,
     tools: &[Tool],
@@ -62,16 +68,101 @@ pub fn frame_hints(
         Some(DetectorKind::GroundingDino) => DetectionSource::GroundingDinoBox,
         _ => DetectionSource::VlmBox,
     };
-    boxes
+    let prompted = user.roi.is_some() || user.point.is_some();
+    frames
         .iter()
-        .map(|b| FrameHint {
-            hint: TargetHint {
-                roi: b.or(user.roi),
-                point: user.point,
-            },
-            box_from: b.map(|_| source),
+        .zip(&boxes)
+        .map(|(f, b)| {
+            if !prompted {
+                return FrameHint {
+                    hint: TargetHint {
+                        roi: *b,
+                        point: None,
+                    },
+                    box_from: b.map(|_| source),
+                    model_box: None,
+                };
+            }
+            if let Some(model) = b {
+                if let Some(w) = disagreement(f.index, model, user, source) {
+                    trace.warnings.push(w);
+                }
+            }
+            FrameHint {
+                hint: user.clone(),
+                box_from: None,
+                model_box: *b,
+            }
         })
         .collect()
+}
+
+/// Boxes agree when they overlap by at least this IoU.
+pub const AGREEING_IOU: f64 = 0.5;
+
+/// Intersection over union of two boxes [x0, y0, x1, y1].
+pub fn box_iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    let ix = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let iy = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let inter = ix * iy;
+    let area = |r: &[f64; 4]| (r[2] - r[0]).max(0.0) * (r[3] - r[1]).max(0.0);
+    let union = area(a) + area(b) - inter;
+    if union <= 0.0 {
+        0.0
+    } else {
+        inter / union
+    }
+}
+
+/// The `grounding_disagrees` warning when a model's box and the user's prompt name different
+/// places: the user's box and the model's overlap by less than [`AGREEING_IOU`], or the
+/// user's point lies outside the model's box.
+fn disagreement(
+    frame: usize,
+    model: &[f64; 4],
+    user: &TargetHint,
+    source: DetectionSource,
+) -> Option<Warning> {
+    let b = |r: &[f64; 4]| format!("[{:.0}, {:.0}, {:.0}, {:.0}]", r[0], r[1], r[2], r[3]);
+    let who = match source {
+        DetectionSource::GroundingDinoBox => "Grounding DINO's",
+        _ => "the model's",
+    };
+    let why = match (&user.roi, &user.point) {
+        (Some(roi), _) => {
+            let iou = box_iou(model, roi);
+            (iou < AGREEING_IOU).then(|| {
+                format!(
+                    "{who} box {} overlaps the --roi {} by IoU {iou:.2} (agreement needs {AGREEING_IOU})",
+                    b(model),
+                    b(roi)
+                )
+            })
+        }
+        (None, Some(p)) => {
+            let inside = p[0] >= model[0] && p[0] <= model[2] && p[1] >= model[1] && p[1] <= model[3];
+            (!inside).then(|| {
+                format!(
+                    "{who} box {} does not hold the --point [{:.0}, {:.0}]",
+                    b(model),
+                    p[0],
+                    p[1]
+                )
+            })
+        }
+        (None, None) => None,
+    }?;
+    Some(
+        Warning::new(
+            WarningStage::Detect,
+            WarningCode::GroundingDisagrees,
+            format!(
+                "frame {frame}: {why}; the user's prompt stays the target, and the model's box is \
+                 shown beside it"
+            ),
+        )
+        .at_frame(frame),
+    )
 }
 
 /// Stage 2's answer, and the frames exactly as the model was shown them.

@@ -109,6 +109,8 @@ pub mod paths {
     pub const OBJECT_POINTS: &str = "world/object/points";
     pub const OBJECT_BOX: &str = "world/object/size";
     pub const OBJECT_PRIMITIVE: &str = "world/object/primitive";
+    /// The largest the unseen side can be: where the camera saw free space behind it.
+    pub const OBJECT_FREE_SPACE: &str = "world/object/free_space";
     pub const CROSS_SECTION: &str = "stages/cross_section";
     pub const VLM: &str = "stages/vlm";
     pub const GEOMETRY: &str = "stages/geometry";
@@ -360,23 +362,36 @@ impl Viewer {
         Ok(())
     }
 
+    /// The target's box (green) and, when a grounding model's box was kept beside the user's
+    /// prompt, the model's box (magenta, labelled) in the same view.
     pub fn detection(
         &self,
         frame: usize,
         log_time_ns: u64,
         bbox: [f64; 4],
         label: &str,
+        model_box: Option<[f64; 4]>,
     ) -> anyhow::Result<()> {
         self.at(frame, log_time_ns);
+        let mut boxes = vec![(bbox, label.to_owned(), rerun::Color::from_rgb(40, 220, 60))];
+        if let Some(m) = model_box {
+            boxes.push((
+                m,
+                "model's box (not used: the user's prompt is the target)".to_owned(),
+                rerun::Color::from_rgb(240, 60, 220),
+            ));
+        }
         self.rec
             .log(
                 paths::DETECTION,
                 &rerun::Boxes2D::from_mins_and_sizes(
-                    [(bbox[0] as f32, bbox[1] as f32)],
-                    [((bbox[2] - bbox[0]) as f32, (bbox[3] - bbox[1]) as f32)],
+                    boxes.iter().map(|(b, _, _)| (b[0] as f32, b[1] as f32)),
+                    boxes
+                        .iter()
+                        .map(|(b, _, _)| ((b[2] - b[0]) as f32, (b[3] - b[1]) as f32)),
                 )
-                .with_labels([label.to_owned()])
-                .with_colors([rerun::Color::from_rgb(40, 220, 60)]),
+                .with_labels(boxes.iter().map(|(_, l, _)| l.clone()))
+                .with_colors(boxes.iter().map(|(_, _, c)| *c)),
             )
             .map_err(err)
     }
@@ -489,6 +504,44 @@ impl Viewer {
                 paths::OBJECT_PRIMITIVE,
                 &rerun::LineStrips3D::new(strips)
                     .with_colors(vec![rerun::Color::from_rgb(250, 150, 40); n])
+                    .with_labels(
+                        std::iter::once(label).chain(std::iter::repeat_n(String::new(), n - 1)),
+                    ),
+            )
+            .map_err(err)
+    }
+
+    /// The free-space bound of a single view's unseen side: the primitive as deep as the
+    /// camera's free space allows, as a dashed-looking thin wireframe.
+    pub fn object_free_space(&self, p: &crate::contracts::Primitive) -> anyhow::Result<()> {
+        let Some(h) = &p.hidden else {
+            return Ok(());
+        };
+        let Some(bound) = h.bound_m.filter(|b| *b > h.chosen_m * 1.01) else {
+            return Ok(());
+        };
+        // The primitive grown along its hidden axis to the bound, its near side in place.
+        let mut q = p.clone();
+        let axis = nalgebra::Vector3::from(p.axes[h.axis]);
+        let base = nalgebra::Vector3::from(p.base_centre_m);
+        let away = if base.dot(&axis) >= 0.0 { 1.0 } else { -1.0 };
+        let shift = axis * (0.5 * (bound - h.chosen_m) * away);
+        q.base_centre_m = [base.x + shift.x, base.y + shift.y, base.z + shift.z];
+        q.extents_m[h.axis] = bound;
+        let strips = primitive_strips(&q);
+        let n = strips.len();
+        let label = format!(
+            "free-space bound: at most {} deep ({} seen, {} used)",
+            length_text(bound),
+            length_text(h.seen_m),
+            length_text(h.chosen_m)
+        );
+        self.rec
+            .log_static(
+                paths::OBJECT_FREE_SPACE,
+                &rerun::LineStrips3D::new(strips)
+                    .with_colors(vec![rerun::Color::from_rgb(160, 160, 170); n])
+                    .with_radii(vec![rerun::Radius::new_ui_points(0.5); n])
                     .with_labels(
                         std::iter::once(label).chain(std::iter::repeat_n(String::new(), n - 1)),
                     ),
@@ -673,6 +726,33 @@ pub fn estimate_markdown(replay: &Replay) -> String {
             length_text(f.height_m),
         ));
     }
+    if let Some(sep) = &s.separation {
+        md.push_str(&format!("- **Target**: {sep}.\n"));
+    }
+    if let Some(p) = replay.fused.as_ref().and_then(|f| f.primitive.as_ref()) {
+        if p.base_height_m > 0.0 {
+            md.push_str(&format!(
+                "- **Support**: it stands on another object, {} above the plane; measured from there.\n",
+                length_text(p.base_height_m)
+            ));
+        }
+        if let Some(h) = &p.hidden {
+            md.push_str(&format!(
+                "- **Unseen depth**: {} used ({}); {} seen, at most {} by free space (grey wireframe).\n",
+                length_text(h.chosen_m),
+                h.from.name().replace('_', " "),
+                length_text(h.seen_m),
+                h.bound_m.map(length_text).unwrap_or_else(|| "unbounded".into()),
+            ));
+        }
+        for r in &p.refused {
+            md.push_str(&format!(
+                "- **Refused fit**: {} — {}.\n",
+                r.kind.name().replace('_', " "),
+                r.reason
+            ));
+        }
+    }
     if let Some(e) = &replay.estimate {
         md.push_str(&format!(
             "- **Density prior**: {} — {} at {:.0} kg/m³ × fill {:.2} = {:.0} kg/m³.\n",
@@ -741,8 +821,13 @@ impl Recorder for ViewerRecorder {
 
     fn detection(&mut self, frame: &RgbdFrame, det: &Detection, label: &str) -> anyhow::Result<()> {
         let text = format!("{label} ({})", det.source.name().replace('_', " "));
-        self.viewer
-            .detection(frame.index, frame.log_time_ns, det.bbox_px, &text)?;
+        self.viewer.detection(
+            frame.index,
+            frame.log_time_ns,
+            det.bbox_px,
+            &text,
+            det.model_box_px,
+        )?;
         self.viewer
             .mask(frame.index, frame.log_time_ns, &det.mask_color.full())
     }
@@ -764,6 +849,7 @@ impl Recorder for ViewerRecorder {
         self.viewer.object_points(&fused.points)?;
         if let Some(p) = &fused.primitive {
             self.viewer.object_primitive(p)?;
+            self.viewer.object_free_space(p)?;
         }
         let posed = fused.method != FuseMethod::SingleView;
         self.viewer.world_axes(posed)?;

@@ -6,6 +6,7 @@ use nalgebra::Vector3;
 use super::grabcut::{self, Prompt, Support};
 use super::segment::{min_height, DepthView, Segmentation};
 use super::FrameHint;
+use crate::contracts::stages::{Separation, TargetFrom};
 use crate::contracts::{
     Detection, DetectionSource, RgbdFrame, TargetHint, Warning, WarningCode, WarningStage,
 };
@@ -162,7 +163,15 @@ pub fn assemble(
         _ if cut.is_some() => cut,
         (Some(s), Some(i)) => Some(from_component(s, i, &view, hint, h.box_from)),
         (Some(s), None) if cue.is_some() => {
-            let mask = cue.unwrap_or_default();
+            let mut mask = cue.unwrap_or_default();
+            // The prompt box bounds the object: what the colour cue finds beyond it is not it.
+            if let Some(r) = &hint.roi {
+                let (mw, mh) = (0.1 * (r[2] - r[0]), 0.1 * (r[3] - r[1]));
+                let rect = rect_on_depth_grid(&view, &[r[0] - mw, r[1] - mh, r[2] + mw, r[3] + mh]);
+                for (m, inside) in mask.data.iter_mut().zip(&rect.data) {
+                    *m &= *inside;
+                }
+            }
             let sx = f.color_k.width as f64 / mask.width as f64;
             let sy = f.color_k.height as f64 / mask.height as f64;
             let b = mask.bbox().unwrap_or([0, 0, 0, 0]);
@@ -179,25 +188,33 @@ pub fn assemble(
                 plane: s.plane,
                 plane_threshold_m: s.plane_threshold_m,
                 components: s.components.len(),
+                separation: None,
+                model_box_px: None,
+                prompt_box_px: None,
+                target_from: TargetFrom::Detector,
                 mask,
                 mask_color: PlacedMask::default(),
             })
         }
         (Some(s), None) if hint.roi.is_some() => {
             let r = hint.roi.unwrap_or_default();
+            let mask = fallback_mask(s, &view, &r);
             warnings.push(
                 Warning::new(
                     WarningStage::Detect,
                     WarningCode::RoiFallback,
                     format!(
-                        "frame {}: nothing stands out of the support plane in the {} box; the \
-                         box itself is used as the object's mask",
+                        "frame {}: the cut found no object in the {} box and nothing stands out \
+                         of the support plane there; the box is used as the object's mask, \
+                         with only the depth at the object's own distance ({} depth pixels): \
+                         its size is bounded by the box",
                         f.index,
                         if h.box_from.is_some() {
                             "model's"
                         } else {
                             "--roi"
-                        }
+                        },
+                        mask.count()
                     ),
                 )
                 .at_frame(f.index),
@@ -210,7 +227,11 @@ pub fn assemble(
                 plane: s.plane,
                 plane_threshold_m: s.plane_threshold_m,
                 components: s.components.len(),
-                mask: rect_on_depth_grid(&view, &r),
+                separation: None,
+                model_box_px: None,
+                prompt_box_px: None,
+                target_from: TargetFrom::Detector,
+                mask,
                 mask_color: PlacedMask::default(),
             })
         }
@@ -231,7 +252,20 @@ pub fn assemble(
             None
         }
     };
+    if let (Some(d), Some(r)) = (&det, hint.roi) {
+        warnings.extend(implausible_cut(d, &r).map(|why| {
+            Warning::new(
+                WarningStage::Detect,
+                WarningCode::CutImplausible,
+                format!("frame {}: {why}", f.index),
+            )
+            .at_frame(f.index)
+        }));
+    }
     let detection = det.map(|mut d| {
+        d.model_box_px = h.model_box;
+        d.prompt_box_px = hint.roi;
+        d.target_from = target_from(h);
         if d.mask_color.width == 0 {
             d.mask_color = PlacedMask::from_mask(&if d.source == DetectionSource::Roi {
                 rect_mask(f.color_k.width, f.color_k.height, &d.bbox_px)
@@ -257,6 +291,45 @@ pub fn assemble(
     Found {
         detection,
         warnings,
+    }
+}
+
+/// Which prompt defined a frame's target.
+fn target_from(h: &FrameHint) -> TargetFrom {
+    match (h.box_from, h.hint.roi, h.hint.point) {
+        (Some(_), _, _) => TargetFrom::Model,
+        (None, Some(_), _) => TargetFrom::UserRoi,
+        (None, None, Some(_)) => TargetFrom::UserPoint,
+        (None, None, None) => TargetFrom::Detector,
+    }
+}
+
+/// Why a cut's mask is not to be trusted: it fills its prompt box wall to wall (the cut found
+/// no boundary: the box's contents, not an object), or its box reaches well beyond the
+/// prompt's.
+fn implausible_cut(d: &Detection, r: &[f64; 4]) -> Option<String> {
+    if d.source == DetectionSource::Roi {
+        return None;
+    }
+    let area = |b: &[f64; 4]| (b[2] - b[0]).max(0.0) * (b[3] - b[1]).max(0.0);
+    let filled = d.mask_color.crop.count() as f64 / area(r).max(1.0);
+    let b = d.bbox_px;
+    let (mw, mh) = (0.15 * (r[2] - r[0]) + 4.0, 0.15 * (r[3] - r[1]) + 4.0);
+    let spills = b[0] < r[0] - mw || b[1] < r[1] - mh || b[2] > r[2] + mw || b[3] > r[3] + mh;
+    if filled > 0.97 {
+        Some(format!(
+            "the mask fills {:.0}% of the prompt box: the cut found no boundary in it, so the box's \
+             contents, not an object, may have been measured",
+            100.0 * filled
+        ))
+    } else if spills {
+        Some(format!(
+            "the mask's box [{:.0}, {:.0}, {:.0}, {:.0}] reaches well beyond the prompt box \
+             [{:.0}, {:.0}, {:.0}, {:.0}]",
+            b[0], b[1], b[2], b[3], r[0], r[1], r[2], r[3]
+        ))
+    } else {
+        None
     }
 }
 
@@ -293,6 +366,10 @@ fn from_component(
         plane: s.plane,
         plane_threshold_m: s.plane_threshold_m,
         components: s.components.len(),
+        separation: None,
+        model_box_px: None,
+        prompt_box_px: None,
+        target_from: TargetFrom::Detector,
         mask,
         mask_color: PlacedMask::default(),
     }
@@ -350,7 +427,8 @@ fn cut_detection(
         threshold_m: s.plane_threshold_m,
         min_height_m: min_height(s.plane_threshold_m),
     };
-    let colour = grabcut::cut(f, &support, prompt)?;
+    let out = grabcut::cut(f, &support, prompt)?;
+    let colour = out.mask;
     let mask = color_to_depth_grid(&colour, view);
     let b = colour.bbox()?;
     let standing = s.labels.iter().filter(|l| **l != 0).count();
@@ -372,9 +450,64 @@ fn cut_detection(
         plane: s.plane,
         plane_threshold_m: s.plane_threshold_m,
         components: s.components.len(),
+        separation: Some(Separation {
+            target_patches: out.target_patches,
+            neighbour_patches: out.other_patches,
+            crease_share: out.crease_share,
+            rests_on_m: out.rests_on_m,
+        }),
+        model_box_px: None,
+        prompt_box_px: None,
+        target_from: TargetFrom::Detector,
         mask,
         mask_color: PlacedMask::from_mask(&colour),
     })
+}
+
+/// The mask of a box in which the cut found nothing: the depth pixels in the box that lie at
+/// the object's own distance, not the whole frustum. What stands on the plane in the box, if
+/// anything; else the points on or above the plane within the box's size (back-projected
+/// where its bottom edge meets the plane) of that spot, so that the table far behind, the
+/// floor or a wall seen through the box are not the object.
+fn fallback_mask(s: &Segmentation, view: &DepthView<'_>, r: &[f64; 4]) -> Mask {
+    let rect = rect_on_depth_grid(view, r);
+    let standing: Vec<bool> = rect
+        .data
+        .iter()
+        .zip(&s.labels)
+        .map(|(m, l)| *m && *l != 0)
+        .collect();
+    let n_standing = standing.iter().filter(|b| **b).count();
+    if n_standing >= 12 {
+        return Mask {
+            width: rect.width,
+            height: rect.height,
+            data: standing,
+        };
+    }
+    // Where the box's bottom centre meets the support plane: the object's foot.
+    let k = view.color_k;
+    let ray = nalgebra::Vector3::new(
+        (0.5 * (r[0] + r[2]) - k.cx) / k.fx,
+        (r[3] - k.cy) / k.fy,
+        1.0,
+    );
+    let foot = s.plane.intersect_ray(&ray);
+    let size = |z: f64| ((r[2] - r[0]) / k.fx).hypot((r[3] - r[1]) / k.fy) * z;
+    let mut m = rect;
+    for i in 0..m.data.len() {
+        if !m.data[i] {
+            continue;
+        }
+        let (u, v) = (i as u32 % m.width, i as u32 / m.width);
+        let keep = view.point(u, v).is_some_and(|(p, _)| {
+            let h = s.plane.distance(&p);
+            let near = foot.is_none_or(|f| (p - f).norm() <= 1.2 * size(f.z) + 0.01);
+            h > -s.plane_threshold_m && near
+        });
+        m.data[i] = keep;
+    }
+    m
 }
 
 /// The depth pixels whose color pixel (through their 3D point, or their ray when they have no

@@ -25,6 +25,7 @@
 use nalgebra::Vector3;
 
 use super::gmm::{Gmm, Rgb};
+use super::surfaces::{self, Surfaces};
 use crate::contracts::RgbdFrame;
 use crate::geometry::maxflow::Graph;
 use crate::geometry::{DepthMap, Mask, Plane};
@@ -46,6 +47,12 @@ const NO_DEPTH: f64 = 2.0;
 const MOSTLY_DEPTH: f64 = 0.5;
 /// Highest point above the plane that still belongs to something standing on it.
 const MAX_HEIGHT_M: f64 = 0.6;
+/// Preference (nats) for object of a cell in one of the target's surface patches.
+const PATCH_IN: f64 = 1.5;
+/// Cost (nats) of calling a cell of another object's surface patch the object.
+const PATCH_OUT: f64 = 4.0;
+/// Smoothness kept across a concave crease (where objects meet the cut may fall).
+const CREASE_SMOOTHNESS: f64 = 0.3;
 /// Cells across the context region at most.
 const MAX_CELLS: f64 = 360.0;
 const ITERATIONS: usize = 5;
@@ -84,8 +91,23 @@ struct Cells {
     in_box: Vec<bool>,
 }
 
+/// What the cut found.
+#[derive(Debug, Clone, PartialEq)]
+pub struct CutOut {
+    /// The object's mask in color pixels.
+    pub mask: Mask,
+    /// Surface patches the target was made of, and patches of other objects set apart.
+    pub target_patches: usize,
+    pub other_patches: usize,
+    /// Share of the context's cells in a concave crease band.
+    pub crease_share: f64,
+    /// Height above the plane of what the object stands on, when it stands on another
+    /// object ([`resting_height`]).
+    pub rests_on_m: Option<f64>,
+}
+
 /// The object's mask in color pixels, or None when the box holds too little to cut.
-pub fn cut(frame: &RgbdFrame, support: &Support, prompt: &Prompt) -> Option<Mask> {
+pub fn cut(frame: &RgbdFrame, support: &Support, prompt: &Prompt) -> Option<CutOut> {
     let (iw, ih) = (frame.color_k.width as f64, frame.color_k.height as f64);
     let r = clip(prompt.roi, iw, ih)?;
     let (rw, rh) = (r[2] - r[0], r[3] - r[1]);
@@ -109,17 +131,22 @@ pub fn cut(frame: &RgbdFrame, support: &Support, prompt: &Prompt) -> Option<Mask
         ih,
     )?;
     let cells = build_cells(frame, context, domain, r);
-    let geo = geometry_costs(&cells, frame, support, r);
     let seeds: Vec<usize> = prompt
         .seeds
         .iter()
         .filter_map(|&(x, y)| cells.index_of(x, y))
         .filter(|&i| cells.domain[i])
         .collect();
-    // Start: the box is object except where depth says plane, below it or far away (or
-    // there is no depth where most of the box has it).
+    let (surf, choice) = target_patches(&cells, frame, support, &r, &seeds);
+    let geo = geometry_costs(&cells, frame, support, r, &choice);
+    // Start: the target's patches, and the box except where depth says plane, below it or
+    // far away (or there is no depth where most of the box has it), or another object's
+    // patch.
     let mut label: Vec<bool> = (0..cells.colour.len())
-        .map(|i| cells.in_box[i] && geo[i].0 < NO_DEPTH.min(ON_PLANE))
+        .map(|i| {
+            choice.target[i]
+                || (cells.in_box[i] && geo[i].0 < NO_DEPTH.min(ON_PLANE) && !choice.other[i])
+        })
         .collect();
     for &s in &seeds {
         label[s] = true;
@@ -140,7 +167,7 @@ pub fn cut(frame: &RgbdFrame, support: &Support, prompt: &Prompt) -> Option<Mask
         let (Some(fg), Some(bg)) = (Gmm::fit(&fg), Gmm::fit(&bg)) else {
             break;
         };
-        let next = solve(&cells, &geo, &fg, &bg, beta, &seeds);
+        let next = solve(&cells, &geo, &fg, &bg, beta, &seeds, &surf.crease);
         let settled = next == label;
         label = next;
         if settled {
@@ -151,7 +178,107 @@ pub fn cut(frame: &RgbdFrame, support: &Support, prompt: &Prompt) -> Option<Mask
     if keep.iter().filter(|k| **k).count() < 4 {
         return None;
     }
-    Some(cells.to_mask(&keep, frame.color_k.width, frame.color_k.height))
+    let rests_on_m = resting_height(&cells, &keep, support, &surf, frame.color_k.fx);
+    Some(CutOut {
+        rests_on_m,
+        mask: cells.to_mask(&keep, frame.color_k.width, frame.color_k.height),
+        target_patches: choice.target_patches,
+        other_patches: choice.other_patches,
+        crease_share: surf.crease.iter().filter(|c| **c).count() as f64
+            / (surf.crease.iter().filter(|c| **c).count() + surf.sizes.iter().sum::<usize>())
+                .max(1) as f64,
+    })
+}
+
+/// The height of the contact when the object stands on another one: below its lowest cells
+/// (in most columns of its mask) the surface continues, at the same depth and height, onto a
+/// surface standing on the plane that the cut left out, rather than onto the plane.
+fn resting_height(
+    cells: &Cells,
+    keep: &[bool],
+    support: &Support,
+    surf: &Surfaces,
+    fx: f64,
+) -> Option<f64> {
+    let height = |p: &Vector3<f64>| support.plane.distance(p);
+    let (mut on, mut floor, mut columns) = (Vec::new(), 0usize, 0usize);
+    for cx in 0..cells.w {
+        let Some(cy) = (0..cells.h).rev().find(|&cy| keep[cy * cells.w + cx]) else {
+            continue;
+        };
+        columns += 1;
+        let Some(pb) = cells.point[cy * cells.w + cx] else {
+            continue;
+        };
+        let hb = height(&pb);
+        // Below the contact, past the crease band where the two meet.
+        let reach = 3 * (0.01 / (pb.z * cells.size as f64 / fx).max(1e-9)).ceil() as usize + 3;
+        let mut verdict = None;
+        for y in cy + 1..(cy + 1 + reach).min(cells.h) {
+            let j = y * cells.w + cx;
+            let Some(q) = cells.point[j] else { continue };
+            let hq = height(&q);
+            if hq.abs() <= 2.0 * support.threshold_m || hb <= support.min_height_m {
+                verdict = Some(false);
+                break;
+            }
+            if surf.crease[j] || keep[j] {
+                continue;
+            }
+            let near = (q.z - pb.z).abs() < 0.03 + 0.02 * pb.z && (hq - hb).abs() < 0.025;
+            verdict = Some(surf.patch[j] != 0 && near);
+            break;
+        }
+        match verdict {
+            Some(true) => on.push(hb),
+            Some(false) => floor += 1,
+            None => {}
+        }
+    }
+    if on.len() < 3 || on.len() < 2 * floor || 10 * on.len() < 3 * columns {
+        return None;
+    }
+    on.sort_by(f64::total_cmp);
+    Some(on[on.len() / 2])
+}
+
+/// The surface patches of what stands on the plane in the context region, and which of
+/// them are the target's and which other objects' ([`surfaces`]).
+fn target_patches(
+    cells: &Cells,
+    frame: &RgbdFrame,
+    support: &Support,
+    roi: &[f64; 4],
+    seeds: &[usize],
+) -> (Surfaces, surfaces::Choice) {
+    // Patches start just above the plane's noise (flat things such as a tuna can are only
+    // a few centimetres high).
+    let standing: Vec<bool> = cells
+        .point
+        .iter()
+        .map(|p| {
+            p.is_some_and(|p| {
+                let h = support.plane.distance(&p);
+                h > 1.2 * support.threshold_m && h < MAX_HEIGHT_M
+            })
+        })
+        .collect();
+    let grid = surfaces::Grid {
+        w: cells.w,
+        h: cells.h,
+        point: &cells.point,
+        cell_per_m: cells.size as f64 / frame.color_k.fx,
+    };
+    let surf = surfaces::patches(&grid, &standing);
+    let centre = |i: usize| cells.centre(i % cells.w, i / cells.w);
+    let layout = surfaces::Layout {
+        centre: &centre,
+        in_box: &cells.in_box,
+        domain: &cells.domain,
+        seeds,
+    };
+    let choice = surfaces::choose(&grid, &surf, &layout, roi);
+    (surf, choice)
 }
 
 fn clip(r: [f64; 4], w: f64, h: f64) -> Option<[f64; 4]> {
@@ -312,6 +439,7 @@ fn geometry_costs(
     frame: &RgbdFrame,
     support: &Support,
     roi: [f64; 4],
+    choice: &surfaces::Choice,
 ) -> Vec<(f64, f64)> {
     let height = |p: &Vector3<f64>| support.plane.distance(p);
     let standing = |p: &Vector3<f64>| {
@@ -341,7 +469,14 @@ fn geometry_costs(
         }
         v
     };
-    let mut core_pts = pick(&inner);
+    // The target's own patches when the surface analysis found them.
+    let mut core_pts: Vec<Vector3<f64>> = (0..cells.point.len())
+        .filter(|&i| choice.target.get(i).copied().unwrap_or(false))
+        .filter_map(|i| cells.point[i])
+        .collect();
+    if core_pts.len() < 5 {
+        core_pts = pick(&inner);
+    }
     if core_pts.len() < 5 {
         core_pts = pick(&roi);
     }
@@ -359,15 +494,26 @@ fn geometry_costs(
     } else {
         0.0
     };
+    let patch = |i: usize| {
+        if choice.target.get(i).copied().unwrap_or(false) {
+            (0.0, PATCH_IN)
+        } else if choice.other.get(i).copied().unwrap_or(false) {
+            (PATCH_OUT, 0.0)
+        } else {
+            (0.0, 0.0)
+        }
+    };
     cells
         .point
         .iter()
-        .map(|p| {
+        .enumerate()
+        .map(|(i, p)| {
             let Some(p) = p else {
                 return (no_depth, 0.0);
             };
+            let (pf, pb) = patch(i);
             let h = height(p);
-            let (mut fg, mut bg) = (0.0, 0.0);
+            let (mut fg, mut bg) = (pf, pb);
             if h < -2.0 * support.threshold_m {
                 fg += BELOW_PLANE;
             } else if h.abs() <= support.threshold_m {
@@ -431,9 +577,13 @@ fn dist2(a: &Rgb, b: &Rgb) -> f64 {
     (a[0] - b[0]).powi(2) + (a[1] - b[1]).powi(2) + (a[2] - b[2]).powi(2)
 }
 
-/// The smoothness weight between cells i and j, `step` cells apart.
-fn smoothness(cells: &Cells, i: usize, j: usize, step: f64, beta: f64) -> f64 {
+/// The smoothness weight between cells i and j, `step` cells apart; weaker across a concave
+/// crease.
+fn smoothness(cells: &Cells, i: usize, j: usize, step: f64, beta: f64, crease: &[bool]) -> f64 {
     let mut w = GAMMA / step * (-beta * dist2(&cells.colour[i], &cells.colour[j])).exp();
+    if crease[i] || crease[j] {
+        w *= CREASE_SMOOTHNESS;
+    }
     if let (Some(a), Some(b)) = (cells.point[i], cells.point[j]) {
         // A depth step much larger than a surface's slope between neighbours is an edge.
         let z = 0.5 * (a.z + b.z);
@@ -451,6 +601,7 @@ fn solve(
     bg: &Gmm,
     beta: f64,
     seeds: &[usize],
+    crease: &[bool],
 ) -> Vec<bool> {
     let n = cells.colour.len();
     let mut node = vec![u32::MAX; n];
@@ -499,9 +650,9 @@ fn solve(
                 }
                 if nj == u32::MAX {
                     // The neighbour is background, fixed: being object here costs the edge.
-                    cost_fg[ni as usize] += smoothness(cells, i, j, step, beta);
+                    cost_fg[ni as usize] += smoothness(cells, i, j, step, beta, crease);
                 } else if LATER.contains(&(dx, dy)) {
-                    let w = smoothness(cells, i, j, step, beta);
+                    let w = smoothness(cells, i, j, step, beta, crease);
                     g.add_edge(ni as usize, nj as usize, w, w);
                 }
             }

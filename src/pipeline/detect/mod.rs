@@ -13,6 +13,7 @@ pub mod gmm;
 pub mod grabcut;
 pub mod parallax;
 pub mod segment;
+pub mod surfaces;
 
 use rayon::prelude::*;
 
@@ -25,6 +26,9 @@ pub struct FrameHint {
     pub hint: TargetHint,
     /// Set when the box of `hint` came from a grounding model, not from the user.
     pub box_from: Option<DetectionSource>,
+    /// A grounding model's box for this frame when the user's prompt is the target: kept
+    /// beside it for comparison, never used in its place.
+    pub model_box: Option<[f64; 4]>,
 }
 
 /// A prompt given on the first sampled frame, carried to the others through the 3D target

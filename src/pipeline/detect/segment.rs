@@ -133,8 +133,69 @@ fn support_plane(view: &DepthView<'_>, hint: &TargetHint, seed: u64) -> Option<(
     } else {
         &pts
     };
-    let (plane, _) = fit_plane_ransac(fit_on, 256, threshold, seed)?;
+    let plane = choose_support(fit_on, &pts, hint, view, threshold, seed)?;
     Some((plane, threshold))
+}
+
+/// The plane the object rests on, among the few largest planes around it (a shelf's board
+/// and its back wall, a book face, a box's side): sequential RANSAC finds up to three; those
+/// with at least a third of the largest one's inliers are candidates; of those the one whose
+/// normal points most up the image (against gravity for a camera held upright or looking
+/// down at a table) wins, so long as the prompt's middle lies on its camera side at a height
+/// something standing on it can have. Without a prompt, or with one plane only, the largest.
+fn choose_support(
+    fit_on: &[Vector3<f64>],
+    all: &[Vector3<f64>],
+    hint: &TargetHint,
+    view: &DepthView<'_>,
+    threshold: f64,
+    seed: u64,
+) -> Option<Plane> {
+    let mut remaining: Vec<Vector3<f64>> = fit_on.to_vec();
+    let mut candidates: Vec<(Plane, usize)> = Vec::new();
+    for k in 0..3u64 {
+        if remaining.len() < 50 {
+            break;
+        }
+        let Some((plane, count)) = fit_plane_ransac(&remaining, 256, threshold, seed ^ (k * 0x9E37))
+        else {
+            break;
+        };
+        if count < 30 {
+            break;
+        }
+        candidates.push((plane, count));
+        remaining.retain(|p| plane.distance(p).abs() >= threshold);
+    }
+    let largest = candidates.first()?.1;
+    let Some(roi) = hint.roi else {
+        return candidates.first().map(|c| c.0);
+    };
+    // The prompt's middle: the points that project into its inner half.
+    let (rw, rh) = (roi[2] - roi[0], roi[3] - roi[1]);
+    let inner = [roi[0] + 0.25 * rw, roi[1] + 0.25 * rh, roi[2] - 0.25 * rw, roi[3] - 0.25 * rh];
+    let core: Vec<&Vector3<f64>> = all
+        .iter()
+        .filter(|p| {
+            view.color_k
+                .project(p)
+                .is_some_and(|(u, v)| u >= inner[0] && u < inner[2] && v >= inner[1] && v < inner[3])
+        })
+        .collect();
+    let holds = |plane: &Plane| {
+        if core.is_empty() {
+            return true;
+        }
+        let mut h: Vec<f64> = core.iter().map(|p| plane.distance(p)).collect();
+        let m = median(&mut h).unwrap_or(0.0);
+        m > -threshold && m < MAX_HEIGHT_M
+    };
+    candidates
+        .iter()
+        .filter(|(plane, count)| 3 * count >= largest && holds(plane))
+        .max_by(|a, b| (-a.0.n().y).total_cmp(&(-b.0.n().y)))
+        .or(candidates.first())
+        .map(|c| c.0)
 }
 
 /// The depth pixels that stand on the plane, with their points, and the plane's inlier count.

@@ -62,6 +62,7 @@ pub fn carve(frames: &[&FuseFrame<'_>]) -> Result<Fused, String> {
             .unwrap_or_else(|| grid_size(&grid))
     };
     Ok(Fused {
+        volume_range_m3: None,
         method: if silhouette_only {
             FuseMethod::SilhouetteCarving
         } else {

@@ -35,6 +35,13 @@ pub struct FuseFrame<'a> {
     pub world_from_camera: Option<Isometry3<f64>>,
     /// Depth inside the mask reads the table behind the object.
     pub through_object: bool,
+    /// The prompt box the target was cut in (color pixels), which bounds it.
+    pub prompt_box: Option<[f64; 4]>,
+    /// Height above the plane of what the target stands on, when the cut found it on
+    /// another object.
+    pub rests_on: Option<f64>,
+    /// The user's prompt (given on the first frame) defined the target here.
+    pub user_prompt: bool,
 }
 
 /// Combines the frames; `min_views` posed frames are needed for carving.
@@ -67,6 +74,13 @@ pub fn contributions<'a>(
                 plane: d.plane,
                 world_from_camera: f.world_from_camera,
                 through_object: o.scale.as_ref().is_some_and(|s| s.through_object),
+                prompt_box: d.prompt_box_px,
+                rests_on: d.separation.as_ref().and_then(|s| s.rests_on_m),
+                user_prompt: matches!(
+                    d.target_from,
+                    crate::contracts::stages::TargetFrom::UserRoi
+                        | crate::contracts::stages::TargetFrom::UserPoint
+                ),
             })
         })
         .collect()
@@ -80,7 +94,8 @@ pub fn fuse_stage(
     warnings: &mut Warnings,
 ) -> Option<Fused> {
     match fuse(contributions, label) {
-        Ok(f) => {
+        Ok(mut f) => {
+            bound_by_prompts(&mut f, contributions, warnings);
             for d in &f.dropped_frames {
                 warnings.push(
                     crate::contracts::Warning::new(
@@ -104,6 +119,71 @@ pub fn fuse_stage(
             );
             None
         }
+    }
+}
+
+/// The largest extent a prompt box allows: the box's diagonal back-projected at the object's
+/// far depth (98th percentile of its mask's depths), plus 10% and a centimetre. Every point
+/// of an object projects into its silhouette, which lies in the box, so no extent of the
+/// object can be longer.
+pub fn prompt_bound(frame: &FuseFrame<'_>) -> Option<f64> {
+    let r = frame.prompt_box?;
+    let mut zs = Vec::new();
+    for v in 0..frame.mask.height {
+        for u in 0..frame.mask.width {
+            if frame.mask.get(u, v) {
+                if let Some((p, _)) = frame.view.point(u, v) {
+                    zs.push(p.z);
+                }
+            }
+        }
+    }
+    if zs.is_empty() {
+        return None;
+    }
+    let far = crate::geometry::quantile(&mut zs, 0.98);
+    let k = frame.view.color_k;
+    let diag = ((r[2] - r[0]) / k.fx).hypot((r[3] - r[1]) / k.fy);
+    Some(diag * far * 1.1 + 0.01)
+}
+
+/// Holds the fused size to what the prompt boxes allow ([`prompt_bound`]), scaling the volume
+/// with it, and warns when it had to.
+fn bound_by_prompts(f: &mut Fused, contributions: &[FuseFrame<'_>], warnings: &mut Warnings) {
+    let Some(bound) = contributions
+        .iter()
+        .filter_map(prompt_bound)
+        .min_by(f64::total_cmp)
+    else {
+        return;
+    };
+    let before = (f.length_m, f.width_m, f.height_m);
+    let mut ratio = 1.0;
+    for e in [&mut f.length_m, &mut f.width_m, &mut f.height_m] {
+        if *e > bound {
+            ratio *= bound / *e;
+            *e = bound;
+        }
+    }
+    if ratio < 1.0 {
+        f.volume_m3 *= ratio;
+        f.surface_m2 *= ratio.powf(2.0 / 3.0);
+        if let Some(r) = &mut f.volume_range_m3 {
+            r[0] = r[0].min(f.volume_m3);
+            r[1] = (r[1] * ratio).max(f.volume_m3);
+        }
+        warnings.warn(
+            WarningStage::Fuse,
+            WarningCode::SizeBounded,
+            format!(
+                "the fused size {:.1} x {:.1} x {:.1} cm is larger than the prompt box allows at \
+                 the object's depth ({:.1} cm a side at most): held to it",
+                before.0 * 100.0,
+                before.1 * 100.0,
+                before.2 * 100.0,
+                bound * 100.0
+            ),
+        );
     }
 }
 

@@ -69,6 +69,151 @@ impl Fit {
         }
     }
 
+    /// Points spread over the primitive's surface (its bottom left out), plane frame.
+    pub fn surface_samples(&self) -> Vec<[f64; 3]> {
+        let [l, w, h] = self.extents;
+        let (c, s) = (self.angle.cos(), self.angle.sin());
+        let world = |x: f64, y: f64, z: f64| {
+            [
+                self.centre[0] + c * x - s * y,
+                self.centre[1] + s * x + c * y,
+                z,
+            ]
+        };
+        let mut out = Vec::with_capacity(800);
+        let n = 16;
+        let f = |i: usize| (i as f64 + 0.5) / n as f64;
+        match self.kind {
+            PrimitiveKind::Box | PrimitiveKind::Hull => {
+                let (a, b) = (l / 2.0, w / 2.0);
+                for i in 0..n {
+                    for k in 0..n {
+                        let (t, z) = (f(i), f(k) * h);
+                        out.push(world(-a + t * l, -b, z));
+                        out.push(world(-a + t * l, b, z));
+                        out.push(world(-a, -b + t * w, z));
+                        out.push(world(a, -b + t * w, z));
+                        out.push(world(-a + t * l, -b + f(k) * w, h));
+                    }
+                }
+                if self.kind == PrimitiveKind::Hull && self.hull.len() >= 3 {
+                    // The hull's own prism: its outline at every height and its top.
+                    out.clear();
+                    let m = self.hull.len();
+                    for e in 0..m {
+                        let (p, q) = (self.hull[e], self.hull[(e + 1) % m]);
+                        for i in 0..6 {
+                            let t = (i as f64 + 0.5) / 6.0;
+                            let (x, y) = (p[0] + t * (q[0] - p[0]), p[1] + t * (q[1] - p[1]));
+                            for k in 0..n {
+                                out.push([x, y, f(k) * h]);
+                            }
+                            out.push([x, y, h]);
+                        }
+                    }
+                }
+            }
+            PrimitiveKind::UprightCylinder => {
+                let (a, b) = (l / 2.0, w / 2.0);
+                for i in 0..48 {
+                    let t = i as f64 / 48.0 * std::f64::consts::TAU;
+                    for k in 0..n {
+                        out.push(world(a * t.cos(), b * t.sin(), f(k) * h));
+                        let r = f(k);
+                        out.push(world(r * a * t.cos(), r * b * t.sin(), h));
+                    }
+                }
+            }
+            PrimitiveKind::LyingCylinder => {
+                let r = h / 2.0;
+                for i in 0..48 {
+                    let t = i as f64 / 48.0 * std::f64::consts::TAU;
+                    for k in 0..n {
+                        out.push(world(-l / 2.0 + f(k) * l, (w / 2.0) * t.cos(), r + r * t.sin()));
+                    }
+                }
+            }
+            PrimitiveKind::Sphere => {
+                let r = h / 2.0;
+                for i in 0..32 {
+                    for j in 0..16 {
+                        let (az, el) = (
+                            i as f64 / 32.0 * std::f64::consts::TAU,
+                            (f(j) - 0.5) * std::f64::consts::PI,
+                        );
+                        out.push(world(
+                            (l / 2.0) * el.cos() * az.cos(),
+                            (w / 2.0) * el.cos() * az.sin(),
+                            r + r * el.sin(),
+                        ));
+                    }
+                }
+            }
+        }
+        out
+    }
+
+    /// The same primitive with the extent along `axis` (0 or 1) set to `d`, its side nearest
+    /// `camera` (plane frame) kept in place: how deep the unseen back reaches.
+    pub fn with_depth(&self, axis: usize, d: f64, camera: [f64; 3]) -> Fit {
+        let mut f = self.clone();
+        let (c, s) = (self.angle.cos(), self.angle.sin());
+        let dir = if axis == 0 { [c, s] } else { [-s, c] };
+        // Away from the camera along the axis.
+        let to_obj = [self.centre[0] - camera[0], self.centre[1] - camera[1]];
+        let sign = if to_obj[0] * dir[0] + to_obj[1] * dir[1] >= 0.0 {
+            1.0
+        } else {
+            -1.0
+        };
+        let old = self.extents[axis];
+        let shift = 0.5 * (d - old) * sign;
+        f.centre = [
+            self.centre[0] + dir[0] * shift,
+            self.centre[1] + dir[1] * shift,
+        ];
+        f.extents[axis] = d;
+        let ratio = d / old.max(1e-9);
+        match f.kind {
+            PrimitiveKind::Hull => {
+                // Stretch the polygon away from its front line.
+                let front = self
+                    .hull
+                    .iter()
+                    .map(|p| sign * (p[0] * dir[0] + p[1] * dir[1]))
+                    .fold(f64::INFINITY, f64::min);
+                for p in &mut f.hull {
+                    let along = sign * (p[0] * dir[0] + p[1] * dir[1]);
+                    let extra = (along - front) * (ratio - 1.0) * sign;
+                    p[0] += dir[0] * extra;
+                    p[1] += dir[1] * extra;
+                }
+                f.volume_m3 = self.volume_m3 * ratio;
+                f.surface_m2 = self.surface_m2 * (1.0 + ratio) / 2.0;
+            }
+            PrimitiveKind::Box => {
+                let [l, w, h] = f.extents;
+                f.volume_m3 = l * w * h;
+                f.surface_m2 = 2.0 * (l * w + l * h + w * h);
+            }
+            PrimitiveKind::UprightCylinder => {
+                let [l, w, h] = f.extents;
+                let (a, b) = (l / 2.0, w / 2.0);
+                let hh = ((a - b) / (a + b)).powi(2);
+                let perimeter = std::f64::consts::PI
+                    * (a + b)
+                    * (1.0 + 3.0 * hh / (10.0 + (4.0 - 3.0 * hh).sqrt()));
+                f.volume_m3 = std::f64::consts::PI * a * b * h;
+                f.surface_m2 = 2.0 * std::f64::consts::PI * a * b + perimeter * h;
+            }
+            PrimitiveKind::LyingCylinder | PrimitiveKind::Sphere => {
+                f.volume_m3 = self.volume_m3 * ratio;
+                f.surface_m2 = self.surface_m2 * ratio.sqrt();
+            }
+        }
+        f
+    }
+
     /// A point in the fit's own frame: centred on the footprint, x along `angle`.
     fn local(&self, p: [f64; 3]) -> [f64; 3] {
         let (c, s) = (self.angle.cos(), self.angle.sin());
@@ -129,6 +274,39 @@ pub fn hint_from_label(label: &str) -> Option<PrimitiveKind> {
     }
 }
 
+/// Why a fit cannot be the object: an axis shorter than what the visible points span along
+/// it (a fit may not be thinner than what is seen), or a height below the visible top.
+pub fn thinner_than_seen(fit: &Fit, points: &[[f64; 3]]) -> Option<String> {
+    let (c, s) = (fit.angle.cos(), fit.angle.sin());
+    let mut buf = Vec::with_capacity(points.len());
+    let mut seen = |f: &dyn Fn(&[f64; 3]) -> f64| {
+        buf.clear();
+        buf.extend(points.iter().map(f));
+        quantile(&mut buf, 0.95) - quantile(&mut buf, 0.05)
+    };
+    let along = seen(&|p| c * p[0] + s * p[1]);
+    let across = seen(&|p| -s * p[0] + c * p[1]);
+    let mut zs: Vec<f64> = points.iter().map(|p| p[2]).collect();
+    let top = quantile(&mut zs, 0.95);
+    // The 5–95% span leaves a mug's handle out; it may exceed a true extent by the noise.
+    let slack = |v: f64| 0.9 * v - 0.003;
+    let mm = |v: f64| v * 1000.0;
+    for (name, got, want) in [
+        ("first axis", fit.extents[0], along),
+        ("second axis", fit.extents[1], across),
+        ("height", fit.extents[2], top),
+    ] {
+        if got < slack(want) {
+            return Some(format!(
+                "its {name} is {:.0} mm, thinner than the {:.0} mm the visible points span",
+                mm(got),
+                mm(want)
+            ));
+        }
+    }
+    None
+}
+
 /// The fit to use: the smallest residual after the label's hint, the free hull when none
 /// explains the points.
 pub fn choose(fits: &[Fit], hint: Option<PrimitiveKind>) -> Option<Fit> {
@@ -139,15 +317,19 @@ pub fn choose(fits: &[Fit], hint: Option<PrimitiveKind>) -> Option<Fit> {
             f.residual_m
         }
     };
-    let best = fits
+    let hull = || fits.iter().find(|f| f.kind == PrimitiveKind::Hull).cloned();
+    let Some(best) = fits
         .iter()
         .filter(|f| f.kind != PrimitiveKind::Hull)
-        .min_by(|a, b| score(a).total_cmp(&score(b)))?;
+        .min_by(|a, b| score(a).total_cmp(&score(b)))
+    else {
+        return hull();
+    };
     let size = best.extents.iter().fold(0.0f64, |a, b| a.max(*b));
     if score(best) <= ACCEPT_M.max(ACCEPT_REL * size) {
         Some(best.clone())
     } else {
-        fits.iter().find(|f| f.kind == PrimitiveKind::Hull).cloned()
+        hull()
     }
 }
 
@@ -413,6 +595,13 @@ fn fit_upright_cylinder(pts: &[[f64; 3]], camera: [f64; 3], bx: &Fit) -> Vec<Fit
     if contour - front > 0.05 * width {
         let q = [(t_lo + t_hi) / 2.0, contour, width / 2.0, contour - front];
         fits.push(frame.fit(q, pts));
+    }
+    // The circle of the silhouette: as deep as it is wide (5–95% of the width, so that a
+    // mug's handle stays out), its front where the visible front is.
+    let (w_lo, w_hi) = (quantile(&mut t, 0.05), quantile(&mut t, 0.95));
+    let r = 0.5 * (w_hi - w_lo);
+    if r > 0.0 {
+        fits.push(frame.fit([(w_lo + w_hi) / 2.0, front + r, r, r], pts));
     }
     fits
 }

@@ -1,20 +1,184 @@
-//! One view, without poses: the object's points in the support-plane frame, and the
-//! primitive that best explains them (see [`super::primitive`]) for the hidden side and the
-//! volume.
+//! One view, without poses: the object's points in the support-plane frame, the primitive
+//! that best explains them (see [`super::primitive`]), and the side the camera cannot see.
+//!
+//! A single view sees the front of an object, but the back is not unconstrained:
+//! - **support**: the object rests on the plane, or on what it stands on (a can on a can is
+//!   measured from the contact, not from the table: [`rest_height`]);
+//! - **free space**: the object cannot occupy space along rays that reach the table or the
+//!   background behind or beside it, nor lie outside the prompt box ([`Evidence`]): a fit
+//!   that does is refused, and the hidden extent is bounded by where it would;
+//! - **what is seen**: no axis of a fit may be thinner than the visible points span;
+//! - **the label's shape class**: a round thing (a can, a bottle, a mug, a bowl) is as deep
+//!   as it is wide; a box whose top face is visible is as deep as the top's far edge.
+//!
+//! Where nothing tells the hidden extent, the volume's range (and so the mass interval) runs
+//! from what is seen to the free-space bound; the point estimate stays with the fit.
 
-use nalgebra::Vector3;
+use nalgebra::{Isometry3, Point3, Vector3};
 
-use super::primitive::{choose, fit_all, hint_from_label, Fit};
+use super::primitive::{choose, fit_all, hint_from_label, thinner_than_seen, Fit};
 use super::FuseFrame;
-use crate::contracts::{FuseMethod, Fused, Primitive};
+use crate::contracts::stages::{HiddenExtent, HiddenFrom, RefusedFit};
+use crate::contracts::{FuseMethod, Fused, Primitive, PrimitiveKind};
 use crate::geometry::{quantile, VoxelGrid};
 
-/// Single view: the fitted primitive's extents and volume.
+/// Share of a fit's surface samples that may project outside the prompt box (grown by
+/// [`BOX_MARGIN`]): more, and it is larger than the box allows.
+const OUTSIDE_BOX: f64 = 0.03;
+/// The prompt box's margin: its size × this, plus 4 px on each side.
+pub const BOX_MARGIN: f64 = 0.08;
+/// Added share of surface samples in seen free space that marks the hidden extent's bound.
+const FREE_SPACE_STEP: f64 = 0.04;
+
+/// Labels of things that are round about the vertical (as deep as they are wide).
+const ROUND: &[&str] = &[
+    "can", "tin", "jar", "mug", "cup", "glass", "tumbler", "canister", "shaker", "bottle", "jug",
+    "vase", "bowl", "pot", "bucket", "thermos", "flask", "candle",
+];
+
+fn round_label(label: Option<&str>) -> bool {
+    label.is_some_and(|l| {
+        l.to_lowercase()
+            .split(|c: char| !c.is_alphanumeric())
+            .any(|w| ROUND.iter().any(|k| w == *k || w.strip_suffix('s') == Some(k)))
+    })
+}
+
+/// The plane frame of a view: origin on the plane, two axes on it and the normal, lifted by
+/// the height of what the object rests on.
+#[derive(Clone, Copy)]
+struct PlaneFrame {
+    origin: Vector3<f64>,
+    u: Vector3<f64>,
+    v: Vector3<f64>,
+    n: Vector3<f64>,
+    base: f64,
+}
+
+impl PlaneFrame {
+    fn local(&self, p: &Vector3<f64>) -> [f64; 3] {
+        let d = p - self.origin;
+        [d.dot(&self.u), d.dot(&self.v), d.dot(&self.n) - self.base]
+    }
+
+    fn camera(&self, q: [f64; 3]) -> Vector3<f64> {
+        self.origin + self.u * q[0] + self.v * q[1] + self.n * (q[2] + self.base)
+    }
+}
+
+/// What the view says about where the object can be: the depth it measured (free space in
+/// front of every measured surface) and the prompt box.
+struct Evidence<'a> {
+    frame: &'a FuseFrame<'a>,
+    plane: PlaneFrame,
+    depth_from_color: Isometry3<f64>,
+}
+
+impl Evidence<'_> {
+    /// Share of `fit`'s surface samples lying in space the camera saw through (in front of
+    /// the depth it measured there by more than the noise), of those it can judge.
+    fn in_free_space(&self, fit: &Fit, band: Option<(f64, f64)>) -> f64 {
+        self.free_space(fit, band).0
+    }
+
+    /// Share of the samples in free space, of those judged, and share of the samples that
+    /// fall outside the image (where the view says nothing).
+    fn free_space(&self, fit: &Fit, band: Option<(f64, f64)>) -> (f64, f64) {
+        let view = &self.frame.view;
+        let (mut bad, mut judged, mut outside, mut all) = (0usize, 0usize, 0usize, 0usize);
+        for q in fit.surface_samples() {
+            if band.is_some_and(|(lo, hi)| q[2] < lo || q[2] > hi) {
+                continue;
+            }
+            all += 1;
+            let p = self.depth_from_color * Point3::from(self.plane.camera(q));
+            let Some((u, v)) = view.depth_k.project(&p.coords) else {
+                outside += 1;
+                continue;
+            };
+            let (u, v) = (u.round(), v.round());
+            if u < 0.0 || v < 0.0 || u >= view.depth.width as f64 || v >= view.depth.height as f64
+            {
+                outside += 1;
+                continue;
+            }
+            let z = view.depth.get(u as u32, v as u32) as f64;
+            if !(z > 0.0 && z.is_finite()) {
+                continue;
+            }
+            judged += 1;
+            if z > p.z + 0.01 + 0.02 * p.z {
+                bad += 1;
+            }
+        }
+        (
+            bad as f64 / judged.max(1) as f64,
+            outside as f64 / all.max(1) as f64,
+        )
+    }
+
+    /// Share of `fit`'s surface samples projecting outside the prompt box (grown by its
+    /// margin); 0 without a box.
+    fn outside_box(&self, fit: &Fit) -> f64 {
+        let Some(r) = self.frame.prompt_box else {
+            return 0.0;
+        };
+        let (mw, mh) = (
+            BOX_MARGIN * (r[2] - r[0]) + 4.0,
+            BOX_MARGIN * (r[3] - r[1]) + 4.0,
+        );
+        let g = [r[0] - mw, r[1] - mh, r[2] + mw, r[3] + mh];
+        let samples = fit.surface_samples();
+        let out = samples
+            .iter()
+            .filter(|q| {
+                self.frame
+                    .view
+                    .color_k
+                    .project(&self.plane.camera(**q))
+                    .is_none_or(|(x, y)| x < g[0] || x > g[2] || y < g[1] || y > g[3])
+            })
+            .count();
+        out as f64 / samples.len().max(1) as f64
+    }
+}
+
+/// Whether the point of depth pixel (u, v) is a "flying pixel": a nearer neighbour lies almost
+/// along the same ray (within [`JUMP_DEG`]), as where a sensor smooths a depth step into a
+/// ramp between a foreground edge and the background behind it (the jump-edge filter of
+/// depth cameras' drivers, keeping the foreground edge). Such points smear an object's
+/// silhouette backwards.
+fn flying(f: &FuseFrame<'_>, u: u32, v: u32, p: &Vector3<f64>) -> bool {
+    let ray = p.normalize();
+    let cos = JUMP_DEG.to_radians().cos();
+    [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)].iter().any(|(du, dv)| {
+        let (x, y) = (u as i64 + du, v as i64 + dv);
+        if x < 0 || y < 0 || x >= f.mask.width as i64 || y >= f.mask.height as i64 {
+            return false;
+        }
+        f.view.point(x as u32, y as u32).is_some_and(|(q, _)| {
+            // A nearer neighbour along the ray: this point lies on the ramp behind a
+            // foreground edge (the edge itself, with only farther ones, is kept).
+            let d = q - p;
+            let n = d.norm();
+            n > 0.003 && q.z < p.z && (d.dot(&ray) / n).abs() > cos
+        })
+    })
+}
+
+/// A neighbour this close to the line of sight makes a point a flying pixel.
+const JUMP_DEG: f64 = 12.0;
+
+/// Single view: the fitted primitive's extents and volume, its hidden extent bounded by what
+/// the camera sees.
 pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fused, String> {
-    let f = frames
-        .iter()
-        .filter(|f| !f.through_object)
-        .max_by_key(|f| f.mask.count())
+    // The frame the user's prompt was drawn on (the first) when there is one: in other
+    // frames of an unposed capture the same box may hold something else. Else the frame that
+    // sees most of the object.
+    let usable = || frames.iter().filter(|f| !f.through_object);
+    let f = usable()
+        .find(|f| f.user_prompt && f.mask.count() >= 30)
+        .or_else(|| usable().max_by_key(|f| f.mask.count()))
         .or_else(|| frames.iter().max_by_key(|f| f.mask.count()))
         .ok_or("no frame to measure")?;
     let plane = f.plane;
@@ -32,7 +196,9 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
         for u in 0..inner.width {
             if inner.get(u, v) {
                 if let Some((p, _)) = f.view.point(u, v) {
-                    pts.push(p);
+                    if !flying(f, u, v, &p) {
+                        pts.push(p);
+                    }
                 }
             }
         }
@@ -40,23 +206,66 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
     if pts.len() < 30 {
         return Err("too few object points with depth in any frame".into());
     }
-    let origin = plane.project(&pts[0]);
-    let to_plane = |p: &Vector3<f64>| {
-        [
-            (p - origin).dot(&u0),
-            (p - origin).dot(&v0),
-            plane.distance(p),
-        ]
+    // What it stands on, when the cut found it on another object; an object resting on
+    // another rises well above the contact (a contact near its top is a misreading: the
+    // lower edge of what is seen, not what it stands on).
+    let top = {
+        let mut h: Vec<f64> = pts.iter().map(|p| plane.distance(p)).collect();
+        quantile(&mut h, 0.98)
     };
-    let local: Vec<[f64; 3]> = pts.iter().map(to_plane).collect();
-    let camera = to_plane(&Vector3::zeros());
-    let fits = fit_all(&local, camera);
-    let fit =
-        choose(&fits, label.and_then(hint_from_label)).ok_or("no primitive fits the points")?;
+    let base = f.rests_on.filter(|b| *b < 0.7 * top).unwrap_or(0.0);
+    let frame = PlaneFrame {
+        origin: plane.project(&pts[0]),
+        u: u0,
+        v: v0,
+        n,
+        base,
+    };
+    // What it rests on is not part of it: points below its base are left out.
+    let local: Vec<[f64; 3]> = pts
+        .iter()
+        .map(|p| frame.local(p))
+        .filter(|q| q[2] > -0.005)
+        .collect();
+    if local.len() < 30 {
+        return Err("too few object points above what it rests on".into());
+    }
+    let camera = frame.local(&Vector3::zeros());
+    let evidence = Evidence {
+        frame: f,
+        plane: frame,
+        depth_from_color: f.view.color_from_depth.inverse(),
+    };
+    let mut refused = Vec::new();
+    let mut valid = Vec::new();
+    for fit in fit_all(&local, camera) {
+        let reason = if fit.kind == PrimitiveKind::Hull {
+            None
+        } else if let Some(r) = thinner_than_seen(&fit, &local) {
+            Some(r)
+        } else {
+            let out = evidence.outside_box(&fit);
+            (out > OUTSIDE_BOX).then(|| {
+                format!(
+                    "{:.0}% of it projects outside the prompt box: larger than the box allows",
+                    100.0 * out
+                )
+            })
+        };
+        match reason {
+            Some(reason) => refused.push(RefusedFit {
+                kind: fit.kind,
+                reason,
+            }),
+            None => valid.push(fit),
+        }
+    }
+    let fit = choose(&valid, label.and_then(hint_from_label)).ok_or("no primitive fits the points")?;
+    let (fit, hidden, range) = hidden_extent(&fit, &local, camera, &evidence, label);
     let (c, s) = (fit.angle.cos(), fit.angle.sin());
     let e1 = u0 * c + v0 * s;
     let e2 = n.cross(&e1);
-    let base = origin + u0 * fit.centre[0] + v0 * fit.centre[1];
+    let base_centre = frame.camera([fit.centre[0], fit.centre[1], 0.0]);
     // The size is at least what is seen (a mug's handle, outside its cylinder), along the
     // primitive's own axes; the volume is the primitive's.
     let seen = |axis: &Vector3<f64>| {
@@ -65,18 +274,22 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
     };
     let [a, b, height] = fit.extents;
     let (a, b) = (a.max(seen(&e1)), b.max(seen(&e2)));
-    let grid = primitive_grid(&fit, origin, &u0, &v0, &n);
+    let grid = primitive_grid(&fit, &frame);
     Ok(Fused {
         method: FuseMethod::SingleView,
         primitive: Some(Primitive {
             kind: fit.kind,
             residual_m: fit.residual_m,
-            base_centre_m: [base.x, base.y, base.z],
+            base_centre_m: [base_centre.x, base_centre.y, base_centre.z],
             axes: [e1, e2, n].map(|v| [v.x, v.y, v.z]),
             extents_m: fit.extents,
+            base_height_m: base,
+            hidden,
+            refused,
         }),
         surface_m2: fit.surface_m2,
         volume_m3: fit.volume_m3,
+        volume_range_m3: range,
         carved_volume_m3: None,
         length_m: a.max(b),
         width_m: a.min(b),
@@ -94,14 +307,147 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
     })
 }
 
-/// A voxel grid of the fitted primitive, for the cross-section images of a single view.
-fn primitive_grid(
+/// The fit's extent along the line of sight: at least what is seen, at most what free space
+/// and the prompt box allow, and from the label's shape or the visible top where they tell.
+/// Returns the fit with that extent, the record, and the volume range it leaves.
+fn hidden_extent(
     fit: &Fit,
-    origin: Vector3<f64>,
-    u0: &Vector3<f64>,
-    v0: &Vector3<f64>,
-    n: &Vector3<f64>,
-) -> VoxelGrid {
+    pts: &[[f64; 3]],
+    camera: [f64; 3],
+    ev: &Evidence<'_>,
+    label: Option<&str>,
+) -> (Fit, Option<HiddenExtent>, Option<[f64; 2]>) {
+    if matches!(fit.kind, PrimitiveKind::LyingCylinder | PrimitiveKind::Sphere) {
+        // A round cross-section: the fit's circle says how deep it is.
+        let d = fit.extents[1];
+        let record = HiddenExtent {
+            axis: 1,
+            seen_m: d,
+            bound_m: None,
+            chosen_m: d,
+            from: HiddenFrom::Fit,
+        };
+        let range = [fit.volume_m3 / 1.15, fit.volume_m3 * 1.15];
+        return (fit.clone(), Some(record), Some(range));
+    }
+    // The axis most along the line of sight (for an upright cylinder: its second axis).
+    let (c, s) = (fit.angle.cos(), fit.angle.sin());
+    let view = [fit.centre[0] - camera[0], fit.centre[1] - camera[1]];
+    let axis = if fit.kind == PrimitiveKind::UprightCylinder
+        || (c * view[0] + s * view[1]).abs() < (-s * view[0] + c * view[1]).abs()
+    {
+        1
+    } else {
+        0
+    };
+    let dir = if axis == 0 { [c, s] } else { [-s, c] };
+    let mut t: Vec<f64> = pts.iter().map(|p| dir[0] * p[0] + dir[1] * p[1]).collect();
+    let seen = (quantile(&mut t, 0.98) - quantile(&mut t, 0.02)).max(0.002);
+    let across = fit.extents[1 - axis];
+    // The bound: grow the hidden extent until the primitive enters seen free space or
+    // leaves the prompt box.
+    let start = seen.min(fit.extents[axis]).max(0.002);
+    // Free space is judged where the object is as wide as it gets, highest up: a box's or a
+    // can's top, a bowl's rim, a bottle's shoulder. Its far edge there is the silhouette's
+    // (a tapering top such as a bottle's neck says nothing about the body's depth).
+    let band = full_width_band(pts, fit.angle, axis, fit.extents[2]);
+    // An object cut by the image edge: its far edge may be outside the view and its prompt
+    // box clipped by the edge, so neither bounds it.
+    let partial = ev.frame.mask.touches_border();
+    let base_free = ev.in_free_space(&fit.with_depth(axis, start, camera), Some(band));
+    let limit = 4.0 * across.max(seen).max(fit.extents[2]);
+    let mut bound = None;
+    let mut d = start;
+    while d < limit && !partial {
+        let next = d * 1.05 + 0.001;
+        let trial = fit.with_depth(axis, next, camera);
+        let (free, out_of_view) = ev.free_space(&trial, Some(band));
+        if out_of_view > 0.1 {
+            // The far edge leaves the image: the view cannot bound it.
+            break;
+        }
+        if free > base_free + FREE_SPACE_STEP || ev.outside_box(&trial) > OUTSIDE_BOX {
+            bound = Some(d);
+            break;
+        }
+        d = next;
+    }
+    let top_seen = camera[2] > fit.extents[2] + 0.02;
+    let (chosen, from) = if round_label(label) && fit.kind != PrimitiveKind::Box {
+        (across, HiddenFrom::LabelShape)
+    } else if fit.kind == PrimitiveKind::UprightCylinder {
+        // The ellipse's own depth, from the curvature of the visible arc.
+        (fit.extents[axis], HiddenFrom::Fit)
+    } else if top_seen && bound.is_some() && fit.kind == PrimitiveKind::Box {
+        (bound.unwrap_or(seen), HiddenFrom::Silhouette)
+    } else {
+        (fit.extents[axis], HiddenFrom::Unknown)
+    };
+    let hi = bound.unwrap_or(f64::INFINITY);
+    let chosen = chosen.clamp(seen, hi.max(seen));
+    let out = fit.with_depth(axis, chosen, camera);
+    let volume_at = |d: f64| fit.with_depth(axis, d.max(0.002), camera).volume_m3;
+    let range = match from {
+        HiddenFrom::Silhouette => [volume_at(0.85 * chosen), volume_at(chosen * 1.05)],
+        HiddenFrom::LabelShape => [
+            volume_at((0.6 * chosen).max(seen)),
+            volume_at((1.4 * chosen).min(hi)),
+        ],
+        HiddenFrom::Fit => [
+            volume_at((0.75 * chosen).max(seen)),
+            volume_at((1.3 * chosen).min(hi)),
+        ],
+        HiddenFrom::Unknown => [
+            volume_at(seen),
+            volume_at(bound.unwrap_or(3.0 * chosen.max(across))),
+        ],
+    };
+    let record = HiddenExtent {
+        axis,
+        seen_m: seen,
+        bound_m: bound,
+        chosen_m: chosen,
+        from,
+    };
+    let v = out.volume_m3;
+    (out, Some(record), Some([range[0].min(v), range[1].max(v)]))
+}
+
+/// The band of heights (plane frame) at the top of where the object is as wide across the
+/// line of sight as it gets (at least 85% of its widest), a tenth of its height thick.
+fn full_width_band(pts: &[[f64; 3]], angle: f64, axis: usize, height: f64) -> (f64, f64) {
+    let (c, s) = (angle.cos(), angle.sin());
+    let across = |p: &[f64; 3]| {
+        if axis == 1 {
+            c * p[0] + s * p[1]
+        } else {
+            -s * p[0] + c * p[1]
+        }
+    };
+    let bands = 10usize;
+    let step = (height / bands as f64).max(1e-4);
+    let mut widths = vec![0.0; bands];
+    let mut buf = Vec::new();
+    for (b, w) in widths.iter_mut().enumerate() {
+        let (lo, hi) = (b as f64 * step, (b + 1) as f64 * step);
+        buf.clear();
+        buf.extend(pts.iter().filter(|p| p[2] >= lo && p[2] < hi).map(across));
+        if buf.len() >= 8 {
+            *w = quantile(&mut buf, 0.95) - quantile(&mut buf, 0.05);
+        }
+    }
+    let widest = widths.iter().copied().fold(0.0, f64::max);
+    let top = (0..bands)
+        .rev()
+        .find(|&b| widths[b] >= 0.85 * widest)
+        .unwrap_or(bands - 1);
+    let hi = (top + 1) as f64 * step;
+    (hi - step - 0.002, hi + 0.002)
+}
+
+/// A voxel grid of the fitted primitive, for the cross-section images of a single view.
+fn primitive_grid(fit: &Fit, frame: &PlaneFrame) -> VoxelGrid {
+    let (u0, v0, n) = (&frame.u, &frame.v, &frame.n);
     let (c, s) = (fit.angle.cos(), fit.angle.sin());
     let e1 = u0 * c + v0 * s;
     let e2 = n.cross(&e1);
@@ -123,7 +469,7 @@ fn primitive_grid(
         (span[1] / voxel).ceil().max(1.0) as usize,
         (h / voxel).ceil().max(1.0) as usize,
     ];
-    let centre = origin + u0 * fit.centre[0] + v0 * fit.centre[1];
+    let centre = frame.camera([fit.centre[0], fit.centre[1], 0.0]);
     let corner = centre + e1 * lo[0] + e2 * lo[1];
     let mut occupied = Vec::with_capacity(dims[0] * dims[1] * dims[2]);
     for k in 0..dims[2] {
@@ -133,8 +479,7 @@ fn primitive_grid(
                     + e1 * ((i as f64 + 0.5) * voxel)
                     + e2 * ((j as f64 + 0.5) * voxel)
                     + n * ((k as f64 + 0.5) * voxel);
-                let d = p - origin;
-                occupied.push(fit.contains([d.dot(u0), d.dot(v0), d.dot(n)]));
+                occupied.push(fit.contains(frame.local(&p)));
             }
         }
     }
@@ -144,5 +489,20 @@ fn primitive_grid(
         voxel_m: voxel,
         dims,
         occupied,
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn round_labels_are_round() {
+        assert!(round_label(Some("soup can")));
+        assert!(round_label(Some("mustard bottle")));
+        assert!(round_label(Some("plastic bowl")));
+        assert!(!round_label(Some("box of crackers")));
+        assert!(!round_label(Some("power drill")));
+        assert!(!round_label(None));
     }
 }

@@ -1,0 +1,207 @@
+//! Real clutter: regression tests for the failure kinds of touching neighbours, from a real
+//! cluttered RealSense frame (../shared/fixtures/rgbd_frames/uoc_tabletop, frame 3: a soup can
+//! standing on a tin of meat, a mustard bottle, an orange and black drill lying on its side,
+//! bowls, a mug, a bottle), and the synthetic clutter scene with its truth masks.
+
+use std::path::{Path, PathBuf};
+
+use physquant::capture::{Capture, CaptureOptions};
+use physquant::contracts::stages::TargetFrom;
+use physquant::contracts::{PrimitiveKind, TargetHint, WarningCode, Warnings};
+use physquant::pipeline::{self, Replay, ReplaySettings};
+
+/// Frame `n` of the tabletop folder as a one-frame capture in `dir`.
+fn tabletop(dir: &Path, n: usize) -> PathBuf {
+    let src = crate::common::fixtures().join("rgbd_frames/uoc_tabletop");
+    let color = src.join(format!("{n:06}-color.png"));
+    let depth = src.join(format!("{n:06}-depth.png"));
+    assert!(color.exists(), "missing fixture {}", color.display());
+    let out = dir.join(format!("tabletop_{n}.mcap"));
+    let opts = physquant::import::frames::FramesOptions {
+        color: Some(color),
+        depth: Some(depth),
+        // camera_params.json of the folder.
+        fx: Some(612.937),
+        fy: Some(613.173),
+        cx: Some(322.549),
+        cy: Some(248.158),
+        fps: 30.0,
+        ..Default::default()
+    };
+    physquant::import::frames::import(None, &out, &opts, &mut Warnings::new(), &mut |_, _| {})
+        .unwrap();
+    out
+}
+
+fn replay(path: &Path, label: &str, roi: [f64; 4]) -> Replay {
+    let cap = Capture::open(path, &CaptureOptions::default()).unwrap();
+    let settings = ReplaySettings {
+        object: Some(label.to_owned()),
+        hint: TargetHint {
+            roi: Some(roi),
+            point: None,
+        },
+        ..ReplaySettings::default()
+    };
+    pipeline::run(&cap, &settings, None, &mut []).unwrap()
+}
+
+fn sorted_size(r: &Replay) -> [f64; 3] {
+    let s = r.summary.size_m.expect("a size");
+    let mut v = [s.length, s.width, s.height];
+    v.sort_by(|a, b| b.total_cmp(a));
+    v
+}
+
+#[test]
+fn a_can_standing_on_a_can_is_cut_at_the_contact_and_measured_from_it() {
+    let tmp = crate::common::TempDir::new("clutter-stack");
+    let cap = tabletop(tmp.path(), 3);
+    // The soup can standing on the tin of meat: before, cut together with the tin below and
+    // measured from the table, 18.6 cm tall; a condensed soup can is 10.2 cm.
+    let roi = [105.0, 130.0, 190.0, 235.0];
+    let r = replay(&cap, "soup can", roi);
+    let d = r.frames[0].detection.as_ref().unwrap();
+    let sep = d.separation.as_ref().expect("the cut's separation");
+    assert!(sep.neighbour_patches >= 1, "{sep:?}");
+    let rests = sep.rests_on_m.expect("it stands on the tin");
+    assert!((0.04..0.10).contains(&rests), "{rests}");
+    // The mask stays above the tin: nothing of it below the box's bottom (plus the margin).
+    let m = d.mask_color.full();
+    let lowest = (0..m.height).rev().find(|&y| (0..m.width).any(|x| m.get(x, y)));
+    assert!(lowest.unwrap() <= 241, "{lowest:?}");
+    let size = sorted_size(&r);
+    assert!((0.09..0.125).contains(&size[0]), "{size:?}");
+    let p = r.summary.primitive.as_ref().unwrap();
+    assert!(p.base_height_m > 0.04, "{p:?}");
+    assert!(r.summary.separation.as_deref().unwrap().contains("stands on another object"));
+    assert_eq!(r.summary.detections[0].box_from, TargetFrom::UserRoi);
+}
+
+#[test]
+fn a_two_coloured_drill_keeps_both_colours_and_its_length() {
+    let tmp = crate::common::TempDir::new("clutter-drill");
+    let cap = tabletop(tmp.path(), 3);
+    // Before: only the orange part was kept, 9.1 cm long.
+    let r = replay(&cap, "power drill", [335.0, 99.0, 440.0, 200.0]);
+    let m = r.frames[0].detection.as_ref().unwrap().mask_color.full();
+    // A black pixel of the grip and an orange one of the body.
+    for (x, y) in [(365, 140), (390, 180)] {
+        assert!(m.get(x, y), "({x}, {y}) is the drill but not in its mask");
+    }
+    let size = sorted_size(&r);
+    assert!(size[0] >= 0.15, "{size:?}");
+    // A drill is now a label the table knows.
+    assert!(
+        !r.summary
+            .warnings
+            .iter()
+            .any(|w| w.code == WarningCode::UnknownObjectLabel),
+        "{:?}",
+        r.summary.warnings
+    );
+}
+
+#[test]
+fn a_fit_thinner_than_what_is_seen_is_refused_with_its_reason() {
+    let tmp = crate::common::TempDir::new("clutter-thin");
+    let cap = tabletop(tmp.path(), 3);
+    // The tin of meat below the soup can: its upright elliptic fit has an 8 mm axis.
+    let r = replay(&cap, "potted meat can", [105.0, 215.0, 200.0, 298.0]);
+    let p = r.summary.primitive.as_ref().unwrap();
+    let thin = p
+        .refused
+        .iter()
+        .find(|f| f.kind == PrimitiveKind::UprightCylinder && f.reason.contains("thinner than"));
+    assert!(thin.is_some(), "{:?}", p.refused);
+    // What is used is at least as large as what is seen, along every axis.
+    let h = p.hidden.as_ref().unwrap();
+    assert!(h.chosen_m >= h.seen_m - 1e-9, "{h:?}");
+    assert!(p.extents_m.iter().all(|e| *e >= 0.03), "{p:?}");
+    let v = r.summary.volume_m3.unwrap();
+    assert!(v > 2.5e-4, "{v}");
+}
+
+#[test]
+fn a_box_the_cut_finds_nothing_in_is_bounded_by_the_box() {
+    let tmp = crate::common::TempDir::new("clutter-fallback");
+    let cap = tabletop(tmp.path(), 3);
+    // A box over bare table: nothing stands there; the fallback must not take the whole
+    // frustum (before: the table far behind and the floor made 86 cm objects).
+    let roi = [20.0, 330.0, 140.0, 420.0];
+    let r = replay(&cap, "plastic bowl", roi);
+    let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
+    assert!(
+        codes.contains(&WarningCode::RoiFallback) || codes.contains(&WarningCode::CutImplausible),
+        "{codes:?}"
+    );
+    if let Some(size) = r.summary.size_m {
+        let c = Capture::open(&cap, &CaptureOptions::default()).unwrap();
+        let f = physquant::pipeline::FrameSource::load(&c, 0).unwrap();
+        let d = r.frames[0].detection.as_ref().unwrap();
+        let view = physquant::pipeline::detect::DepthView::of(&f);
+        let ff = physquant::pipeline::fuse::FuseFrame {
+            frame: 0,
+            view,
+            mask: &d.mask,
+            plane: d.plane,
+            world_from_camera: None,
+            through_object: false,
+            prompt_box: Some(roi),
+            rests_on: None,
+            user_prompt: true,
+        };
+        let bound = physquant::pipeline::fuse::prompt_bound(&ff).unwrap();
+        for e in [size.length, size.width, size.height] {
+            assert!(e <= bound + 1e-9, "{e} > {bound}");
+        }
+        assert!(bound < 0.4, "{bound}");
+    }
+}
+
+#[test]
+fn in_the_synthetic_clutter_scene_each_target_is_itself() {
+    use physquant::synth::clutter::{self, ClutterSpec};
+    let tmp = crate::common::TempDir::new("clutter-synth");
+    let path = tmp.join("scene.mcap");
+    // Scene 2. `cargo bench --bench clutter` measures all five; in scenes 1 and 4 the bowl
+    // touching the face-on box lends it a piece of its rim (a known limit, in the bench's
+    // table).
+    let spec = ClutterSpec {
+        seed: 2,
+        ..ClutterSpec::default()
+    };
+    let truth = clutter::write_clutter(&spec, &path, &mut |_, _| {}).unwrap();
+    let (_, ids) = clutter::read_truth(&path, 0).unwrap();
+    let mut failures = Vec::new();
+    for o in &truth.objects {
+        let Some(roi) = o.roi else { continue };
+        if o.cut_by_edge {
+            continue;
+        }
+        let r = replay(&path, &o.object, roi);
+        let m = r.frames[0].detection.as_ref().unwrap().mask_color.full();
+        let (mut inter, mut union) = (0usize, 0usize);
+        for (i, t) in ids.as_raw().iter().enumerate() {
+            let (a, b) = (m.data[i], *t == o.id);
+            inter += (a && b) as usize;
+            union += (a || b) as usize;
+        }
+        let iou = inter as f64 / union.max(1) as f64;
+        let size = sorted_size(&r);
+        let worst = size
+            .iter()
+            .zip(&o.extents_m)
+            .map(|(g, t)| (g / t - 1.0).abs())
+            .fold(0.0, f64::max);
+        // Measured: IoU 0.84–1.00 and every extent within 13% on this scene; the bounds
+        // leave a few points of room for the renderer's noise.
+        if iou < 0.8 || worst > 0.16 {
+            failures.push(format!(
+                "{} ({}): IoU {iou:.3}, size {size:?} against {:?}",
+                o.name, o.relation, o.extents_m
+            ));
+        }
+    }
+    assert!(failures.is_empty(), "{}", failures.join("\n"));
+}
