@@ -38,7 +38,10 @@ fn main() {
     let dir = common::data_dir().join("clutter");
     let started = Instant::now();
     let manifest = clutter::write_suite(&dir, 1, &mut |_, _, _| {}).expect("clutter suite");
-    eprintln!("rendered the suite in {:.1} s", started.elapsed().as_secs_f64());
+    eprintln!(
+        "rendered the suite in {:.1} s",
+        started.elapsed().as_secs_f64()
+    );
     let rows: Vec<ClutterRow> = std::fs::read_to_string(&manifest)
         .expect("manifest")
         .lines()
@@ -65,7 +68,10 @@ fn main() {
         let replay = match pipeline::run(&cap, &settings, None, &mut []) {
             Ok(r) => r,
             Err(e) => {
-                println!("| {name} | {} | {} | replay failed: {e} |", row.object, row.relation);
+                println!(
+                    "| {name} | {} | {} | replay failed: {e} |",
+                    row.object, row.relation
+                );
                 low_iou.push(name);
                 continue;
             }
@@ -106,11 +112,7 @@ fn main() {
         // The box back-projected at the object's far depth, with the margin the method uses.
         let bounded = match (&size, replay.fused.as_ref()) {
             (Some(g), Some(f)) => {
-                let far = f
-                    .points
-                    .iter()
-                    .map(|p| p[2] as f64)
-                    .fold(0.0f64, f64::max);
+                let far = f.points.iter().map(|p| p[2] as f64).fold(0.0f64, f64::max);
                 let r = row.roi;
                 let fx = clutter::intrinsics().fx;
                 let allowed = ((r[2] - r[0]) / fx).hypot((r[3] - r[1]) / fx) * far * 1.1 + 0.01;
@@ -150,7 +152,9 @@ fn main() {
                 }
             })
             .unwrap_or_else(|| "-".into()),
-            ratio.map(|r| format!("{r:.2}")).unwrap_or_else(|| "-".into()),
+            ratio
+                .map(|r| format!("{r:.2}"))
+                .unwrap_or_else(|| "-".into()),
             if bounded { "yes" } else { "NO" },
             s.primitive
                 .as_ref()

@@ -140,6 +140,7 @@ fn plan(url: &str, samples: Vec<Sample>, out: PathBuf) -> Plan {
         }],
         out,
         resume: false,
+        keep_lost: false,
         shard: None,
         concurrency: 8,
     }

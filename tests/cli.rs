@@ -151,3 +151,34 @@ fn errors_say_each_cause_once() {
         );
     }
 }
+
+/// Every flag and argument of every command says what it is for in `--help`.
+#[test]
+fn every_argument_of_every_command_has_a_help_line() {
+    use clap::CommandFactory as _;
+    fn walk(cmd: &clap::Command, path: &str, missing: &mut Vec<String>) {
+        let path = format!("{path} {}", cmd.get_name());
+        if cmd.get_about().is_none() && !cmd.is_hide_set() {
+            missing.push(format!("{path} (the command itself)"));
+        }
+        for arg in cmd.get_arguments() {
+            let builtin = matches!(arg.get_id().as_str(), "help" | "version");
+            if !builtin && !arg.is_hide_set() && arg.get_help().is_none() {
+                missing.push(format!("{path} {}", arg.get_id()));
+            }
+        }
+        for sub in cmd.get_subcommands() {
+            walk(sub, &path, missing);
+        }
+    }
+    let mut cmd = physquant::cli::Cli::command();
+    cmd.build();
+    let mut missing = Vec::new();
+    walk(&cmd, "", &mut missing);
+    assert!(
+        missing.is_empty(),
+        "{} argument(s) without a help line:\n{}",
+        missing.len(),
+        missing.join("\n")
+    );
+}

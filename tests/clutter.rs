@@ -68,13 +68,20 @@ fn a_can_standing_on_a_can_is_cut_at_the_contact_and_measured_from_it() {
     assert!((0.04..0.10).contains(&rests), "{rests}");
     // The mask stays above the tin: nothing of it below the box's bottom (plus the margin).
     let m = d.mask_color.full();
-    let lowest = (0..m.height).rev().find(|&y| (0..m.width).any(|x| m.get(x, y)));
+    let lowest = (0..m.height)
+        .rev()
+        .find(|&y| (0..m.width).any(|x| m.get(x, y)));
     assert!(lowest.unwrap() <= 241, "{lowest:?}");
     let size = sorted_size(&r);
     assert!((0.09..0.125).contains(&size[0]), "{size:?}");
     let p = r.summary.primitive.as_ref().unwrap();
     assert!(p.base_height_m > 0.04, "{p:?}");
-    assert!(r.summary.separation.as_deref().unwrap().contains("stands on another object"));
+    assert!(r
+        .summary
+        .separation
+        .as_deref()
+        .unwrap()
+        .contains("stands on another object"));
     assert_eq!(r.summary.detections[0].box_from, TargetFrom::UserRoi);
 }
 

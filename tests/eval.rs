@@ -356,3 +356,215 @@ fn three_shards_merged_equal_one_run_byte_for_byte() {
         std::fs::read(tmp.join("merged/summary.json")).unwrap()
     );
 }
+
+/// A fault the flaky server answers with instead of the reply.
+#[derive(Clone, Copy, Debug)]
+enum Fault {
+    /// HTTP 500.
+    Error,
+    /// HTTP 429 with `Retry-After: 1`.
+    Busy,
+    /// The connection closed once the request was read, with no reply.
+    HangUp,
+    /// The reply, later than the client's timeout (`--timeout-s 1`).
+    Slow,
+}
+
+/// A server that fails as busy servers do: each object's n-th request meets `faults(object)[n]`
+/// (none past the end of the list), then the scripted answer.
+fn flaky(truths: Vec<(String, f64)>, faults: fn(&str) -> &'static [Fault]) -> Server {
+    let seen = std::sync::Mutex::new(std::collections::HashMap::<String, usize>::new());
+    Server::start(move |req, _| {
+        let object = object_of(req).unwrap_or_default();
+        let n = {
+            let mut seen = seen.lock().unwrap();
+            let n = seen.entry(object.clone()).or_default();
+            *n += 1;
+            *n - 1
+        };
+        let reply = || {
+            let truth = truths.iter().find(|t| t.0 == object).map(|t| t.1);
+            let factor = SCRIPT.iter().find(|s| s.0 == object).and_then(|s| s.1);
+            let content = match (truth, factor) {
+                (Some(t), Some(f)) => format!("It looks like {object}.\n\nAnswer: {} kg", t * f),
+                _ => "I cannot tell the weight from these images.".to_owned(),
+            };
+            Response::json(chat_completion(MODEL, &content, None))
+        };
+        match faults(&object).get(n) {
+            None => reply(),
+            Some(Fault::Error) => Response::json_status(
+                500,
+                serde_json::json!({"error": {"message": "internal error", "type": "server_error"}}),
+            ),
+            Some(Fault::Busy) => Response::json_status(
+                429,
+                serde_json::json!({"error": {"message": "rate limited", "type": "rate_limit_error"}}),
+            )
+            .with_header("retry-after", "1"),
+            Some(Fault::HangUp) => Response::hang_up(),
+            Some(Fault::Slow) => reply().delayed(Duration::from_millis(2500)),
+        }
+    })
+}
+
+fn flaky_args(manifest: &Path, url: &str, out: &str, retries: &str) -> Vec<String> {
+    let mut args: Vec<String> = [
+        &manifest.display().to_string(),
+        "--backend",
+        "openai",
+        "--concurrency",
+        "4",
+        "--worst",
+        "0",
+        "--timeout-s",
+        "1",
+        "--max-retries",
+        retries,
+        "--out",
+        out,
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    args.extend(model_args(url));
+    args
+}
+
+fn run_eval(dir: &Path, args: &[String]) -> std::process::Output {
+    let args: Vec<&str> = args.iter().map(String::as_str).collect();
+    eval(dir, &args)
+}
+
+fn result_lines(dir: &Path) -> Vec<Value> {
+    std::fs::read_to_string(dir.join("results.jsonl"))
+        .unwrap()
+        .lines()
+        .map(|l| serde_json::from_str(l).unwrap())
+        .collect()
+}
+
+#[test]
+fn a_flaky_server_is_retried_and_lost_samples_are_counted_and_redone() {
+    let tmp = TempDir::new("eval-flaky");
+    let manifest = suite(tmp.path());
+    let stderr = |o: &std::process::Output| String::from_utf8_lossy(&o.stderr).into_owned();
+
+    // Without faults: the reference.
+    let calm = scripted(truths(&manifest), Duration::ZERO);
+    let out = run_eval(tmp.path(), &flaky_args(&manifest, &calm.url(), "calm", "3"));
+    assert!(out.status.success(), "{}", stderr(&out));
+
+    // Every kind of fault, some twice in a row: with enough retries every sample is answered,
+    // and each exchange keeps its attempts.
+    fn twice(object: &str) -> &'static [Fault] {
+        match object {
+            "ping pong ball" => &[Fault::Error, Fault::Busy],
+            "foam cube" => &[Fault::HangUp],
+            "can of soup" => &[Fault::Slow, Fault::Error],
+            _ => &[],
+        }
+    }
+    let server = flaky(truths(&manifest), twice);
+    let out = run_eval(
+        tmp.path(),
+        &flaky_args(&manifest, &server.url(), "retried", "3"),
+    );
+    assert!(out.status.success(), "{}", stderr(&out));
+    let lines = result_lines(&tmp.join("retried"));
+    assert_eq!(lines.len(), 4);
+    for l in &lines {
+        assert_eq!(l["lost"], false, "{l}");
+        let attempts: Vec<&str> = l["exchanges"][0]["attempt_log"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|a| a["outcome"].as_str().unwrap())
+            .collect();
+        let want: &[&str] = match l["object"].as_str().unwrap() {
+            "ping pong ball" => &["HTTP 500", "HTTP 429", "ok"],
+            "foam cube" => &["cannot reach", "ok"],
+            "can of soup" => &["timed out", "HTTP 500", "ok"],
+            _ => &["ok"],
+        };
+        assert_eq!(attempts.len(), want.len(), "{l}");
+        for (got, want) in attempts.iter().zip(want) {
+            assert!(got.contains(want), "{got} should say {want}: {l}");
+        }
+    }
+    // The foam cube's answer has no mass: a result of the model (unparsed), not a lost sample.
+    let foam = lines.iter().find(|l| l["object"] == "foam cube").unwrap();
+    assert_eq!(
+        (foam["parsed"].clone(), foam["error"].clone()),
+        (Value::Bool(false), Value::Null)
+    );
+    assert_eq!(
+        std::fs::read(tmp.join("calm/summary.json")).unwrap(),
+        std::fs::read(tmp.join("retried/summary.json")).unwrap()
+    );
+
+    // No retries: the faulted samples are lost, counted apart, and the exit code is 3.
+    fn once(object: &str) -> &'static [Fault] {
+        match object {
+            "ping pong ball" => &[Fault::Busy],
+            "foam cube" => &[Fault::HangUp],
+            "can of soup" => &[Fault::Slow],
+            _ => &[],
+        }
+    }
+    let server = flaky(truths(&manifest), once);
+    let args = flaky_args(&manifest, &server.url(), "lossy", "0");
+    let out = run_eval(tmp.path(), &args);
+    assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
+    let last = stderr(&out).lines().last().unwrap_or_default().to_owned();
+    assert!(last.contains("3 sample(s) lost"), "{last}");
+    let lines = result_lines(&tmp.join("lossy"));
+    let mut lost: Vec<&str> = lines
+        .iter()
+        .filter(|l| l["lost"] == true)
+        .map(|l| {
+            assert!(l["error"].as_str().unwrap().starts_with("lost:"), "{l}");
+            l["object"].as_str().unwrap()
+        })
+        .collect();
+    lost.sort();
+    assert_eq!(lost, ["can of soup", "foam cube", "ping pong ball"]);
+    let s = summary(&tmp.join("lossy"));
+    assert_eq!(config(&s, "openai")["lost"], 3, "{s}");
+    let report = std::fs::read_to_string(tmp.join("lossy/report.md")).unwrap();
+    assert!(
+        report.contains("3 sample(s) lost to the server"),
+        "{report}"
+    );
+
+    // Resumed: only the lost samples are asked again, and the run completes as if nothing had
+    // failed.
+    let before = server.requests().len();
+    let mut resume = args.clone();
+    resume.push("--resume".into());
+    let out = run_eval(tmp.path(), &resume);
+    assert!(out.status.success(), "{}", stderr(&out));
+    let mut asked: Vec<String> = server.requests()[before..]
+        .iter()
+        .filter_map(object_of)
+        .collect();
+    asked.sort();
+    // (The foam cube is asked twice: its answer has no mass and is asked again once.)
+    asked.dedup();
+    assert_eq!(asked, ["can of soup", "foam cube", "ping pong ball"]);
+    assert_eq!(
+        std::fs::read(tmp.join("calm/summary.json")).unwrap(),
+        std::fs::read(tmp.join("lossy/summary.json")).unwrap()
+    );
+
+    // --keep-lost keeps them as they were.
+    let server = flaky(truths(&manifest), once);
+    let args = flaky_args(&manifest, &server.url(), "kept", "0");
+    assert_eq!(run_eval(tmp.path(), &args).status.code(), Some(3));
+    let before = server.requests().len();
+    let mut keep = args.clone();
+    keep.extend(["--resume".into(), "--keep-lost".into()]);
+    let out = run_eval(tmp.path(), &keep);
+    assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
+    assert_eq!(server.requests().len(), before, "nothing is asked again");
+}

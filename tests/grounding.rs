@@ -120,7 +120,12 @@ fn codes(s: &Value) -> Vec<String> {
 }
 
 fn boxed(v: &Value) -> [f64; 4] {
-    let a: Vec<f64> = v.as_array().unwrap().iter().map(|x| x.as_f64().unwrap()).collect();
+    let a: Vec<f64> = v
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|x| x.as_f64().unwrap())
+        .collect();
     [a[0], a[1], a[2], a[3]]
 }
 
@@ -138,7 +143,10 @@ fn a_model_box_elsewhere_is_kept_beside_the_users_box_and_warned_about() {
     let srv = server(ELSEWHERE);
     let s = replay(tmp.path(), &cap, &srv.url(), Some(DRILL));
     let bbox = boxed(&s["bbox_px"]);
-    assert!(inside(bbox, DRILL), "the target's box {bbox:?} left the --roi");
+    assert!(
+        inside(bbox, DRILL),
+        "the target's box {bbox:?} left the --roi"
+    );
     let w: Vec<&Value> = s["warnings"]
         .as_array()
         .unwrap()

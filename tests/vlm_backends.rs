@@ -779,6 +779,7 @@ fn recorded_answers_match_by_digest_and_say_when_a_request_changed() {
         usage: Default::default(),
         error: None,
         stop: None,
+        attempt_log: Vec::new(),
     };
     let r = Recorded::from_records("run.mcap", vec![rec(&asked, "Answer: 0.2 kg")]);
     assert_eq!(r.complete(&asked).unwrap().text, "Answer: 0.2 kg");

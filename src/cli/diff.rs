@@ -27,7 +27,7 @@ pub fn run(args: DiffArgs) -> anyhow::Result<Outcome> {
     let d = crate::diff::compare(&a, &b);
     if let Some(path) = &args.save {
         crate::diff::save(path, &a, &b, &d)?;
-        eprintln!("recording: {}", path.display());
+        tracing::info!("recording: {}", path.display());
     }
     if args.json {
         print_json(&d)?;

@@ -65,20 +65,30 @@ pub struct RunArgs {
     /// The model (for every backend in --backend).
     #[arg(long)]
     pub model: Option<String>,
+    /// The server's endpoint, for every backend in --backend (gateways, proxies,
+    /// self-hosted servers).
     #[arg(long, value_name = "URL")]
     pub base_url: Option<String>,
+    /// The environment variable holding the key for a server other than OpenAI's or Google's.
     #[arg(long, value_name = "VAR")]
     pub api_key_env: Option<String>,
+    /// The physquant.toml that holds the profiles (default: ./physquant.toml, then
+    /// $XDG_CONFIG_HOME/physquant/physquant.toml).
     #[arg(long, value_name = "FILE")]
     pub config: Option<PathBuf>,
+    /// Who grounds the target's box: the VLM itself, or Grounding DINO (--detector-url).
     #[arg(long, value_enum)]
     pub detector: Option<DetectorKind>,
+    /// How the model writes boxes: qwen3 (0-1000), qwen2.5 (pixels), gemini ([y,x,y,x] 0-1000).
     #[arg(long, value_enum)]
     pub box_format: Option<BoxFormat>,
+    /// Seconds one request may take before it is given up (and tried again).
     #[arg(long, value_name = "SECONDS", value_parser = super::args::positive)]
     pub timeout_s: Option<f64>,
+    /// Attempts after the first for a request that times out, fails or is rate-limited.
     #[arg(long)]
     pub max_retries: Option<u32>,
+    /// The context length the server was started with (tokens), for its warnings and Ollama.
     #[arg(long, value_name = "TOKENS")]
     pub num_ctx: Option<u32>,
     /// Samples in flight at once (and model requests in flight at most).
@@ -90,9 +100,13 @@ pub struct RunArgs {
     /// Where results.jsonl, summary.json, report.md, the plots and the worst samples go.
     #[arg(long, value_name = "DIR", default_value = "eval")]
     pub out: PathBuf,
-    /// Finish an interrupted evaluation in --out: finished lines are kept and not redone.
+    /// Finish an evaluation in --out: finished lines are kept and not redone; samples lost to
+    /// the server (a model call never answered) are asked again.
     #[arg(long)]
     pub resume: bool,
+    /// With --resume: keep the lost samples as they are instead of asking again.
+    #[arg(long, requires = "resume")]
+    pub keep_lost: bool,
     /// Run only shard I of N (0-based), e.g. --shard $SLURM_ARRAY_TASK_ID/8.
     #[arg(long, value_name = "I/N", value_parser = shard)]
     pub shard: Option<(u32, u32)>,
@@ -252,7 +266,7 @@ fn samples(input: &std::path::Path) -> anyhow::Result<Vec<ev::Sample>> {
     if input.is_dir() {
         let (s, skipped) = ev::read_dir(input).map_err(|e| anyhow::anyhow!(e))?;
         for k in skipped {
-            eprintln!("warning: {k}");
+            tracing::warn!("{k}");
         }
         Ok(s)
     } else {
@@ -272,6 +286,7 @@ fn evaluate(a: RunArgs) -> anyhow::Result<Outcome> {
         configs,
         out: a.out.clone(),
         resume: a.resume,
+        keep_lost: a.keep_lost,
         shard: a.shard,
         concurrency: a.concurrency.max(1),
     };
@@ -288,18 +303,38 @@ fn evaluate(a: RunArgs) -> anyhow::Result<Outcome> {
         Err(e) => return Err(e),
     };
     drop(bar);
-    eprintln!(
-        "{} jobs{}: {} finished before, {} run now ({} failed)",
+    let lines = report::canonical(run::read_results(&a.out.join(RESULTS), false)?);
+    let lost = lines.iter().filter(|l| l.lost).count();
+    let outcome = finish(&a.out, &lines, a.worst, stats.failed + lost)?;
+    let status = format!(
+        "{} jobs{}: {} finished before, {} run now ({} failed, {} lost to the server{})",
         stats.jobs,
         a.shard
             .map(|(i, n)| format!(" in shard {i}/{n}"))
             .unwrap_or_default(),
         stats.already,
         stats.ran,
-        stats.failed
+        stats.failed,
+        stats.lost,
+        if stats.redone > 0 {
+            format!("; {} lost before asked again", stats.redone)
+        } else {
+            String::new()
+        }
     );
-    let lines = report::canonical(run::read_results(&a.out.join(RESULTS), false)?);
-    finish(&a.out, &lines, a.worst, stats.failed)
+    if stats.failed + stats.lost > 0 {
+        tracing::warn!("{status}");
+    } else {
+        tracing::info!("{status}");
+    }
+    if lost > 0 {
+        tracing::warn!(
+            "{lost} sample(s) lost to the server: a model call never answered (see `error` in \
+             {}); `eval --resume` asks for them again",
+            a.out.join(RESULTS).display()
+        );
+    }
+    Ok(outcome)
 }
 
 /// The report, and the worst samples replayed for the viewer.
@@ -324,8 +359,8 @@ fn finish(
             )));
         }
         let files = files.map_err(|e| {
-            eprintln!(
-                "warning: the worst sample {} ({}) could not be replayed: {e:#}",
+            tracing::warn!(
+                "the worst sample {} ({}) could not be replayed: {e:#}",
                 l.capture,
                 l.config.name()
             );
@@ -335,7 +370,7 @@ fn finish(
     let files = report::write(out, lines, &with_files)?;
     print(&std::fs::read_to_string(out.join("report.md"))?)?;
     for f in files {
-        eprintln!("wrote {}", f.display());
+        tracing::info!("wrote {}", f.display());
     }
     Ok(if failed > 0 {
         Outcome::Warnings(failed)

@@ -147,10 +147,7 @@ fn plan(args: PlanArgs) -> anyhow::Result<Outcome> {
     let settings = args.grip.settings(args.gripper)?;
     let plan = grasp::plan(&object(&args)?, &settings);
     if plan.feasible == Some(false) {
-        eprintln!(
-            "warning: the plan is not feasible: {}",
-            plan.notes.join("; ")
-        );
+        tracing::warn!("the plan is not feasible: {}", plan.notes.join("; "));
     }
     if args.json {
         print(&format!("{}\n", serde_json::to_string_pretty(&plan)?))?;

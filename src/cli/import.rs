@@ -19,8 +19,11 @@ pub enum ImportCommand {
 
 #[derive(Debug, Args)]
 pub struct ImportR3dArgs {
+    /// The Record3D export (.r3d).
     pub file: PathBuf,
+    /// The capture MCAP to write.
     pub out: PathBuf,
+    /// What the object is (its label), stored in the capture's metadata.
     #[arg(long)]
     pub object: Option<String>,
     /// Ground-truth mass, stored in the capture's metadata.
@@ -45,12 +48,16 @@ pub struct ImportFramesArgs {
     /// One 16-bit depth PNG (with --color).
     #[arg(long, value_name = "FILE")]
     pub depth: Option<PathBuf>,
+    /// Focal length along x (pixels), overriding the folder's camera file.
     #[arg(long)]
     pub fx: Option<f64>,
+    /// Focal length along y (pixels), overriding the folder's camera file.
     #[arg(long)]
     pub fy: Option<f64>,
+    /// Principal point x (pixels), overriding the folder's camera file.
     #[arg(long)]
     pub cx: Option<f64>,
+    /// Principal point y (pixels), overriding the folder's camera file.
     #[arg(long)]
     pub cy: Option<f64>,
     /// Depth units per metre: 1000 for millimetres (default), 5000 for TUM.
@@ -59,8 +66,10 @@ pub struct ImportFramesArgs {
     /// Frame rate for folders without timestamps.
     #[arg(long, default_value_t = 30.0, value_parser = args::positive)]
     pub fps: f64,
+    /// What the object is (its label), stored in the capture's metadata.
     #[arg(long)]
     pub object: Option<String>,
+    /// Ground-truth mass, stored in the capture's metadata.
     #[arg(long, value_parser = args::positive)]
     pub mass_kg: Option<f64>,
     /// Print the report as JSON.

@@ -1,7 +1,31 @@
 //! A progress bar on stderr for long jobs (rendering, importing), drawn only when stderr is a
 //! terminal.
 
+use std::sync::Mutex;
+
 use indicatif::{ProgressBar, ProgressDrawTarget, ProgressStyle};
+
+/// The bar on screen, if any: log lines are written above it, not through it.
+static ACTIVE: Mutex<Option<ProgressBar>> = Mutex::new(None);
+
+/// Where `tracing` writes: stderr, with the active progress bar (if any) lifted out of the
+/// way for the line and drawn again below it.
+pub struct LogWriter;
+
+impl std::io::Write for LogWriter {
+    fn write(&mut self, buf: &[u8]) -> std::io::Result<usize> {
+        let bar = ACTIVE.lock().unwrap_or_else(|e| e.into_inner()).clone();
+        match bar {
+            Some(b) if !b.is_finished() => b.suspend(|| std::io::stderr().write_all(buf))?,
+            _ => std::io::stderr().write_all(buf)?,
+        }
+        Ok(buf.len())
+    }
+
+    fn flush(&mut self) -> std::io::Result<()> {
+        std::io::stderr().flush()
+    }
+}
 
 /// A bar with a label, the count, the rate and the time left.
 pub struct Progress {
@@ -17,6 +41,7 @@ impl Progress {
                 .progress_chars("#> ");
         bar.set_style(style);
         bar.set_prefix(label.to_owned());
+        *ACTIVE.lock().unwrap_or_else(|e| e.into_inner()) = Some(bar.clone());
         Self { bar }
     }
 
@@ -39,6 +64,7 @@ impl Drop for Progress {
         if !self.bar.is_finished() {
             self.bar.abandon();
         }
+        ACTIVE.lock().unwrap_or_else(|e| e.into_inner()).take();
     }
 }
 

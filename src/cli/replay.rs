@@ -437,7 +437,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
     };
     if args.json {
         if let Some(p) = rrd {
-            eprintln!("viewer recording: {}", p.display());
+            tracing::info!("viewer recording: {}", p.display());
         }
         print_json(&replay.summary)?;
     } else {

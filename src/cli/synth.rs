@@ -24,6 +24,7 @@ pub struct SynthArgs {
     /// truth masks, sizes and masses.
     #[arg(long, value_enum, default_value = "object")]
     pub scene: SceneKind,
+    /// The object's shape (with `--scene object`).
     #[arg(long, value_enum, default_value = "box")]
     pub shape: ShapeKind,
     /// W,D,H for a box; D,H for cylinder, mug, bottle and glass; D for a sphere (metres).
@@ -46,6 +47,8 @@ pub struct SynthArgs {
     /// Depth resolution.
     #[arg(long, value_name = "WxH", default_value = "256x192", value_parser = args::size)]
     pub depth: (u32, u32),
+    /// Seed of the scene's random choices (pose jitter, placements, sensor noise): one seed,
+    /// one file, byte for byte.
     #[arg(long, default_value_t = 1)]
     pub seed: u64,
     /// Orbit distance from the object (default 0.3–0.5 m from its size).
@@ -136,7 +139,12 @@ fn clutter(args: SynthArgs) -> anyhow::Result<Outcome> {
     if args.json {
         print_json(&truth)?;
     } else {
-        let mut text = format!("{}: clutter scene {}, {} frame(s)\n", out.display(), spec.seed, frames);
+        let mut text = format!(
+            "{}: clutter scene {}, {} frame(s)\n",
+            out.display(),
+            spec.seed,
+            frames
+        );
         for o in &truth.objects {
             text.push_str(&format!(
                 "  {:>2} {:<16} {:<16} {:.3} kg, {}{}\n",

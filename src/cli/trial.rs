@@ -113,7 +113,7 @@ fn report_dir(a: ReportArgs) -> anyhow::Result<Outcome> {
         );
     }
     for s in &skipped {
-        eprintln!("warning: skipped: {s}");
+        tracing::warn!("skipped: {s}");
     }
     let r = report::summarise(&trials, skipped.clone(), a.worst);
     let out = a.out.unwrap_or_else(|| a.dir.join("report"));

@@ -216,6 +216,58 @@ pub struct Exchange {
     /// Why the model stopped, when it did not simply finish (cut off, refused, blocked).
     #[serde(default)]
     pub stop: Option<Stop>,
+    /// Every attempt the call took, with its outcome (a retried call keeps its failures).
+    #[serde(default)]
+    pub attempt_log: Vec<Attempt>,
+}
+
+/// One attempt of a call.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Attempt {
+    pub attempt: u32,
+    /// `ok`, or what went wrong (`timed out after 4.0 s`, `HTTP 500`, `connection failed`).
+    pub outcome: String,
+    pub latency_ms: u64,
+    /// How long the client waited before the next attempt (0 for the last).
+    pub wait_ms: u64,
+}
+
+impl Exchange {
+    /// Whether the server never answered this call (it timed out, failed, dropped the
+    /// connection, ran out of quota, or answered what cannot be read): a lost call, unlike
+    /// an answer that parses to nothing.
+    pub fn lost(&self) -> bool {
+        self.error.is_some()
+    }
+
+    /// Whether trying again could help a lost call, for people: a timeout or a failing server
+    /// may answer the next time; a spent quota or a refused request will not.
+    pub fn retry_hint(&self) -> Option<&'static str> {
+        let e = self.error.as_deref()?;
+        let lower = e.to_lowercase();
+        Some(
+            if lower.contains("quota") || lower.contains("insufficient") {
+                "a retry will not help until the quota resets"
+            } else if lower.contains("timed out") {
+                "a retry may help: the server did not answer in time (raise --timeout-s or --max-retries)"
+            } else if [" 401", " 403"]
+                .iter()
+                .any(|c| lower.contains(&format!("http{c}")))
+            {
+                "a retry will not help: the server refused the key"
+            } else if [" 500", " 502", " 503", " 504", " 429"]
+                .iter()
+                .any(|c| lower.contains(&format!("http{c}")))
+                || lower.contains("cannot reach")
+            {
+                "a retry may help: the server failed or was busy (raise --max-retries)"
+            } else if lower.contains("http 4") {
+                "a retry will not help: the server refused the request"
+            } else {
+                "a retry may help"
+            },
+        )
+    }
 }
 
 named_enum! {

@@ -140,8 +140,14 @@ pub struct ResultLine {
     pub parsed: bool,
     /// min(m/m̂, m̂/m); null when unparsed.
     pub mnre: Option<f64>,
-    /// Why the sample has no estimate (the replay failed), else null.
+    /// Why the sample has no estimate (the replay failed, or the server never answered a
+    /// call: then `lost`), else null.
     pub error: Option<String>,
+    /// The server never answered one of the sample's model calls (a timeout, a failure, a
+    /// dropped connection, a spent quota): not a result of the model, counted apart from
+    /// MnRE and redone by `eval --resume`.
+    #[serde(default)]
+    pub lost: bool,
     /// The 3D size, sorted descending (m).
     pub size_m: Option<[f64; 3]>,
     pub true_size_m: Option<[f64; 3]>,

@@ -40,6 +40,8 @@ pub struct ConfigSummary {
     pub metrics: Metrics,
     /// Replays that failed (counted as unparsed).
     pub errors: usize,
+    /// Samples lost to the server (a model call never answered): left out of the metrics.
+    pub lost: usize,
     pub by_category: BTreeMap<String, GroupMnre>,
     pub by_mass_decade: BTreeMap<String, GroupMnre>,
     pub size_error: Option<SizeError>,
@@ -54,8 +56,10 @@ pub struct EvalSummary {
     pub configs: Vec<ConfigSummary>,
 }
 
-/// The lines in their canonical order: by configuration name, then capture; one per key.
+/// The lines in their canonical order: by configuration name, then capture; one per key,
+/// the latest written (a lost sample redone by `--resume` is written again).
 pub fn canonical(mut lines: Vec<ResultLine>) -> Vec<ResultLine> {
+    lines.reverse();
     lines.sort_by(|a, b| (a.config.order(), &a.capture).cmp(&(b.config.order(), &b.capture)));
     lines.dedup_by(|a, b| a.key() == b.key());
     lines
@@ -93,6 +97,9 @@ pub fn summarise(lines: &[ResultLine]) -> EvalSummary {
         .map(|ls| {
             let spec = ls[0].config.clone();
             let id = spec.id();
+            let lost = ls.iter().filter(|l| l.lost).count();
+            // Lost samples are no result of the model: counted apart, left out of the metrics.
+            let ls: Vec<&ResultLine> = ls.into_iter().filter(|l| !l.lost).collect();
             let o: Vec<Outcome> = ls.iter().map(|l| outcome(l)).collect();
             let mut cats: BTreeMap<String, Vec<&ResultLine>> = BTreeMap::new();
             let mut decades: BTreeMap<String, Vec<&ResultLine>> = BTreeMap::new();
@@ -115,6 +122,7 @@ pub fn summarise(lines: &[ResultLine]) -> EvalSummary {
                 name: spec.name(),
                 metrics: metrics::compute(&o, salt(&id)),
                 errors: ls.iter().filter(|l| l.error.is_some()).count(),
+                lost,
                 by_category: cats.into_iter().map(|(k, v)| (k, group(&v))).collect(),
                 by_mass_decade: decades.into_iter().map(|(k, v)| (k, group(&v))).collect(),
                 size_error,
@@ -196,13 +204,15 @@ pub fn markdown(s: &EvalSummary, worst: &[(&ResultLine, Option<(String, String)>
         s.bootstrap_resamples,
         s.bootstrap_seed
     );
-    md.push_str("| configuration | n | MnRE | MnRE (unparsed = 0) | coverage | ALDE | APE | ADE (kg) | q2 | size error (median) |\n|---|---|---|---|---|---|---|---|---|---|\n");
+    md.push_str("| configuration | n | unparsed | lost | MnRE | MnRE (unparsed = 0) | coverage | ALDE | APE | ADE (kg) | q2 | size error (median) |\n|---|---|---|---|---|---|---|---|---|---|---|---|\n");
     for c in &s.configs {
         let m = &c.metrics;
         md.push_str(&format!(
-            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
+            "| {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |\n",
             c.name,
             m.n,
+            m.n - m.parsed,
+            c.lost,
             with_interval(&m.mnre),
             with_interval(&m.mnre_with_failures),
             with_interval(&m.coverage),
@@ -214,6 +224,14 @@ pub fn markdown(s: &EvalSummary, worst: &[(&ResultLine, Option<(String, String)>
                 .as_ref()
                 .map(|e| format!("{:.1}% (n={})", 100.0 * e.median, e.n))
                 .unwrap_or_else(|| "-".into()),
+        ));
+    }
+    let lost: usize = s.configs.iter().map(|c| c.lost).sum();
+    if lost > 0 {
+        md.push_str(&format!(
+            "\n**{lost} sample(s) lost to the server** (a model call never answered; see `error` \
+             in results.jsonl): left out of every metric. `physquant eval --resume` asks for \
+             them again.\n"
         ));
     }
     md.push_str("\n![MnRE per configuration](ablation.png)\n\n![predicted against true mass](pred_vs_true.png)\n\n");

@@ -28,6 +28,8 @@ pub struct Plan {
     pub configs: Vec<ConfigRun>,
     pub out: PathBuf,
     pub resume: bool,
+    /// With `resume`: keep lost samples as they are instead of asking again.
+    pub keep_lost: bool,
     /// (I, N): only the jobs of shard I of N.
     pub shard: Option<(u32, u32)>,
     /// Samples in flight at once.
@@ -45,6 +47,10 @@ pub struct RunStats {
     pub ran: usize,
     /// Of those, replays that failed (their line holds the error).
     pub failed: usize,
+    /// Of those, samples lost to the server (a model call never answered).
+    pub lost: usize,
+    /// Lost before and asked again now (`--resume`).
+    pub redone: usize,
 }
 
 pub const RESULTS: &str = "results.jsonl";
@@ -152,6 +158,7 @@ pub fn one(
         parsed: false,
         mnre: None,
         error: None,
+        lost: false,
         size_m: None,
         true_size_m: sample.size_m,
         size_error: None,
@@ -205,6 +212,20 @@ pub fn one(
         }
     }
     line.exchanges = std::mem::take(&mut *kept.lock().unwrap_or_else(|e| e.into_inner()));
+    if let Some(ex) = line.exchanges.iter().find(|e| e.lost()) {
+        line.lost = true;
+        line.error = Some(format!(
+            "lost: the {} call{} got no answer: {}{}",
+            ex.stage.name(),
+            ex.frame
+                .map(|f| format!(" for frame {f}"))
+                .unwrap_or_default(),
+            ex.error.as_deref().unwrap_or("?"),
+            ex.retry_hint()
+                .map(|h| format!(" ({h})"))
+                .unwrap_or_default()
+        ));
+    }
     line.elapsed_ms = started.elapsed().as_millis() as u64;
     Ok(line)
 }
@@ -228,7 +249,21 @@ pub fn execute(
         ))
         .into());
     }
-    let done: BTreeSet<(String, String)> = finished.iter().map(ResultLine::key).collect();
+    // The latest line of each job decides (a lost sample redone is written again).
+    let mut latest: std::collections::BTreeMap<(String, String), bool> = Default::default();
+    for l in &finished {
+        latest.insert(l.key(), l.lost);
+    }
+    let done: BTreeSet<(String, String)> = latest
+        .iter()
+        .filter(|(_, lost)| !**lost || plan.keep_lost)
+        .map(|(k, _)| k.clone())
+        .collect();
+    let lost_before: BTreeSet<(String, String)> = latest
+        .iter()
+        .filter(|(_, lost)| **lost && !plan.keep_lost)
+        .map(|(k, _)| k.clone())
+        .collect();
     let mut stats = RunStats::default();
     let mut queue = VecDeque::new();
     for (c, config) in plan.configs.iter().enumerate() {
@@ -240,9 +275,11 @@ pub fn execute(
                 }
             }
             stats.jobs += 1;
-            if done.contains(&(sample.capture.clone(), id.clone())) {
+            let key = (sample.capture.clone(), id.clone());
+            if done.contains(&key) {
                 stats.already += 1;
             } else {
+                stats.redone += usize::from(lost_before.contains(&key));
                 queue.push_back((s, c));
             }
         }
@@ -254,7 +291,7 @@ pub fn execute(
         .append(true)
         .open(&path)
         .map_err(|e| anyhow::anyhow!("cannot write {}: {e}", path.display()))?;
-    let sink = Mutex::new((file, 0usize, 0usize));
+    let sink = Mutex::new((file, 0usize, 0usize, 0usize));
     let workers = plan.concurrency.clamp(1, total.max(1));
     let failure: Mutex<Option<anyhow::Error>> = Mutex::new(None);
     std::thread::scope(|scope| {
@@ -276,7 +313,7 @@ pub fn execute(
                     }
                 };
                 let mut guard = sink.lock().unwrap_or_else(|e| e.into_inner());
-                let (f, n, failed) = &mut *guard;
+                let (f, n, failed, lost) = &mut *guard;
                 // One write of the whole line, then a flush: a kill leaves whole lines only
                 // (or a cut last line, which --resume drops and redoes).
                 if let Err(e) = f.write_all(text.as_bytes()).and_then(|_| f.flush()) {
@@ -285,7 +322,9 @@ pub fn execute(
                     break;
                 }
                 *n += 1;
-                if line.error.is_some() {
+                if line.lost {
+                    *lost += 1;
+                } else if line.error.is_some() {
                     *failed += 1;
                 }
                 progress(*n, total, &line);
@@ -295,7 +334,7 @@ pub fn execute(
     if let Some(e) = failure.into_inner().unwrap_or_else(|e| e.into_inner()) {
         return Err(e);
     }
-    let (_, ran, failed) = sink.into_inner().unwrap_or_else(|e| e.into_inner());
+    let (_, ran, failed, lost) = sink.into_inner().unwrap_or_else(|e| e.into_inner());
     if let Some(i) = crate::interrupt::requested() {
         return Err(anyhow::Error::from(i).context(format!(
             "evaluation stopped; {} holds every finished line ({} now, {} before): run it \
@@ -307,5 +346,6 @@ pub fn execute(
     }
     stats.ran = ran;
     stats.failed = failed;
+    stats.lost = lost;
     Ok(stats)
 }

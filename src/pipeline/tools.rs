@@ -5,8 +5,8 @@
 use crate::contracts::model::Image;
 use crate::contracts::stages::PromptImage;
 use crate::contracts::{
-    DetectionSource, DetectorKind, RgbdFrame, TargetHint, Tool, ToolsSetting, Warning,
-    WarningCode, WarningStage,
+    DetectionSource, DetectorKind, RgbdFrame, TargetHint, Tool, ToolsSetting, Warning, WarningCode,
+    WarningStage,
 };
 
 use super::agent::{self, Agent, MassAnswer, Trace};
@@ -140,7 +140,8 @@ fn disagreement(
             })
         }
         (None, Some(p)) => {
-            let inside = p[0] >= model[0] && p[0] <= model[2] && p[1] >= model[1] && p[1] <= model[3];
+            let inside =
+                p[0] >= model[0] && p[0] <= model[2] && p[1] >= model[1] && p[1] <= model[3];
             (!inside).then(|| {
                 format!(
                     "{who} box {} does not hold the --point [{:.0}, {:.0}]",

@@ -105,7 +105,9 @@ pub fn intrinsics() -> Intrinsics {
 
 /// A material of the scene: a base material repainted.
 fn paint(base: &str, rgb: [f64; 3], look: Look) -> Material {
-    let m = materials::material(base).copied().unwrap_or(materials::MATERIALS[0]);
+    let m = materials::material(base)
+        .copied()
+        .unwrap_or(materials::MATERIALS[0]);
     Material { rgb, look, ..m }
 }
 
@@ -151,7 +153,8 @@ fn camera(rng_seed: u64, i: usize, n: usize) -> Isometry3<f64> {
     };
     let az = az0 + sweep;
     let target = Vector3::new(0.0, 0.04, 0.05);
-    let eye = target + dist * Vector3::new(elev.cos() * az.cos(), elev.cos() * az.sin(), elev.sin());
+    let eye =
+        target + dist * Vector3::new(elev.cos() * az.cos(), elev.cos() * az.sin(), elev.sin());
     look_at(eye, target)
 }
 
@@ -172,7 +175,10 @@ fn placements(seed: u64, cam0: &Isometry3<f64>, k: &Intrinsics) -> Vec<Placement
     let (cd, ch) = (0.066, 0.101);
     let (ax, ay) = (-0.2 + j(0.02), -0.03 + j(0.02));
     let side = j(0.6);
-    for (name, dx, dy) in [("can_left", 0.0, 0.0), ("can_right", cd * side.cos(), cd * side.sin())] {
+    for (name, dx, dy) in [
+        ("can_left", 0.0, 0.0),
+        ("can_right", cd * side.cos(), cd * side.sin()),
+    ] {
         out.push(Placement {
             name,
             object: "soup can",
@@ -205,7 +211,8 @@ fn placements(seed: u64, cam0: &Isometry3<f64>, k: &Intrinsics) -> Vec<Placement
         extents: sorted([tw, td, th]),
     });
     let (sd, sh) = (0.066, 0.101);
-    let back = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), tyaw) * Vector3::new(j(0.01), 0.012, 0.0);
+    let back = UnitQuaternion::from_axis_angle(&Vector3::z_axis(), tyaw)
+        * Vector3::new(j(0.01), 0.012, 0.0);
     out.push(Placement {
         name: "stacked_can",
         object: "can of beans",
@@ -276,11 +283,17 @@ fn placements(seed: u64, cam0: &Isometry3<f64>, k: &Intrinsics) -> Vec<Placement
         }),
         extents: sorted([ll, ld, ld]),
     });
-    // A box of crackers seen face-on: its broad face square to the camera.
+    out.extend(boxes(cam0, k, &mut j));
+    out
+}
+
+/// A box of crackers seen face-on, and a box cut off by the left edge of the first frame.
+fn boxes(cam0: &Isometry3<f64>, k: &Intrinsics, j: &mut impl FnMut(f64) -> f64) -> [Placement; 2] {
+    // The crackers: the box's broad face square to the camera.
     let (cx, cy) = (0.2 + j(0.02), 0.14 + j(0.02));
     let to_cam = cam0.translation.vector - Vector3::new(cx, cy, 0.0);
     let facing = to_cam.y.atan2(to_cam.x) - PI / 2.0;
-    out.push(Placement {
+    let face_on = Placement {
         name: "face_on_box",
         object: "box of crackers",
         category: "food",
@@ -292,11 +305,11 @@ fn placements(seed: u64, cam0: &Isometry3<f64>, k: &Intrinsics) -> Vec<Placement
         pose: upright(cx, cy, 0.0, facing + j(0.1)),
         second: None,
         extents: sorted([0.16, 0.06, 0.21]),
-    });
+    };
     // A box cut off by the left edge of the first frame.
     let (ew, ed, eh) = (0.12, 0.08, 0.07);
     let at = table_point(cam0, k, 8.0, 300.0 + j(60.0)).unwrap_or(Vector3::new(-0.35, 0.0, 0.0));
-    out.push(Placement {
+    let edge = Placement {
         name: "edge_box",
         object: "cardboard box",
         category: "packaging",
@@ -308,12 +321,15 @@ fn placements(seed: u64, cam0: &Isometry3<f64>, k: &Intrinsics) -> Vec<Placement
         pose: upright(at.x, at.y, 0.0, j(0.4)),
         second: None,
         extents: sorted([ew, ed, eh]),
-    });
-    out
+    };
+    [face_on, edge]
 }
 
+/// Each object's true mass (kg) and material volume (m³).
+type Masses = Vec<(f64, f64)>;
+
 /// Builds the scene's items and each object's mass and material volume.
-fn build(placements: &[Placement]) -> anyhow::Result<(Vec<Item>, Vec<(f64, f64)>)> {
+fn build(placements: &[Placement]) -> anyhow::Result<(Vec<Item>, Masses)> {
     let mut items = Vec::new();
     let mut masses = Vec::new();
     for p in placements {
@@ -370,8 +386,16 @@ pub fn write_clutter(
         let (mut b, mut n) = ([f64::INFINITY, f64::INFINITY, 0.0f64, 0.0f64], 0usize);
         for (px, v) in first.iter().enumerate() {
             if *v == id {
-                let (x, y) = ((px % k.width as usize) as f64, (px / k.width as usize) as f64);
-                b = [b[0].min(x), b[1].min(y), b[2].max(x + 1.0), b[3].max(y + 1.0)];
+                let (x, y) = (
+                    (px % k.width as usize) as f64,
+                    (px / k.width as usize) as f64,
+                );
+                b = [
+                    b[0].min(x),
+                    b[1].min(y),
+                    b[2].max(x + 1.0),
+                    b[3].max(y + 1.0),
+                ];
                 n += 1;
             }
         }
@@ -383,7 +407,8 @@ pub fn write_clutter(
                 (b[3] + 4.0).min(k.height as f64),
             ]
         });
-        let cut = n > 0 && (b[0] <= 0.0 || b[1] <= 0.0 || b[2] >= k.width as f64 || b[3] >= k.height as f64);
+        let cut = n > 0
+            && (b[0] <= 0.0 || b[1] <= 0.0 || b[2] >= k.width as f64 || b[3] >= k.height as f64);
         objects.push(ObjectTruth {
             id,
             name: p.name.to_owned(),
@@ -429,7 +454,12 @@ pub fn write_clutter(
         } else {
             render::render_instances(&scene, cam, &k)
         };
-        w.attach(&instances_attachment(i), "image/png", ns, &instances_png(&ids, &k)?)?;
+        w.attach(
+            &instances_attachment(i),
+            "image/png",
+            ns,
+            &instances_png(&ids, &k)?,
+        )?;
         let jpeg = jpeg(&color, spec.jpeg_quality)?;
         let posed = (spec.frames > 1).then_some(cam);
         w.frame(&FrameOut {
@@ -514,14 +544,22 @@ pub fn read_truth(path: &Path, frame: usize) -> anyhow::Result<(SceneTruth, imag
     let src = crate::mcapio::McapSource::open(path)
         .with_context(|| format!("cannot open {}", path.display()))?;
     let rec = src.metadata_named(SCENE_METADATA).with_context(|| {
-        format!("{}: no {SCENE_METADATA} metadata record (not a clutter scene)", path.display())
+        format!(
+            "{}: no {SCENE_METADATA} metadata record (not a clutter scene)",
+            path.display()
+        )
     })?;
     let objects: Vec<ObjectTruth> = rec
         .metadata
         .get("objects")
         .map(|s| serde_json::from_str(s))
         .transpose()
-        .with_context(|| format!("{}: {SCENE_METADATA} `objects` is not valid", path.display()))?
+        .with_context(|| {
+            format!(
+                "{}: {SCENE_METADATA} `objects` is not valid",
+                path.display()
+            )
+        })?
         .unwrap_or_default();
     let name = instances_attachment(frame);
     let a = src

@@ -97,8 +97,7 @@ impl Item {
             (ShapeKind::Bottle, Part::Body) if band(0.2, 0.5) => Vector3::new(0.16, 0.55, 0.35),
             (ShapeKind::Bottle, Part::Cap) => Vector3::new(0.10, 0.30, 0.75),
             (ShapeKind::Cylinder, Part::Body) if m.name == "canned_food" && band(0.1, 0.9) => {
-                if m.rgb == super::materials::material("canned_food").map_or([0.0; 3], |c| c.rgb)
-                {
+                if m.rgb == super::materials::material("canned_food").map_or([0.0; 3], |c| c.rgb) {
                     Vector3::new(0.80, 0.18, 0.15)
                 } else {
                     base * 1.15

@@ -110,9 +110,9 @@ impl Client {
     pub async fn exchange(&self, req: &Request) -> (Result<Reply, VlmError>, Exchange) {
         let started = Instant::now();
         let digest = req.digest();
-        let result = self.call(req, seed_of(&digest)).await;
+        let (result, log) = super::logged(self.call(req, seed_of(&digest))).await;
         let model = req.model.clone().or_else(|| self.model());
-        let ex = record(
+        let mut ex = record(
             req,
             digest,
             self.backend().name(),
@@ -121,6 +121,7 @@ impl Client {
             self.key(),
             started,
         );
+        ex.attempt_log = log;
         (result.map(|(r, _)| r), ex)
     }
 }

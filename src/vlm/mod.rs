@@ -267,7 +267,49 @@ pub fn retry_policy(
     RetryPolicy { retry, wait }
 }
 
-/// A JSON POST with retries; returns the reply body, the attempts made and the latency.
+tokio::task_local! {
+    /// The attempts of the call in progress, when its caller keeps them.
+    pub static ATTEMPTS: std::cell::RefCell<Vec<crate::contracts::model::Attempt>>;
+}
+
+/// Notes one attempt in the call's log (when the caller keeps one).
+fn note(attempt: u32, outcome: String, latency: Duration) {
+    let _ = ATTEMPTS.try_with(|log| {
+        log.borrow_mut().push(crate::contracts::model::Attempt {
+            attempt,
+            outcome,
+            latency_ms: latency.as_millis() as u64,
+            wait_ms: 0,
+        })
+    });
+}
+
+/// Notes the wait before the next attempt on the last one.
+fn note_wait(wait: Duration) {
+    let _ = ATTEMPTS.try_with(|log| {
+        if let Some(last) = log.borrow_mut().last_mut() {
+            last.wait_ms = wait.as_millis() as u64;
+        }
+    });
+}
+
+/// Runs a call with an attempt log: its result and the attempts it took.
+pub async fn logged<T>(
+    call: impl std::future::Future<Output = T>,
+) -> (T, Vec<crate::contracts::model::Attempt>) {
+    ATTEMPTS
+        .scope(std::cell::RefCell::new(Vec::new()), async {
+            let out = call.await;
+            let log = ATTEMPTS.with(|l| l.take());
+            (out, log)
+        })
+        .await
+}
+
+/// A JSON POST with retries; returns the reply body and the attempts made. Timeouts,
+/// connection errors, 408/409/429 and 5xx are tried again with backoff and jitter (or the
+/// server's Retry-After) up to `max_retries` times, within the call's total budget; each
+/// attempt goes to the caller's log ([`logged`]).
 pub async fn post_json(
     http: &reqwest::Client,
     url: &str,
@@ -286,9 +328,13 @@ pub async fn post_json(
         if let Some(p) = &settings.pacer {
             p.wait().await;
         }
+        // Each attempt gets the timeout, or what is left of the call's budget if less.
+        let left = settings.retry_budget.saturating_sub(started.elapsed());
+        let timeout = settings.timeout.min(left.max(Duration::from_millis(100)));
+        let sent = Instant::now();
         let mut req = http
             .post(url)
-            .timeout(settings.timeout)
+            .timeout(timeout)
             .header("content-type", "application/json")
             .body(payload.clone());
         for (k, v) in headers {
@@ -307,22 +353,46 @@ pub async fn post_json(
                 let (retry_after_ms, retry_after) =
                     (header("retry-after-ms"), header("retry-after"));
                 let text = match resp.text().await {
+                    Ok(t) => Ok(t),
+                    Err(e) if e.is_timeout() => Err(VlmError::Timeout {
+                        url: url.to_owned(),
+                        secs: timeout.as_secs_f64(),
+                    }),
+                    Err(e) => Err(VlmError::Connect {
+                        url: url.to_owned(),
+                        detail: key.redact(&e.to_string()),
+                    }),
+                };
+                let text = match text {
                     Ok(t) => t,
-                    Err(e) => {
-                        let err = if e.is_timeout() {
-                            VlmError::Timeout {
-                                url: url.to_owned(),
-                                secs: settings.timeout.as_secs_f64(),
-                            }
-                        } else {
-                            VlmError::Connect {
-                                url: url.to_owned(),
-                                detail: key.redact(&e.to_string()),
-                            }
-                        };
-                        return Err(err.after(attempt));
+                    Err(err) => {
+                        // The reply was cut off or late: tried again like a lost connection.
+                        note(attempt, err.to_string(), sent.elapsed());
+                        if attempt > settings.max_retries {
+                            return Err(err.after(attempt));
+                        }
+                        let wait = Duration::from_secs_f64(
+                            settings.backoff.as_secs_f64()
+                                * 2f64.powi(attempt as i32 - 1)
+                                * (0.5 + 0.5 * rng.f64()),
+                        );
+                        if started.elapsed() + wait > settings.retry_budget {
+                            return Err(err.after(attempt));
+                        }
+                        note_wait(wait);
+                        tokio::time::sleep(wait).await;
+                        continue;
                     }
                 };
+                note(
+                    attempt,
+                    if (200..300).contains(&status) {
+                        "ok".to_owned()
+                    } else {
+                        format!("HTTP {status}")
+                    },
+                    sent.elapsed(),
+                );
                 if (200..300).contains(&status) {
                     let v = serde_json::from_str(&text).map_err(|e| {
                         VlmError::Protocol {
@@ -350,22 +420,24 @@ pub async fn post_json(
                 };
                 (policy.retry, policy.wait, err)
             }
-            Err(e) if e.is_timeout() => (
-                false,
-                None,
-                VlmError::Timeout {
+            // A client-side timeout is tried again like a lost connection (as the OpenAI and
+            // Gemini SDKs do): a busy server answers late far more often than it errors.
+            Err(e) if e.is_timeout() => {
+                let err = VlmError::Timeout {
                     url: url.to_owned(),
-                    secs: settings.timeout.as_secs_f64(),
-                },
-            ),
-            Err(e) => (
-                true,
-                None,
-                VlmError::Connect {
+                    secs: timeout.as_secs_f64(),
+                };
+                note(attempt, err.to_string(), sent.elapsed());
+                (true, None, err)
+            }
+            Err(e) => {
+                let err = VlmError::Connect {
                     url: url.to_owned(),
                     detail: key.redact(&error_chain(&e.without_url())),
-                },
-            ),
+                };
+                note(attempt, err.to_string(), sent.elapsed());
+                (true, None, err)
+            }
         };
         if !retryable || attempt > settings.max_retries {
             return Err(err.after(attempt));
@@ -377,6 +449,7 @@ pub async fn post_json(
         if started.elapsed() + wait > settings.retry_budget {
             return Err(err.after(attempt));
         }
+        note_wait(wait);
         tracing::info!(
             "{url}: {err}; retrying in {:.2} s (attempt {})",
             wait.as_secs_f64(),
@@ -490,6 +563,7 @@ pub fn record(
         },
         usage: reply.map(|r| r.usage.clone()).unwrap_or_default(),
         error: result.as_ref().err().map(|e| redact(&e.to_string())),
+        attempt_log: Vec::new(),
     }
 }
 

@@ -77,10 +77,13 @@ impl Trace {
                 WarningStage::Vlm,
                 WarningCode::VlmFailed,
                 format!(
-                    "the {} call{} failed: {e}",
+                    "the {} call{} failed: {e}{}",
                     ex.stage.name(),
                     ex.frame
                         .map(|f| format!(" for frame {f}"))
+                        .unwrap_or_default(),
+                    ex.retry_hint()
+                        .map(|h| format!(" ({h})"))
                         .unwrap_or_default()
                 ),
             );

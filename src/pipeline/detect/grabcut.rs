@@ -185,8 +185,8 @@ pub fn cut(frame: &RgbdFrame, support: &Support, prompt: &Prompt) -> Option<CutO
         target_patches: choice.target_patches,
         other_patches: choice.other_patches,
         crease_share: surf.crease.iter().filter(|c| **c).count() as f64
-            / (surf.crease.iter().filter(|c| **c).count() + surf.sizes.iter().sum::<usize>())
-                .max(1) as f64,
+            / (surf.crease.iter().filter(|c| **c).count() + surf.sizes.iter().sum::<usize>()).max(1)
+                as f64,
     })
 }
 

@@ -157,7 +157,8 @@ fn choose_support(
         if remaining.len() < 50 {
             break;
         }
-        let Some((plane, count)) = fit_plane_ransac(&remaining, 256, threshold, seed ^ (k * 0x9E37))
+        let Some((plane, count)) =
+            fit_plane_ransac(&remaining, 256, threshold, seed ^ (k * 0x9E37))
         else {
             break;
         };
@@ -173,13 +174,18 @@ fn choose_support(
     };
     // The prompt's middle: the points that project into its inner half.
     let (rw, rh) = (roi[2] - roi[0], roi[3] - roi[1]);
-    let inner = [roi[0] + 0.25 * rw, roi[1] + 0.25 * rh, roi[2] - 0.25 * rw, roi[3] - 0.25 * rh];
+    let inner = [
+        roi[0] + 0.25 * rw,
+        roi[1] + 0.25 * rh,
+        roi[2] - 0.25 * rw,
+        roi[3] - 0.25 * rh,
+    ];
     let core: Vec<&Vector3<f64>> = all
         .iter()
         .filter(|p| {
-            view.color_k
-                .project(p)
-                .is_some_and(|(u, v)| u >= inner[0] && u < inner[2] && v >= inner[1] && v < inner[3])
+            view.color_k.project(p).is_some_and(|(u, v)| {
+                u >= inner[0] && u < inner[2] && v >= inner[1] && v < inner[3]
+            })
         })
         .collect();
     let holds = |plane: &Plane| {

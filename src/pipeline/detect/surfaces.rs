@@ -268,20 +268,20 @@ fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
     }
 }
 
-/// The patches the prompt's object is made of: the set whose box (within the cut's domain)
-/// fits the prompt box best, less a penalty for what spills far out of the domain (a
-/// neighbour that the box only clips), grown greedily from the best single patch (or the
-/// patch under a seed). Patches too small to matter are left to colour.
-pub fn choose(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4]) -> Choice {
-    let n = g.w * g.h;
-    let count = s.count();
-    let boxed = at.in_box.iter().filter(|b| **b).count().max(1);
-    let min_cells = (boxed / 200).max(4);
-    // Per patch: box of its cells in the domain, cells in and out of the domain.
-    let mut bbox = vec![[f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY]; count];
+/// Per patch: the box of its cells' centres within the cut's domain, and its cells in and
+/// out of the domain.
+type PatchStats = (Vec<[f64; 4]>, Vec<usize>, Vec<usize>);
+
+fn patch_stats(s: &Surfaces, at: &Layout<'_>, count: usize) -> PatchStats {
+    let empty = [
+        f64::INFINITY,
+        f64::INFINITY,
+        f64::NEG_INFINITY,
+        f64::NEG_INFINITY,
+    ];
+    let mut bbox = vec![empty; count];
     let (mut inside, mut outside) = (vec![0usize; count], vec![0usize; count]);
-    for i in 0..n {
-        let p = s.patch[i];
+    for (i, &p) in s.patch.iter().enumerate() {
         if p == 0 {
             continue;
         }
@@ -295,18 +295,46 @@ pub fn choose(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4]) -> Ch
             outside[k] += 1;
         }
     }
+    (bbox, inside, outside)
+}
+
+/// The box around the boxes of a set of patches.
+fn union_box(set: &[usize], bbox: &[[f64; 4]]) -> [f64; 4] {
+    set.iter().fold(
+        [
+            f64::INFINITY,
+            f64::INFINITY,
+            f64::NEG_INFINITY,
+            f64::NEG_INFINITY,
+        ],
+        |b, &k| {
+            let c = &bbox[k];
+            [
+                b[0].min(c[0]),
+                b[1].min(c[1]),
+                b[2].max(c[2]),
+                b[3].max(c[3]),
+            ]
+        },
+    )
+}
+
+/// The patches the prompt's object is made of: the set whose box (within the cut's domain)
+/// fits the prompt box best, less a penalty for what spills far out of the domain (a
+/// neighbour that the box only clips), grown greedily from the best single patch (or the
+/// patch under a seed). Patches too small to matter are left to colour.
+pub fn choose(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4]) -> Choice {
+    let n = g.w * g.h;
+    let count = s.count();
+    let boxed = at.in_box.iter().filter(|b| **b).count().max(1);
+    let min_cells = (boxed / 200).max(4);
+    let (bbox, inside, outside) = patch_stats(s, at, count);
     let usable: Vec<usize> = (0..count).filter(|&k| inside[k] >= min_cells).collect();
     let fit = |set: &[usize]| -> f64 {
-        let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-        let (mut tin, mut tout) = (0usize, 0usize);
-        for &k in set {
-            let c = &bbox[k];
-            b = [b[0].min(c[0]), b[1].min(c[1]), b[2].max(c[2]), b[3].max(c[3])];
-            tin += inside[k];
-            tout += outside[k];
-        }
+        let tin: usize = set.iter().map(|&k| inside[k]).sum();
+        let tout: usize = set.iter().map(|&k| outside[k]).sum();
         let spill = tout as f64 / (tin + tout).max(1) as f64;
-        iou(&b, roi) - SPILL_PENALTY * spill
+        iou(&union_box(set, &bbox), roi) - SPILL_PENALTY * spill
     };
     let seeded: Vec<usize> = at
         .seeds
@@ -354,11 +382,7 @@ pub fn choose(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4]) -> Ch
             _ => break,
         }
     }
-    let mut b = [f64::INFINITY, f64::INFINITY, f64::NEG_INFINITY, f64::NEG_INFINITY];
-    for &k in &set {
-        let c = &bbox[k];
-        b = [b[0].min(c[0]), b[1].min(c[1]), b[2].max(c[2]), b[3].max(c[3])];
-    }
+    let b = union_box(&set, &bbox);
     let (gw, gh) = (0.05 * (b[2] - b[0]), 0.05 * (b[3] - b[1]));
     let grown = [b[0] - gw, b[1] - gh, b[2] + gw, b[3] + gh];
     let in_grown = |i: usize| {
@@ -413,12 +437,12 @@ fn claim_creases(g: &Grid<'_>, s: &Surfaces, choice: &mut Choice) {
     // 0: unclaimed, 1: the target's side, 2: another object's.
     let mut owner = vec![0u8; n];
     let mut queue = std::collections::VecDeque::new();
-    for i in 0..n {
+    for (i, o) in owner.iter_mut().enumerate() {
         if choice.target[i] {
-            owner[i] = 1;
+            *o = 1;
             queue.push_back(i);
         } else if choice.other[i] {
-            owner[i] = 2;
+            *o = 2;
             queue.push_back(i);
         }
     }
@@ -436,9 +460,9 @@ fn claim_creases(g: &Grid<'_>, s: &Surfaces, choice: &mut Choice) {
             }
         }
     }
-    for i in 0..n {
-        if s.crease[i] && owner[i] == 2 {
-            choice.other[i] = true;
+    for ((other, crease), o) in choice.other.iter_mut().zip(&s.crease).zip(&owner) {
+        if *crease && *o == 2 {
+            *other = true;
         }
     }
 }
@@ -458,19 +482,28 @@ fn touches(g: &Grid<'_>, s: &Surfaces, set: &[usize], id: u32) -> bool {
             let Some(p) = g.point[i] else { continue };
             let k = g.stride(p.z);
             let hit = (1..=3 * k + 3).step_by((k as usize / 2).max(1)).any(|r| {
-                [(1i64, 0i64), (-1, 0), (0, 1), (0, -1), (1, 1), (1, -1), (-1, 1), (-1, -1)]
-                    .iter()
-                    .any(|(dx, dy)| {
-                        let (nx, ny) = (x + dx * r, y + dy * r);
-                        if nx < 0 || ny < 0 || nx >= g.w as i64 || ny >= g.h as i64 {
-                            return false;
-                        }
-                        let j = ny as usize * g.w + nx as usize;
-                        let pj = s.patch[j];
-                        pj != 0
-                            && set.contains(&(pj as usize - 1))
-                            && g.point[j].is_some_and(|q| q.z - p.z < 0.02 + 0.02 * p.z)
-                    })
+                [
+                    (1i64, 0i64),
+                    (-1, 0),
+                    (0, 1),
+                    (0, -1),
+                    (1, 1),
+                    (1, -1),
+                    (-1, 1),
+                    (-1, -1),
+                ]
+                .iter()
+                .any(|(dx, dy)| {
+                    let (nx, ny) = (x + dx * r, y + dy * r);
+                    if nx < 0 || ny < 0 || nx >= g.w as i64 || ny >= g.h as i64 {
+                        return false;
+                    }
+                    let j = ny as usize * g.w + nx as usize;
+                    let pj = s.patch[j];
+                    pj != 0
+                        && set.contains(&(pj as usize - 1))
+                        && g.point[j].is_some_and(|q| q.z - p.z < 0.02 + 0.02 * p.z)
+                })
             });
             if hit {
                 contacts += 1;
@@ -535,11 +568,18 @@ mod tests {
 
     /// Points of a height field z(x, y) (metres, camera looking straight along +z), one per
     /// cell 2 mm apart, with the camera 0.6 m away.
-    fn field(w: usize, h: usize, depth: impl Fn(f64, f64) -> Option<f64>) -> Vec<Option<Vector3<f64>>> {
+    fn field(
+        w: usize,
+        h: usize,
+        depth: impl Fn(f64, f64) -> Option<f64>,
+    ) -> Vec<Option<Vector3<f64>>> {
         let mut pts = Vec::with_capacity(w * h);
         for y in 0..h {
             for x in 0..w {
-                let (px, py) = ((x as f64 - w as f64 / 2.0) * 0.002, (y as f64 - h as f64 / 2.0) * 0.002);
+                let (px, py) = (
+                    (x as f64 - w as f64 / 2.0) * 0.002,
+                    (y as f64 - h as f64 / 2.0) * 0.002,
+                );
                 pts.push(depth(px, py).map(|z| Vector3::new(px * z / 0.6, py * z / 0.6, z)));
             }
         }
@@ -556,13 +596,25 @@ mod tests {
             let dx = x - c;
             (dx.abs() < r).then(|| 0.6 - (r * r - dx * dx).sqrt())
         });
-        let g = Grid { w: 80, h: 40, point: &two, cell_per_m: 0.002 / 0.6 };
+        let g = Grid {
+            w: 80,
+            h: 40,
+            point: &two,
+            cell_per_m: 0.002 / 0.6,
+        };
         let s = patches(&g, &vec![true; 80 * 40]);
         let big: Vec<usize> = s.sizes.iter().copied().filter(|n| *n > 200).collect();
         assert_eq!(big.len(), 2, "{:?}", s.sizes);
         // One cylinder alone bulges everywhere: convex, one patch.
-        let one = field(60, 40, |x, _| (x.abs() < 0.058).then(|| 0.6 - (0.06f64.powi(2) - x * x).sqrt()));
-        let g = Grid { w: 60, h: 40, point: &one, cell_per_m: 0.002 / 0.6 };
+        let one = field(60, 40, |x, _| {
+            (x.abs() < 0.058).then(|| 0.6 - (0.06f64.powi(2) - x * x).sqrt())
+        });
+        let g = Grid {
+            w: 60,
+            h: 40,
+            point: &one,
+            cell_per_m: 0.002 / 0.6,
+        };
         let s = patches(&g, &vec![true; 60 * 40]);
         let big: Vec<usize> = s.sizes.iter().copied().filter(|n| *n > 200).collect();
         assert_eq!(big.len(), 1, "{:?}", s.sizes);
@@ -576,12 +628,26 @@ mod tests {
             let r2 = x * x + y * y;
             (r2 < 0.05f64.powi(2)).then(|| 0.6 + (0.08f64.powi(2) - r2).sqrt() - 0.08)
         });
-        let g = Grid { w: 60, h: 60, point: &bowl, cell_per_m: 0.002 / 0.6 };
+        let g = Grid {
+            w: 60,
+            h: 60,
+            point: &bowl,
+            cell_per_m: 0.002 / 0.6,
+        };
         let s = patches(&g, &vec![true; 60 * 60]);
-        assert!(s.crease.iter().filter(|c| **c).count() < 20, "{}", s.crease.iter().filter(|c| **c).count());
+        assert!(
+            s.crease.iter().filter(|c| **c).count() < 20,
+            "{}",
+            s.crease.iter().filter(|c| **c).count()
+        );
         // A right-angled inside corner: a floor and a wall.
         let corner = field(60, 40, |x, _| Some(if x < 0.0 { 0.62 + x } else { 0.62 }));
-        let g = Grid { w: 60, h: 40, point: &corner, cell_per_m: 0.002 / 0.6 };
+        let g = Grid {
+            w: 60,
+            h: 40,
+            point: &corner,
+            cell_per_m: 0.002 / 0.6,
+        };
         let s = patches(&g, &vec![true; 60 * 40]);
         assert!(s.crease.iter().any(|c| *c));
         assert!(concave(

@@ -129,7 +129,11 @@ impl Fit {
                 for i in 0..48 {
                     let t = i as f64 / 48.0 * std::f64::consts::TAU;
                     for k in 0..n {
-                        out.push(world(-l / 2.0 + f(k) * l, (w / 2.0) * t.cos(), r + r * t.sin()));
+                        out.push(world(
+                            -l / 2.0 + f(k) * l,
+                            (w / 2.0) * t.cos(),
+                            r + r * t.sin(),
+                        ));
                     }
                 }
             }

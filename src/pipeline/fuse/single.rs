@@ -40,7 +40,11 @@ fn round_label(label: Option<&str>) -> bool {
     label.is_some_and(|l| {
         l.to_lowercase()
             .split(|c: char| !c.is_alphanumeric())
-            .any(|w| ROUND.iter().any(|k| w == *k || w.strip_suffix('s') == Some(k)))
+            .any(|w| {
+                ROUND
+                    .iter()
+                    .any(|k| w == *k || w.strip_suffix('s') == Some(k))
+            })
     })
 }
 
@@ -97,8 +101,7 @@ impl Evidence<'_> {
                 continue;
             };
             let (u, v) = (u.round(), v.round());
-            if u < 0.0 || v < 0.0 || u >= view.depth.width as f64 || v >= view.depth.height as f64
-            {
+            if u < 0.0 || v < 0.0 || u >= view.depth.width as f64 || v >= view.depth.height as f64 {
                 outside += 1;
                 continue;
             }
@@ -151,19 +154,21 @@ impl Evidence<'_> {
 fn flying(f: &FuseFrame<'_>, u: u32, v: u32, p: &Vector3<f64>) -> bool {
     let ray = p.normalize();
     let cos = JUMP_DEG.to_radians().cos();
-    [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)].iter().any(|(du, dv)| {
-        let (x, y) = (u as i64 + du, v as i64 + dv);
-        if x < 0 || y < 0 || x >= f.mask.width as i64 || y >= f.mask.height as i64 {
-            return false;
-        }
-        f.view.point(x as u32, y as u32).is_some_and(|(q, _)| {
-            // A nearer neighbour along the ray: this point lies on the ramp behind a
-            // foreground edge (the edge itself, with only farther ones, is kept).
-            let d = q - p;
-            let n = d.norm();
-            n > 0.003 && q.z < p.z && (d.dot(&ray) / n).abs() > cos
+    [(1i64, 0i64), (-1, 0), (0, 1), (0, -1)]
+        .iter()
+        .any(|(du, dv)| {
+            let (x, y) = (u as i64 + du, v as i64 + dv);
+            if x < 0 || y < 0 || x >= f.mask.width as i64 || y >= f.mask.height as i64 {
+                return false;
+            }
+            f.view.point(x as u32, y as u32).is_some_and(|(q, _)| {
+                // A nearer neighbour along the ray: this point lies on the ramp behind a
+                // foreground edge (the edge itself, with only farther ones, is kept).
+                let d = q - p;
+                let n = d.norm();
+                n > 0.003 && q.z < p.z && (d.dot(&ray) / n).abs() > cos
+            })
         })
-    })
 }
 
 /// A neighbour this close to the line of sight makes a point a flying pixel.
@@ -260,7 +265,8 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
             None => valid.push(fit),
         }
     }
-    let fit = choose(&valid, label.and_then(hint_from_label)).ok_or("no primitive fits the points")?;
+    let fit =
+        choose(&valid, label.and_then(hint_from_label)).ok_or("no primitive fits the points")?;
     let (fit, hidden, range) = hidden_extent(&fit, &local, camera, &evidence, label);
     let (c, s) = (fit.angle.cos(), fit.angle.sin());
     let e1 = u0 * c + v0 * s;
@@ -317,7 +323,10 @@ fn hidden_extent(
     ev: &Evidence<'_>,
     label: Option<&str>,
 ) -> (Fit, Option<HiddenExtent>, Option<[f64; 2]>) {
-    if matches!(fit.kind, PrimitiveKind::LyingCylinder | PrimitiveKind::Sphere) {
+    if matches!(
+        fit.kind,
+        PrimitiveKind::LyingCylinder | PrimitiveKind::Sphere
+    ) {
         // A round cross-section: the fit's circle says how deep it is.
         let d = fit.extents[1];
         let record = HiddenExtent {
