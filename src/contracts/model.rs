@@ -323,3 +323,53 @@ mod tests {
         assert_ne!(a.digest(), d.digest());
     }
 }
+
+#[cfg(test)]
+mod retry_hint_tests {
+    use super::*;
+
+    fn lost(error: &str) -> Exchange {
+        Exchange {
+            error: Some(error.to_owned()),
+            ..serde_json::from_value(serde_json::json!({
+                "stage": "mass", "frame": null, "backend": "openai", "model": null,
+                "request_digest": "d", "prompt_text": "", "image_digests": [],
+                "image_labels": [], "reply_text": null, "reasoning": null,
+                "reply_images": [], "raw_turn": null, "latency_ms": 0, "attempts": 1,
+                "usage": {}, "error": null
+            }))
+            .expect("a minimal exchange")
+        }
+    }
+
+    #[test]
+    fn a_lost_call_says_whether_a_retry_could_help() {
+        let cases = [
+            (
+                "request to http://h/v1 timed out after 4.0 s (after 3 attempts)",
+                "may help",
+            ),
+            (
+                "http://h/v1 answered HTTP 503: busy (after 3 attempts)",
+                "may help",
+            ),
+            (
+                "http://h/v1 answered HTTP 429: insufficient_quota",
+                "will not help until the quota",
+            ),
+            ("http://h/v1 answered HTTP 401: bad key", "refused the key"),
+            (
+                "http://h/v1 answered HTTP 400: bad request",
+                "refused the request",
+            ),
+            ("cannot reach http://h/v1: connection refused", "may help"),
+        ];
+        for (error, want) in cases {
+            let hint = lost(error).retry_hint().unwrap();
+            assert!(hint.contains(want), "{error}: {hint}");
+        }
+        let mut answered = lost("x");
+        answered.error = None;
+        assert!(!answered.lost() && answered.retry_hint().is_none());
+    }
+}

@@ -86,29 +86,25 @@ impl GroundingDino {
             .next()
             .cloned()
             .unwrap_or_else(|| Image::jpeg(Vec::new(), "none"));
-        let result = self
-            .detect(&im, &label, seed_of(&digest))
-            .await
-            .map(|(best, attempts)| {
-                let text = match best {
-                    Some(b) => {
-                        json!([{"bbox_2d": b.bbox, "label": label, "confidence": b.confidence}])
-                            .to_string()
-                    }
-                    None => "[]".to_owned(),
-                };
-                let reply = Reply {
-                    stop: None,
-                    text,
-                    reasoning: None,
-                    images: Vec::new(),
-                    usage: Default::default(),
-                    model: None,
-                    raw_turn: None,
-                };
-                (reply, attempts)
-            });
-        let ex = record(
+        let (result, log) = super::logged(self.detect(&im, &label, seed_of(&digest))).await;
+        let result = result.map(|(best, attempts)| {
+            let text = match best {
+                Some(b) => json!([{"bbox_2d": b.bbox, "label": label, "confidence": b.confidence}])
+                    .to_string(),
+                None => "[]".to_owned(),
+            };
+            let reply = Reply {
+                stop: None,
+                text,
+                reasoning: None,
+                images: Vec::new(),
+                usage: Default::default(),
+                model: None,
+                raw_turn: None,
+            };
+            (reply, attempts)
+        });
+        let mut ex = record(
             req,
             digest,
             "grounding-dino",
@@ -117,6 +113,7 @@ impl GroundingDino {
             Some(&self.key),
             started,
         );
+        ex.attempt_log = log;
         (result.ok().map(|(r, _)| r), ex)
     }
 }
