@@ -568,3 +568,46 @@ fn a_flaky_server_is_retried_and_lost_samples_are_counted_and_redone() {
     assert_eq!(out.status.code(), Some(3), "{}", stderr(&out));
     assert_eq!(server.requests().len(), before, "nothing is asked again");
 }
+
+/// A manifest as a spreadsheet saves it ("CSV UTF-8": a byte-order mark, CRLF line ends,
+/// quoted fields with commas) reads as the JSONL manifest of the same captures.
+#[test]
+fn a_spreadsheet_csv_manifest_gives_the_results_of_the_jsonl_one() {
+    let tmp = TempDir::new("eval-csv");
+    let manifest = suite(tmp.path());
+    let mut csv = String::from("\u{feff}path,object,mass_kg,category,size_m,roi\r\n");
+    for l in std::fs::read_to_string(&manifest).unwrap().lines() {
+        let v: Value = serde_json::from_str(l).unwrap();
+        let size: Vec<String> = v["size_m"]
+            .as_array()
+            .unwrap()
+            .iter()
+            .map(|x| x.to_string())
+            .collect();
+        csv.push_str(&format!(
+            "{},\"{}\",{},{},\"{}\",\r\n",
+            v["capture"].as_str().unwrap(),
+            v["object"].as_str().unwrap(),
+            v["mass_kg"],
+            v["category"].as_str().unwrap(),
+            size.join(", ")
+        ));
+    }
+    let csv_path = manifest.with_file_name("four.csv");
+    std::fs::write(&csv_path, csv).unwrap();
+    let run = |m: &Path, out: &str| {
+        let m = m.display().to_string();
+        let o = eval(tmp.path(), &[&m, "--out", out, "--worst", "0"]);
+        assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
+        let mut lines: Vec<Value> = result_lines(&tmp.join(out));
+        for l in &mut lines {
+            l.as_object_mut().unwrap().remove("elapsed_ms");
+        }
+        lines.sort_by_key(|l| l["capture"].as_str().unwrap().to_owned());
+        lines
+    };
+    let from_jsonl = run(&manifest, "jsonl");
+    let from_csv = run(&csv_path, "csv");
+    assert_eq!(from_jsonl.len(), 4);
+    assert_eq!(from_jsonl, from_csv);
+}

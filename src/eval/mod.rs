@@ -257,65 +257,100 @@ fn sample_of(row: ManifestRow, base: &Path, at: &str) -> Result<Sample, String> 
     })
 }
 
-/// Splits a CSV line on commas outside double quotes.
-fn csv_fields(line: &str) -> Vec<String> {
-    let (mut out, mut cur, mut quoted) = (Vec::new(), String::new(), false);
-    let mut chars = line.chars().peekable();
-    while let Some(c) = chars.next() {
-        match c {
-            '"' if quoted && chars.peek() == Some(&'"') => {
-                cur.push('"');
-                chars.next();
-            }
-            '"' => quoted = !quoted,
-            ',' if !quoted => out.push(std::mem::take(&mut cur)),
-            c => cur.push(c),
+/// The rows of a CSV manifest (header row first; a spreadsheet's byte-order mark, CRLF line
+/// ends, quoted fields with commas, quotes and newlines, `#` comment lines and empty rows are
+/// all read), each with its place for messages (`FILE:LINE`).
+fn csv_rows(text: &str, name: &str) -> Result<Vec<(String, ManifestRow)>, String> {
+    let mut rdr = csv::ReaderBuilder::new()
+        .comment(Some(b'#'))
+        .trim(csv::Trim::All)
+        .flexible(true)
+        .from_reader(text.as_bytes());
+    let headers = rdr
+        .headers()
+        .map_err(|e| format!("{name}: cannot read the header row: {e}"))?
+        .clone();
+    let column = |k: &str| headers.iter().position(|h| h.eq_ignore_ascii_case(k));
+    let path_col = column("path")
+        .or_else(|| column("capture"))
+        .ok_or_else(|| {
+            format!(
+                "{name}: the header row has no `path` column (it names: {})",
+                headers.iter().collect::<Vec<_>>().join(", ")
+            )
+        })?;
+    let mut out = Vec::new();
+    for rec in rdr.records() {
+        let rec = rec.map_err(|e| format!("{name}: {e}"))?;
+        if rec.iter().all(str::is_empty) {
+            continue;
         }
+        let line = rec.position().map_or(0, |p| p.line());
+        let at = format!("{name}:{line}");
+        let get = |i: Option<usize>| i.and_then(|i| rec.get(i)).filter(|v| !v.is_empty());
+        let text_of = |k: &str| get(column(k)).map(|v| serde_json::Value::String(v.to_owned()));
+        let path = get(Some(path_col))
+            .ok_or_else(|| format!("{at}: column {} (`path`) is empty", path_col + 1))?;
+        let mass_col = column("mass_kg");
+        let mass_kg = match get(mass_col) {
+            None => {
+                return Err(format!(
+                    "{at}: column {} (`mass_kg`) is empty",
+                    mass_col.map_or("missing".to_owned(), |c| (c + 1).to_string())
+                ))
+            }
+            Some(v) => v.parse::<f64>().map_err(|_| {
+                format!(
+                    "{at}: column {} (`mass_kg`): {v:?} is not a number",
+                    mass_col.map_or(0, |c| c + 1)
+                )
+            })?,
+        };
+        let row = ManifestRow {
+            path: path.to_owned(),
+            object: get(column("object")).map(str::to_owned),
+            mass_kg,
+            roi: text_of("roi"),
+            point: text_of("point"),
+            category: get(column("category")).map(str::to_owned),
+            size_m: text_of("size_m"),
+        };
+        out.push((at, row));
     }
-    out.push(cur);
-    out.into_iter().map(|f| f.trim().to_owned()).collect()
+    Ok(out)
 }
 
 /// Reads a manifest: JSONL (one object per line) or CSV with a header row.
 pub fn read_manifest(path: &Path) -> Result<Vec<Sample>, String> {
     let text = std::fs::read_to_string(path)
         .map_err(|e| format!("cannot read the manifest {}: {e}", path.display()))?;
+    // Spreadsheets' "CSV UTF-8" (and some editors) start the file with a byte-order mark.
+    let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
     let base = path.parent().unwrap_or(Path::new("."));
     let name = path.display().to_string();
     let csv = path
         .extension()
         .is_some_and(|e| e.eq_ignore_ascii_case("csv"));
-    let mut out = Vec::new();
-    let mut header: Option<Vec<String>> = None;
-    for (i, line) in text.lines().enumerate() {
-        let at = format!("{name}:{}", i + 1);
-        if line.trim().is_empty() || line.trim_start().starts_with('#') {
-            continue;
-        }
-        let row: ManifestRow = if csv {
-            let fields = csv_fields(line);
-            let Some(h) = &header else {
-                header = Some(fields);
+    let rows = if csv {
+        csv_rows(text, &name)?
+    } else {
+        let mut rows = Vec::new();
+        for (i, line) in text.lines().enumerate() {
+            let at = format!("{name}:{}", i + 1);
+            if line.trim().is_empty() || line.trim_start().starts_with('#') {
                 continue;
-            };
-            let mut obj = serde_json::Map::new();
-            for (k, v) in h.iter().zip(fields) {
-                let value = if k == "mass_kg" {
-                    v.parse::<f64>()
-                        .map(serde_json::Value::from)
-                        .map_err(|_| format!("{at}: `mass_kg` {v:?} is not a number"))?
-                } else {
-                    serde_json::Value::String(v)
-                };
-                obj.insert(k.clone(), value);
             }
-            serde_json::from_value(serde_json::Value::Object(obj))
-                .map_err(|e| format!("{at}: {e}"))?
-        } else {
-            serde_json::from_str(line).map_err(|e| format!("{at}: {e}"))?
-        };
-        out.push(sample_of(row, base, &at)?);
-    }
+            rows.push((
+                at.clone(),
+                serde_json::from_str(line).map_err(|e| format!("{at}: {e}"))?,
+            ));
+        }
+        rows
+    };
+    let out = rows
+        .into_iter()
+        .map(|(at, row)| sample_of(row, base, &at))
+        .collect::<Result<Vec<_>, _>>()?;
     if out.is_empty() {
         return Err(format!("{name} lists no captures"));
     }
@@ -408,6 +443,36 @@ mod tests {
         std::fs::write(&jl, "{\"path\": \"b.mcap\", \"mass_kg\": -1}\n").unwrap();
         let e = read_manifest(&jl).unwrap_err();
         assert!(e.contains("m.jsonl:1") && e.contains("mass_kg"), "{e}");
+        // A spreadsheet's CSV: byte-order mark, CRLF, a comment, an empty row, a quoted field
+        // with a comma, a quote and a newline.
+        std::fs::write(
+            &csv,
+            "\u{feff}path,object,mass_kg,roi\r\n# measured on the kitchen scale\r\n,,,\r\na.mcap,\"mug, \"\"blue\"\"\r\nlarge\",0.35,\"1, 2, 3, 4\"\r\n",
+        )
+        .unwrap();
+        let s = read_manifest(&csv).unwrap();
+        assert_eq!(s.len(), 1);
+        assert_eq!(s[0].object.as_deref(), Some("mug, \"blue\"\r\nlarge"));
+        assert_eq!(s[0].roi, Some([1.0, 2.0, 3.0, 4.0]));
+        // A bad value: the row's line and the column, by number and name.
+        std::fs::write(
+            &csv,
+            "path,object,mass_kg\nb.mcap,box,0.2\nc.mcap,cup,heavy\n",
+        )
+        .unwrap();
+        let e = read_manifest(&csv).unwrap_err();
+        assert!(
+            e.ends_with("m.csv:3: column 3 (`mass_kg`): \"heavy\" is not a number"),
+            "{e}"
+        );
+        std::fs::write(&csv, "capture,mass_kg\nd.mcap,0.1\n").unwrap();
+        assert_eq!(read_manifest(&csv).unwrap()[0].capture, "d.mcap");
+        std::fs::write(&csv, "file,mass_kg\nd.mcap,0.1\n").unwrap();
+        let e = read_manifest(&csv).unwrap_err();
+        assert!(
+            e.contains("no `path` column (it names: file, mass_kg)"),
+            "{e}"
+        );
         std::fs::remove_dir_all(&dir).ok();
     }
 
