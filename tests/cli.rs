@@ -182,3 +182,56 @@ fn every_argument_of_every_command_has_a_help_line() {
         missing.join("\n")
     );
 }
+
+/// `physquant completions bash`, sourced in bash, completes subcommands and flags.
+#[test]
+fn bash_completions_complete_subcommands_and_flags() {
+    let out = run(&["completions", "bash"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let tmp = crate::common::TempDir::new("cli-completions");
+    let script = tmp.join("physquant.bash");
+    std::fs::write(&script, &out.stdout).unwrap();
+    let complete = |words: &[&str]| {
+        let line = format!(
+            "source '{}'; COMP_WORDS=({}); COMP_CWORD={}; _physquant physquant '{}' '{}'; \
+             printf '%s\\n' \"${{COMPREPLY[@]}}\"",
+            script.display(),
+            words.join(" "),
+            words.len() - 1,
+            words[words.len() - 1],
+            words[words.len() - 2],
+        );
+        let o = std::process::Command::new("bash")
+            .args(["--norc", "-c", &line])
+            .output()
+            .expect("bash");
+        text(&o.stdout).lines().map(str::to_owned).collect::<Vec<_>>()
+    };
+    assert_eq!(complete(&["physquant", "rep"]), ["replay"]);
+    let evals = complete(&["physquant", "eval", "--re"]);
+    assert!(evals.contains(&"--resume".to_owned()), "{evals:?}");
+    let all = complete(&["physquant", ""]);
+    for sub in ["inspect", "replay", "eval", "diff", "completions", "man"] {
+        assert!(all.contains(&sub.to_owned()), "{sub} not in {all:?}");
+    }
+}
+
+/// `physquant man` writes a page that man reads, with the exit codes; `--help` has them too.
+#[test]
+fn the_man_page_and_help_give_the_exit_codes() {
+    let out = run(&["man"]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    let roff = text(&out.stdout);
+    assert!(roff.starts_with(".ie") || roff.contains(".TH physquant"), "{roff}");
+    assert!(roff.contains("Exit codes"), "{roff}");
+    let help = text(&run(&["--help"]).stdout);
+    for line in ["0    ok", "2    bad arguments", "3    finished with warnings"] {
+        assert!(help.contains(line), "{line} not in --help:\n{help}");
+    }
+    let tmp = crate::common::TempDir::new("cli-man");
+    let out = run(&["man", "--out", tmp.path().to_str().unwrap()]);
+    assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
+    for page in ["physquant.1", "physquant-replay.1", "physquant-eval.1"] {
+        assert!(tmp.join(page).is_file(), "{page}");
+    }
+}

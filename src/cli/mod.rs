@@ -13,6 +13,7 @@ pub mod inspect;
 pub mod layout;
 pub mod progress;
 pub mod replay;
+pub mod shell;
 pub mod synth;
 pub mod trial;
 pub mod vlm;
@@ -25,12 +26,23 @@ use clap::{Args, Parser, Subcommand};
 use crate::capture::roles::TopicOverrides;
 use crate::contracts::{Backend, BoxFormat, DetectorKind, Warning};
 
+/// The exit codes, at the end of `--help`.
+pub const EXIT_CODES: &str = "Exit codes:
+  0    ok
+  1    error (the message names the file, topic or field)
+  2    bad arguments
+  3    finished with warnings: data skipped, or model calls lost
+  130  stopped by Ctrl-C (143: SIGTERM); open .rrd, run file and results.jsonl are finished
+
+Results go to stdout, diagnostics to stderr (-v, -q, or RUST_LOG).";
+
 #[derive(Debug, Parser)]
 #[command(
     name = "physquant",
     version,
     about = "Replay RGB-D captures stored as MCAP through the PhysQuantAgent mass-estimation \
-             pipeline and inspect every stage in Rerun"
+             pipeline and inspect every stage in Rerun",
+    after_long_help = EXIT_CODES
 )]
 pub struct Cli {
     /// More diagnostics on stderr (-v info, -vv debug). RUST_LOG overrides.
@@ -72,6 +84,10 @@ pub enum Command {
     /// Model backends: check that one answers.
     #[command(subcommand)]
     Vlm(vlm::VlmCommand),
+    /// Shell completions on stdout: `physquant completions bash > ~/.local/share/bash-completion/completions/physquant`.
+    Completions(shell::CompletionsArgs),
+    /// The manual page (roff) on stdout: `physquant man | man -l -`.
+    Man(shell::ManArgs),
 }
 
 /// Runs a parsed command line.
@@ -87,6 +103,8 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         Command::Trial(command) => trial::run(command),
         Command::Eval(args) => eval::run(args),
         Command::Diff(args) => diff::run(args),
+        Command::Completions(args) => shell::completions(args),
+        Command::Man(args) => shell::man(args),
     }
 }
 
