@@ -611,3 +611,62 @@ fn a_spreadsheet_csv_manifest_gives_the_results_of_the_jsonl_one() {
     assert_eq!(from_jsonl.len(), 4);
     assert_eq!(from_jsonl, from_csv);
 }
+
+/// The plots draw their text in the font embedded in the binary: with an empty directory
+/// mounted over the system's fonts (a private mount namespace, as in a slim container), eval
+/// writes every plot, byte for byte the ones drawn with the fonts there.
+#[test]
+fn plots_are_the_same_on_a_machine_without_fonts() {
+    let tmp = TempDir::new("eval-nofonts");
+    let manifest = suite(tmp.path());
+    let m = manifest.display().to_string();
+    let out = eval(tmp.path(), &[&m, "--out", "fonts", "--worst", "0"]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let empty = tmp.join("empty");
+    std::fs::create_dir_all(&empty).unwrap();
+    let usable = Command::new("unshare")
+        .args(["-rm", "true"])
+        .status()
+        .is_ok_and(|s| s.success());
+    if !usable {
+        // No user namespaces here: the plots are still checked, against no fonts only by the
+        // build (plotters' ab_glyph backend reads no system font).
+        eprintln!("unshare -rm is not available: plots checked with the system fonts only");
+        for png in ["ablation.png", "pred_vs_true.png", "category.png"] {
+            assert!(image::open(tmp.join("fonts").join(png)).is_ok(), "{png}");
+        }
+        return;
+    }
+    let dirs: Vec<&str> = ["/usr/share/fonts", "/usr/local/share/fonts"]
+        .into_iter()
+        .filter(|d| Path::new(d).is_dir())
+        .collect();
+    let mounts: Vec<String> = dirs
+        .iter()
+        .map(|d| format!("mount --bind '{}' '{d}' && ", empty.display()))
+        .collect();
+    let script = format!(
+        "{}fc-list 2>/dev/null | wc -l > fonts_seen && exec '{}' eval '{m}' --out nofonts --worst 0",
+        mounts.concat(),
+        crate::common::bin().display()
+    );
+    let out = Command::new("unshare")
+        .args(["-rm", "sh", "-c", &script])
+        .current_dir(tmp.path())
+        .env_remove("OPENAI_API_KEY")
+        .output()
+        .unwrap();
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let seen = std::fs::read_to_string(tmp.join("fonts_seen")).unwrap_or_default();
+    assert!(
+        seen.trim().is_empty() || seen.trim() == "0",
+        "fonts were still visible in the namespace: {seen}"
+    );
+    for png in ["ablation.png", "pred_vs_true.png", "category.png"] {
+        let a = std::fs::read(tmp.join("fonts").join(png)).unwrap();
+        let b = std::fs::read(tmp.join("nofonts").join(png))
+            .unwrap_or_else(|e| panic!("{png} not written without fonts: {e}"));
+        assert!(image::load_from_memory(&b).is_ok(), "{png}");
+        assert!(a == b, "{png} differs with and without system fonts");
+    }
+}
