@@ -205,7 +205,10 @@ fn bash_completions_complete_subcommands_and_flags() {
             .args(["--norc", "-c", &line])
             .output()
             .expect("bash");
-        text(&o.stdout).lines().map(str::to_owned).collect::<Vec<_>>()
+        text(&o.stdout)
+            .lines()
+            .map(str::to_owned)
+            .collect::<Vec<_>>()
     };
     assert_eq!(complete(&["physquant", "rep"]), ["replay"]);
     let evals = complete(&["physquant", "eval", "--re"]);
@@ -222,10 +225,17 @@ fn the_man_page_and_help_give_the_exit_codes() {
     let out = run(&["man"]);
     assert_eq!(out.status.code(), Some(0), "{}", text(&out.stderr));
     let roff = text(&out.stdout);
-    assert!(roff.starts_with(".ie") || roff.contains(".TH physquant"), "{roff}");
+    assert!(
+        roff.starts_with(".ie") || roff.contains(".TH physquant"),
+        "{roff}"
+    );
     assert!(roff.contains("Exit codes"), "{roff}");
     let help = text(&run(&["--help"]).stdout);
-    for line in ["0    ok", "2    bad arguments", "3    finished with warnings"] {
+    for line in [
+        "0    ok",
+        "2    bad arguments",
+        "3    finished with warnings",
+    ] {
         assert!(help.contains(line), "{line} not in --help:\n{help}");
     }
     let tmp = crate::common::TempDir::new("cli-man");

@@ -621,7 +621,11 @@ fn plots_are_the_same_on_a_machine_without_fonts() {
     let manifest = suite(tmp.path());
     let m = manifest.display().to_string();
     let out = eval(tmp.path(), &[&m, "--out", "fonts", "--worst", "0"]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let empty = tmp.join("empty");
     std::fs::create_dir_all(&empty).unwrap();
     let usable = Command::new("unshare")
@@ -656,7 +660,11 @@ fn plots_are_the_same_on_a_machine_without_fonts() {
         .env_remove("OPENAI_API_KEY")
         .output()
         .unwrap();
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let seen = std::fs::read_to_string(tmp.join("fonts_seen")).unwrap_or_default();
     assert!(
         seen.trim().is_empty() || seen.trim() == "0",

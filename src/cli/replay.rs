@@ -17,7 +17,7 @@ use crate::contracts::{Backend, DetectorKind, Summary, TargetHint, ToolsSetting}
 use crate::pipeline::agent::Agent;
 use crate::pipeline::{self, Recorder, ReplaySettings};
 use crate::results::{RunRecorder, RunWriter};
-use crate::viewer::{Sink, Viewer, ViewerRecorder};
+use crate::viewer::{Serve, Served, Sink, Viewer, ViewerRecorder};
 
 #[derive(Debug, Args)]
 pub struct ReplayArgs {
@@ -48,8 +48,26 @@ pub struct ReplayArgs {
     #[arg(long, conflicts_with = "connect")]
     pub spawn: bool,
     /// Stream to a running Rerun viewer, e.g. rerun+http://127.0.0.1:9876/proxy.
-    #[arg(long, value_name = "URL")]
+    #[arg(long, value_name = "URL", conflicts_with = "serve")]
     pub connect: Option<String>,
+    /// Serve Rerun's web viewer and the recording for a browser (prints the URL to open), and
+    /// keep serving after the replay until Ctrl-C.
+    #[arg(long, conflicts_with_all = ["save", "spawn"])]
+    pub serve: bool,
+    /// The web viewer's HTTP port (with --serve).
+    #[arg(long, value_name = "PORT", default_value_t = 9090, requires = "serve")]
+    pub web_port: u16,
+    /// The recording's gRPC port (with --serve).
+    #[arg(long, value_name = "PORT", default_value_t = 9876, requires = "serve")]
+    pub grpc_port: u16,
+    /// The address to serve on (with --serve): 0.0.0.0 lets other machines in.
+    #[arg(
+        long,
+        value_name = "IP",
+        default_value = "127.0.0.1",
+        requires = "serve"
+    )]
+    pub bind: String,
     /// Write every stage's output to this run MCAP.
     #[arg(long, value_name = "RUN.mcap")]
     pub results: Option<PathBuf>,
@@ -344,14 +362,15 @@ fn recorders(
     capture: &Capture,
     record: &RunSettings,
     sink: &Sink,
-) -> anyhow::Result<Vec<Box<dyn Recorder>>> {
+) -> anyhow::Result<(Vec<Box<dyn Recorder>>, Option<Served>)> {
     let name = args
         .file
         .file_name()
         .map(|s| s.to_string_lossy().into_owned())
         .unwrap_or_default();
-    let mut recorders: Vec<Box<dyn Recorder>> =
-        vec![Box::new(ViewerRecorder::new(Viewer::open(sink, &name)?))];
+    let viewer = Viewer::open(sink, &name)?;
+    let served = matches!(sink, Sink::Serve(_)).then(|| viewer.served());
+    let mut recorders: Vec<Box<dyn Recorder>> = vec![Box::new(ViewerRecorder::new(viewer))];
     if let Some(path) = &args.results {
         let mut writer = RunWriter::create(path)?;
         if let Some(m) = capture.source.metadata_named(CAPTURE_METADATA) {
@@ -359,7 +378,7 @@ fn recorders(
         }
         recorders.push(Box::new(RunRecorder::new(writer, record)));
     }
-    Ok(recorders)
+    Ok((recorders, served))
 }
 
 /// What an interrupted replay says it kept.
@@ -405,12 +424,26 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
     }
     let sink = if args.spawn {
         Sink::Spawn
+    } else if args.serve {
+        Sink::Serve(Serve {
+            bind: args.bind.clone(),
+            web_port: args.web_port,
+            grpc_port: args.grpc_port,
+        })
     } else if let Some(url) = &args.connect {
         Sink::Connect(url.clone())
     } else {
         Sink::Save(args.save.clone().unwrap_or_else(|| default_rrd(&args.file)))
     };
-    let mut recorders = recorders(&args, &capture, &cfg.record, &sink)?;
+    let (mut recorders, served) = recorders(&args, &capture, &cfg.record, &sink)?;
+    if let Sink::Serve(s) = &sink {
+        let line = format!("open the viewer at {}\n", s.page_url());
+        if args.json {
+            tracing::info!("{}", line.trim_end());
+        } else {
+            crate::cli::print(&line)?;
+        }
+    }
     let replay = match pipeline::run(&capture, &cfg.pipeline, agent.as_ref(), &mut recorders) {
         Ok(replay) => replay,
         // Ctrl-C or SIGTERM: the open files are finished with what was done, so both reopen.
@@ -443,5 +476,18 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
     } else {
         print(&render(&replay.summary, rrd, args.results.as_deref()))?;
     }
+    if let (Some(served), Sink::Serve(s)) = (served, &sink) {
+        serve_until_stopped(served, s)?;
+    }
     Ok(Outcome::from_warnings(&replay.summary.warnings))
+}
+
+/// Keeps the web viewer and the recording served until Ctrl-C or SIGTERM.
+fn serve_until_stopped(served: Served, serve: &Serve) -> anyhow::Result<()> {
+    tracing::warn!("serving the recording at {} until Ctrl-C", serve.page_url());
+    while crate::interrupt::requested().is_none() {
+        std::thread::sleep(std::time::Duration::from_millis(100));
+    }
+    drop(served);
+    Ok(())
 }

@@ -130,7 +130,60 @@ pub enum Sink {
     Save(std::path::PathBuf),
     Spawn,
     Connect(String),
+    /// Serve the recording over gRPC and Rerun's web viewer over HTTP, for a browser.
+    Serve(Serve),
 }
+
+/// Where a served recording is watched from a browser.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct Serve {
+    /// The address both servers listen on (127.0.0.1 unless asked otherwise).
+    pub bind: String,
+    pub web_port: u16,
+    pub grpc_port: u16,
+}
+
+impl Serve {
+    /// The host a browser reaches the servers by: the bound address, or this machine's name
+    /// when bound to every interface.
+    fn host(&self) -> String {
+        if self.bind == "0.0.0.0" || self.bind == "::" {
+            std::fs::read_to_string("/proc/sys/kernel/hostname")
+                .map(|h| h.trim().to_owned())
+                .ok()
+                .filter(|h| !h.is_empty())
+                .unwrap_or_else(|| "127.0.0.1".to_owned())
+        } else if self.bind.contains(':') {
+            format!("[{}]", self.bind)
+        } else {
+            self.bind.clone()
+        }
+    }
+
+    /// The recording's gRPC address, as the viewer connects to it.
+    pub fn grpc_url(&self) -> String {
+        format!("rerun+http://{}:{}/proxy", self.host(), self.grpc_port)
+    }
+
+    /// The page to open: the web viewer, told where the recording is.
+    pub fn page_url(&self) -> String {
+        let encoded: String = self
+            .grpc_url()
+            .bytes()
+            .map(|b| {
+                if b.is_ascii_alphanumeric() {
+                    (b as char).to_string()
+                } else {
+                    format!("%{b:02X}")
+                }
+            })
+            .collect();
+        format!("http://{}:{}/?url={encoded}", self.host(), self.web_port)
+    }
+}
+
+/// Keeps a served recording's servers running while it is held.
+pub struct Served(#[allow(dead_code)] RecordingStream);
 
 /// The layout: the camera view with its overlays, the 3D world, depth, and the stage panels.
 pub fn blueprint() -> Blueprint {
@@ -231,6 +284,43 @@ pub fn write_layout(path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// Starts the gRPC server holding the recording and the web viewer's HTTP server pointed at
+/// it (the viewer ships inside the rerun crate: nothing else to install).
+fn serve_recording(
+    builder: rerun::RecordingStreamBuilder,
+    serve: &Serve,
+) -> anyhow::Result<RecordingStream> {
+    let options = rerun::ServerOptions {
+        memory_limit: rerun::MemoryLimit::from_fraction_of_total(0.25),
+        // The page is served from the web port; a browser elsewhere sends that origin.
+        cors_allowed_origins: vec![format!("http://*:{}", serve.web_port)],
+        ..Default::default()
+    };
+    let rec = builder
+        .serve_grpc_opts(&serve.bind, serve.grpc_port, options)
+        .with_context(|| {
+            format!(
+                "cannot serve the recording on {}:{} (--grpc-port)",
+                serve.bind, serve.grpc_port
+            )
+        })?;
+    let web = rerun::serve_web_viewer(rerun::web_viewer::WebViewerConfig {
+        bind_ip: serve.bind.clone(),
+        web_port: serve.web_port.into(),
+        connect_to: vec![serve.grpc_url()],
+        open_browser: false,
+        ..Default::default()
+    })
+    .with_context(|| {
+        format!(
+            "cannot serve the web viewer on {}:{} (--web-port)",
+            serve.bind, serve.web_port
+        )
+    })?;
+    web.detach();
+    Ok(rec)
+}
+
 /// Logs stage outputs to a recording.
 pub struct Viewer {
     pub rec: RecordingStream,
@@ -254,8 +344,14 @@ impl Viewer {
             Sink::Connect(url) => builder
                 .connect_grpc_opts(url.clone())
                 .with_context(|| format!("cannot connect to a Rerun viewer at {url}"))?,
+            Sink::Serve(serve) => serve_recording(builder, serve)?,
         };
         Self::with_recording(rec, recording_name)
+    }
+
+    /// A handle that keeps the servers of a served recording running after the replay.
+    pub fn served(&self) -> Served {
+        Served(self.rec.clone())
     }
 
     /// Wraps an existing recording (the tests use an in-memory one).
