@@ -207,3 +207,74 @@ fn sigterm_during_eval_keeps_every_finished_line_and_resume_does_the_rest() {
     assert_eq!(all.lines().count(), 3, "{all}");
     assert!(tmp.join("out/summary.json").exists());
 }
+
+/// `replay --serve` serves the web viewer's page and the recording's gRPC port on 127.0.0.1,
+/// prints the URL to open, keeps serving after the replay, and Ctrl-C ends it cleanly.
+#[test]
+fn a_served_replay_keeps_serving_until_ctrl_c() {
+    use std::io::{Read as _, Write as _};
+    let tmp = crate::common::TempDir::new("signals-serve");
+    let port = || {
+        std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port()
+    };
+    let (web, grpc) = (port(), port());
+    let args: Vec<String> = [
+        "replay",
+        &crate::common::recording("mug.mcap"),
+        "--serve",
+        "--web-port",
+        &web.to_string(),
+        "--grpc-port",
+        &grpc.to_string(),
+    ]
+    .iter()
+    .map(|s| s.to_string())
+    .collect();
+    let mut child = spawn(tmp.path(), &args);
+    let mut stdout = child.stdout.take().unwrap();
+    let mut printed = Vec::new();
+    let mut buf = [0u8; 4096];
+    // The summary is printed once the replay is done; the servers are still up after it.
+    while !String::from_utf8_lossy(&printed).contains("mug:") {
+        let n = stdout.read(&mut buf).unwrap();
+        assert!(
+            n > 0,
+            "replay --serve exited: {}",
+            String::from_utf8_lossy(&printed)
+        );
+        printed.extend_from_slice(&buf[..n]);
+    }
+    let text = String::from_utf8_lossy(&printed).into_owned();
+    let want = format!(
+        "open the viewer at http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127%2E0%2E0%2E1%3A{grpc}%2Fproxy"
+    );
+    assert!(text.contains(&want), "{text}");
+    let get = |path: &str| {
+        let mut s = std::net::TcpStream::connect(("127.0.0.1", web)).expect("the web port");
+        write!(
+            s,
+            "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+        )
+        .unwrap();
+        let mut reply = String::new();
+        s.read_to_string(&mut reply).ok();
+        reply
+    };
+    let page = get("/");
+    assert!(page.starts_with("HTTP/1.1 200"), "{page}");
+    assert!(page.contains("re_viewer"), "the web viewer's page: {page}");
+    std::thread::sleep(Duration::from_millis(500));
+    assert!(
+        std::net::TcpStream::connect(("127.0.0.1", grpc)).is_ok(),
+        "the recording's gRPC port is served after the replay"
+    );
+    assert!(child.try_wait().unwrap().is_none(), "still serving");
+    signal(&child, "INT");
+    let (code, stderr) = finish(child, Duration::from_secs(10));
+    assert_eq!(code, Some(0), "{stderr}");
+    assert!(stderr.contains("until Ctrl-C"), "{stderr}");
+}
