@@ -278,3 +278,94 @@ fn a_served_replay_keeps_serving_until_ctrl_c() {
     assert_eq!(code, Some(0), "{stderr}");
     assert!(stderr.contains("until Ctrl-C"), "{stderr}");
 }
+
+/// `view RUN.rrd --serve` serves a saved recording as it is; a taken port is an error naming
+/// its flag; a file that is neither a recording nor a run file is a usage error.
+#[test]
+fn a_saved_recording_is_served_and_taken_ports_are_named() {
+    use std::io::{Read as _, Write as _};
+    let tmp = crate::common::TempDir::new("signals-view");
+    let rrd = tmp.join("mug.rrd");
+    let out = Command::new(crate::common::bin())
+        .args(["replay", &crate::common::recording("mug.mcap"), "--save"])
+        .arg(&rrd)
+        .output()
+        .unwrap();
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
+    let taken_port = taken.local_addr().unwrap().port();
+    let free = || {
+        std::net::TcpListener::bind("127.0.0.1:0")
+            .unwrap()
+            .local_addr()
+            .unwrap()
+            .port()
+    };
+    let (web, grpc) = (free(), free());
+    let view = |web: u16, grpc: u16| -> Vec<String> {
+        [
+            "view",
+            rrd.to_str().unwrap(),
+            "--serve",
+            "--web-port",
+            &web.to_string(),
+            "--grpc-port",
+            &grpc.to_string(),
+        ]
+        .iter()
+        .map(|s| s.to_string())
+        .collect()
+    };
+    let busy = Command::new(crate::common::bin())
+        .args(view(taken_port, grpc))
+        .output()
+        .unwrap();
+    assert_eq!(busy.status.code(), Some(1));
+    let e = String::from_utf8_lossy(&busy.stderr);
+    assert!(
+        e.contains(&format!("127.0.0.1:{taken_port} (--web-port)")),
+        "{e}"
+    );
+
+    let mut child = spawn(tmp.path(), &view(web, grpc));
+    let mut stdout = child.stdout.take().unwrap();
+    let mut printed = Vec::new();
+    let mut buf = [0u8; 1024];
+    while !String::from_utf8_lossy(&printed).contains('\n') {
+        let n = stdout.read(&mut buf).unwrap();
+        assert!(n > 0, "view --serve exited");
+        printed.extend_from_slice(&buf[..n]);
+    }
+    assert!(String::from_utf8_lossy(&printed)
+        .starts_with(&format!("open the viewer at http://127.0.0.1:{web}/?url=")));
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", web)).expect("the web port");
+    write!(
+        s,
+        "GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut page = String::new();
+    s.read_to_string(&mut page).ok();
+    assert!(
+        page.starts_with("HTTP/1.1 200") && page.contains("re_viewer"),
+        "{page}"
+    );
+    assert!(std::net::TcpStream::connect(("127.0.0.1", grpc)).is_ok());
+    signal(&child, "INT");
+    let (code, stderr) = finish(child, Duration::from_secs(10));
+    assert_eq!(code, Some(0), "{stderr}");
+    drop(taken);
+
+    let odd = tmp.join("notes.txt");
+    std::fs::write(&odd, "x").unwrap();
+    let out = Command::new(crate::common::bin())
+        .args(["view", odd.to_str().unwrap(), "--serve"])
+        .output()
+        .unwrap();
+    assert_eq!(out.status.code(), Some(2));
+    assert!(String::from_utf8_lossy(&out.stderr).contains("(.rrd) or a run file (.mcap)"));
+}

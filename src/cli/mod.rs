@@ -16,6 +16,7 @@ pub mod replay;
 pub mod shell;
 pub mod synth;
 pub mod trial;
+pub mod view;
 pub mod vlm;
 
 use std::io::Write as _;
@@ -84,6 +85,9 @@ pub enum Command {
     /// Model backends: check that one answers.
     #[command(subcommand)]
     Vlm(vlm::VlmCommand),
+    /// A viewer recording (.rrd) or a run file (.mcap) in Rerun's web viewer (--serve) or a
+    /// native viewer.
+    View(view::ViewArgs),
     /// Shell completions on stdout: `physquant completions bash > ~/.local/share/bash-completion/completions/physquant`.
     Completions(shell::CompletionsArgs),
     /// The manual page (roff) on stdout: `physquant man | man -l -`.
@@ -103,6 +107,7 @@ pub fn run(cli: Cli) -> anyhow::Result<Outcome> {
         Command::Trial(command) => trial::run(command),
         Command::Eval(args) => eval::run(args),
         Command::Diff(args) => diff::run(args),
+        Command::View(args) => view::run(args),
         Command::Completions(args) => shell::completions(args),
         Command::Man(args) => shell::man(args),
     }

@@ -356,13 +356,16 @@ pub fn render(s: &Summary, rrd: Option<&Path>, results: Option<&Path>) -> String
     out
 }
 
-/// The recorders of a replay: the viewer, and the run file when one is asked for.
+type Recorders = Vec<Box<dyn Recorder>>;
+
+/// The recorders of a replay: the viewer, and the run file when one is asked for; with
+/// `--serve`, the handle that keeps the servers up after the replay.
 fn recorders(
     args: &ReplayArgs,
     capture: &Capture,
     record: &RunSettings,
     sink: &Sink,
-) -> anyhow::Result<(Vec<Box<dyn Recorder>>, Option<Served>)> {
+) -> anyhow::Result<(Recorders, Option<Served>)> {
     let name = args
         .file
         .file_name()
@@ -483,7 +486,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
 }
 
 /// Keeps the web viewer and the recording served until Ctrl-C or SIGTERM.
-fn serve_until_stopped(served: Served, serve: &Serve) -> anyhow::Result<()> {
+pub(crate) fn serve_until_stopped(served: Served, serve: &Serve) -> anyhow::Result<()> {
     tracing::warn!("serving the recording at {} until Ctrl-C", serve.page_url());
     while crate::interrupt::requested().is_none() {
         std::thread::sleep(std::time::Duration::from_millis(100));

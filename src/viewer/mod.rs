@@ -183,7 +183,71 @@ impl Serve {
 }
 
 /// Keeps a served recording's servers running while it is held.
-pub struct Served(#[allow(dead_code)] RecordingStream);
+pub struct Served(#[allow(dead_code)] Box<dyn std::any::Any>);
+
+/// Fails, naming the flag, when a port to serve on is taken (the servers would only log it).
+fn port_free(bind: &str, port: u16, flag: &str) -> anyhow::Result<()> {
+    std::net::TcpListener::bind((bind, port))
+        .map(drop)
+        .with_context(|| format!("cannot serve on {bind}:{port} ({flag})"))
+}
+
+/// Starts the web viewer's HTTP server, pointed at the recording's gRPC address.
+fn serve_page(serve: &Serve) -> anyhow::Result<()> {
+    let web = rerun::serve_web_viewer(rerun::web_viewer::WebViewerConfig {
+        bind_ip: serve.bind.clone(),
+        web_port: serve.web_port.into(),
+        connect_to: vec![serve.grpc_url()],
+        open_browser: false,
+        ..Default::default()
+    })
+    .with_context(|| {
+        format!(
+            "cannot serve the web viewer on {}:{} (--web-port)",
+            serve.bind, serve.web_port
+        )
+    })?;
+    web.detach();
+    Ok(())
+}
+
+fn server_options(serve: &Serve) -> rerun::ServerOptions {
+    rerun::ServerOptions {
+        memory_limit: rerun::MemoryLimit::from_fraction_of_total(0.25),
+        // The page is served from the web port; a browser elsewhere sends that origin.
+        cors_allowed_origins: vec![format!("http://*:{}", serve.web_port)],
+        ..Default::default()
+    }
+}
+
+/// Serves a recording file (`.rrd`) as it is, for the web viewer.
+pub fn serve_rrd(path: &Path, serve: &Serve) -> anyhow::Result<Served> {
+    use rerun::external::re_log_encoding::Decoder;
+    use rerun::sink::LogSink as _;
+    let file = std::fs::File::open(path)
+        .with_context(|| format!("cannot open the recording {}", path.display()))?;
+    let messages = Decoder::<rerun::log::LogMsg>::decode_eager(std::io::BufReader::new(file))
+        .with_context(|| format!("{} is not a Rerun recording", path.display()))?;
+    port_free(&serve.bind, serve.grpc_port, "--grpc-port")?;
+    port_free(&serve.bind, serve.web_port, "--web-port")?;
+    let sink = rerun::grpc_server::GrpcServerSink::new(
+        &serve.bind,
+        serve.grpc_port,
+        server_options(serve),
+    )
+    .with_context(|| {
+        format!(
+            "cannot serve on {}:{} (--bind)",
+            serve.bind, serve.grpc_port
+        )
+    })?;
+    for msg in messages {
+        let msg = msg.with_context(|| format!("{}: a damaged message", path.display()))?;
+        sink.send(msg);
+    }
+    serve_page(serve)?;
+    Ok(Served(Box::new(sink)))
+}
 
 /// The layout: the camera view with its overlays, the 3D world, depth, and the stage panels.
 pub fn blueprint() -> Blueprint {
@@ -290,34 +354,17 @@ fn serve_recording(
     builder: rerun::RecordingStreamBuilder,
     serve: &Serve,
 ) -> anyhow::Result<RecordingStream> {
-    let options = rerun::ServerOptions {
-        memory_limit: rerun::MemoryLimit::from_fraction_of_total(0.25),
-        // The page is served from the web port; a browser elsewhere sends that origin.
-        cors_allowed_origins: vec![format!("http://*:{}", serve.web_port)],
-        ..Default::default()
-    };
+    port_free(&serve.bind, serve.grpc_port, "--grpc-port")?;
+    port_free(&serve.bind, serve.web_port, "--web-port")?;
     let rec = builder
-        .serve_grpc_opts(&serve.bind, serve.grpc_port, options)
+        .serve_grpc_opts(&serve.bind, serve.grpc_port, server_options(serve))
         .with_context(|| {
             format!(
-                "cannot serve the recording on {}:{} (--grpc-port)",
+                "cannot serve the recording on {}:{} (--bind)",
                 serve.bind, serve.grpc_port
             )
         })?;
-    let web = rerun::serve_web_viewer(rerun::web_viewer::WebViewerConfig {
-        bind_ip: serve.bind.clone(),
-        web_port: serve.web_port.into(),
-        connect_to: vec![serve.grpc_url()],
-        open_browser: false,
-        ..Default::default()
-    })
-    .with_context(|| {
-        format!(
-            "cannot serve the web viewer on {}:{} (--web-port)",
-            serve.bind, serve.web_port
-        )
-    })?;
-    web.detach();
+    serve_page(serve)?;
     Ok(rec)
 }
 
@@ -351,7 +398,7 @@ impl Viewer {
 
     /// A handle that keeps the servers of a served recording running after the replay.
     pub fn served(&self) -> Served {
-        Served(self.rec.clone())
+        Served(Box::new(self.rec.clone()))
     }
 
     /// Wraps an existing recording (the tests use an in-memory one).
