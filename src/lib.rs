@@ -33,6 +33,7 @@ pub mod pipeline;
 pub mod plot;
 pub mod results;
 pub mod settings;
+pub mod status;
 pub mod synth;
 pub mod trial;
 #[cfg(feature = "viewer")]

@@ -245,3 +245,38 @@ fn the_man_page_and_help_give_the_exit_codes() {
         assert!(tmp.join(page).is_file(), "{page}");
     }
 }
+
+/// The replay's spinner names the stage running, on a terminal only: piped stderr stays clean.
+#[test]
+fn the_replay_spinner_shows_on_a_terminal_only() {
+    let tmp = crate::common::TempDir::new("cli-spinner");
+    let rrd = tmp.join("mug.rrd");
+    let piped = run(&["replay", &recording("mug.mcap"), "--save", rrd.to_str().unwrap()]);
+    assert_eq!(piped.status.code(), Some(0), "{}", text(&piped.stderr));
+    assert!(
+        !text(&piped.stderr).contains("decode ("),
+        "a spinner on a pipe: {}",
+        text(&piped.stderr)
+    );
+    // Under a pseudo-terminal (util-linux `script`), the stages are named as they run.
+    let line = format!(
+        "'{}' replay '{}' --save '{}'",
+        crate::common::bin().display(),
+        recording("mug.mcap"),
+        rrd.display()
+    );
+    let log = tmp.join("tty.log");
+    let Ok(status) = std::process::Command::new("script")
+        .args(["-qec", &line, log.to_str().unwrap()])
+        .stdout(Stdio::null())
+        .status()
+    else {
+        eprintln!("no `script` here: the terminal half is not checked");
+        return;
+    };
+    assert!(status.success());
+    let seen = String::from_utf8_lossy(&std::fs::read(&log).unwrap()).into_owned();
+    for stage in ["sample (", "decode (", "fuse (", "mass ("] {
+        assert!(seen.contains(stage), "{stage} not shown on the terminal: {seen}");
+    }
+}

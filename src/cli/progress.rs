@@ -68,6 +68,42 @@ impl Drop for Progress {
     }
 }
 
+/// A spinner naming what runs now (the stage, the model call in flight, and for how long),
+/// fed by [`crate::status`]; drawn only when stderr is a terminal, cleared when dropped.
+pub struct Spinner {
+    bar: ProgressBar,
+    _watching: crate::status::Watching,
+}
+
+impl Spinner {
+    pub fn start() -> Self {
+        let bar = ProgressBar::with_draw_target(None, ProgressDrawTarget::stderr());
+        let style = ProgressStyle::with_template("{spinner} {msg} ({elapsed})")
+            .unwrap_or_else(|_| ProgressStyle::default_spinner());
+        bar.set_style(style);
+        if !bar.is_hidden() {
+            bar.enable_steady_tick(std::time::Duration::from_millis(120));
+        }
+        *ACTIVE.lock().unwrap_or_else(|e| e.into_inner()) = Some(bar.clone());
+        let shown = bar.clone();
+        let watching = crate::status::watch(move |what| {
+            shown.set_message(what.to_owned());
+            shown.reset_elapsed();
+        });
+        Self {
+            bar,
+            _watching: watching,
+        }
+    }
+}
+
+impl Drop for Spinner {
+    fn drop(&mut self) {
+        self.bar.finish_and_clear();
+        ACTIVE.lock().unwrap_or_else(|e| e.into_inner()).take();
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

@@ -447,7 +447,10 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
             crate::cli::print(&line)?;
         }
     }
-    let replay = match pipeline::run(&capture, &cfg.pipeline, agent.as_ref(), &mut recorders) {
+    let spinner = super::progress::Spinner::start();
+    let replay = pipeline::run(&capture, &cfg.pipeline, agent.as_ref(), &mut recorders);
+    drop(spinner);
+    let replay = match replay {
         Ok(replay) => replay,
         // Ctrl-C or SIGTERM: the open files are finished with what was done, so both reopen.
         Err(e) if crate::interrupt::of(&e).is_some() => {

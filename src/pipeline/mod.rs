@@ -140,6 +140,7 @@ struct Clock(BTreeMap<String, u64>);
 
 impl Clock {
     fn time<T>(&mut self, stage: &str, f: impl FnOnce() -> T) -> T {
+        crate::status::say(stage);
         let t = Instant::now();
         let out = f();
         *self.0.entry(stage.to_owned()).or_default() += t.elapsed().as_millis() as u64;

@@ -110,6 +110,17 @@ impl Client {
     pub async fn exchange(&self, req: &Request) -> (Result<Reply, VlmError>, Exchange) {
         let started = Instant::now();
         let digest = req.digest();
+        crate::status::say(&format!(
+            "model call: {}{} ({})",
+            req.stage.name(),
+            req.frame
+                .map(|f| format!(" for frame {f}"))
+                .unwrap_or_default(),
+            req.model
+                .clone()
+                .or_else(|| self.model())
+                .unwrap_or_else(|| self.backend().name().to_owned())
+        ));
         let (result, log) = super::logged(self.call(req, seed_of(&digest))).await;
         let model = req.model.clone().or_else(|| self.model());
         let mut ex = record(
