@@ -4,6 +4,7 @@ use std::collections::BTreeMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
+use rayon::prelude::*;
 use serde::Serialize;
 
 use crate::capture::roles::{self, Roles, TopicInfo, TopicOverrides};
@@ -86,19 +87,26 @@ pub fn check_messages(src: &McapSource, topics: &[TopicInfo]) -> (Vec<TopicCheck
             decoded: 0,
             failed: 0,
         };
-        for loc in src.channel_messages(t.channel_id) {
-            let res = src.read(loc).map_err(|e| e.to_string()).and_then(|m| {
-                let r = if kind.is_raw_image() || kind.is_compressed_image() {
-                    decode::decode_image(kind, &m.data).map(drop)
-                } else if kind.is_camera_model() {
-                    decode::decode_camera(kind, &m.data).map(drop)
-                } else if kind.is_transform() {
-                    decode::decode_transforms(kind, &m.data).map(drop)
-                } else {
-                    decode::decode_joint_state(&m.data).map(drop)
-                };
-                r.map_err(|e| format!("message {} at log time {}: {e}", m.sequence, m.log_time))
-            });
+        // Decoded on every core, in file order within the topic (so are the warnings).
+        let locs = src.channel_messages(t.channel_id);
+        let results: Vec<Result<(), String>> = locs
+            .par_iter()
+            .map(|loc| {
+                src.read(loc).map_err(|e| e.to_string()).and_then(|m| {
+                    let r = if kind.is_raw_image() || kind.is_compressed_image() {
+                        decode::decode_image(kind, &m.data).map(drop)
+                    } else if kind.is_camera_model() {
+                        decode::decode_camera(kind, &m.data).map(drop)
+                    } else if kind.is_transform() {
+                        decode::decode_transforms(kind, &m.data).map(drop)
+                    } else {
+                        decode::decode_joint_state(&m.data).map(drop)
+                    };
+                    r.map_err(|e| format!("message {} at log time {}: {e}", m.sequence, m.log_time))
+                })
+            })
+            .collect();
+        for res in results {
             match res {
                 Ok(()) => c.decoded += 1,
                 Err(e) => {

@@ -251,7 +251,12 @@ fn the_man_page_and_help_give_the_exit_codes() {
 fn the_replay_spinner_shows_on_a_terminal_only() {
     let tmp = crate::common::TempDir::new("cli-spinner");
     let rrd = tmp.join("mug.rrd");
-    let piped = run(&["replay", &recording("mug.mcap"), "--save", rrd.to_str().unwrap()]);
+    let piped = run(&[
+        "replay",
+        &recording("mug.mcap"),
+        "--save",
+        rrd.to_str().unwrap(),
+    ]);
     assert_eq!(piped.status.code(), Some(0), "{}", text(&piped.stderr));
     assert!(
         !text(&piped.stderr).contains("decode ("),
@@ -277,6 +282,9 @@ fn the_replay_spinner_shows_on_a_terminal_only() {
     assert!(status.success());
     let seen = String::from_utf8_lossy(&std::fs::read(&log).unwrap()).into_owned();
     for stage in ["sample (", "decode (", "fuse (", "mass ("] {
-        assert!(seen.contains(stage), "{stage} not shown on the terminal: {seen}");
+        assert!(
+            seen.contains(stage),
+            "{stage} not shown on the terminal: {seen}"
+        );
     }
 }
