@@ -264,6 +264,54 @@ fn child_of<'a>(parent: &str, m: &'a str) -> Option<&'a str> {
     Some(&m[..len])
 }
 
+/// The import graph is read, not assumed: edges the code is known to have are found, and
+/// there are many of them (an empty graph would pass every cycle and layer check).
+#[test]
+fn the_import_graph_holds_the_known_edges() {
+    let g = graph();
+    let edges: usize = g.values().map(BTreeSet::len).sum();
+    assert!(edges > 100, "only {edges} import edges found");
+    for (from, to) in [
+        ("pipeline", "contracts"),
+        ("cli::replay", "pipeline"),
+        ("cli::replay", "viewer"),
+        ("eval::run", "pipeline"),
+        ("vlm::connection", "contracts"),
+    ] {
+        let found = g
+            .iter()
+            .filter(|(m, _)| *m == from || m.starts_with(&format!("{from}::")))
+            .any(|(_, used)| {
+                used.iter()
+                    .any(|u| u == to || u.starts_with(&format!("{to}::")))
+            });
+        assert!(found, "{from} -> {to} not found in the import graph");
+    }
+}
+
+/// `cycle` finds a cycle where there is one, and none in a chain.
+#[test]
+fn the_cycle_finder_finds_cycles() {
+    let graph = |edges: &[(&str, &str)]| {
+        let mut g: BTreeMap<String, BTreeSet<String>> = BTreeMap::new();
+        for (a, b) in edges {
+            g.entry(a.to_string()).or_default().insert(b.to_string());
+            g.entry(b.to_string()).or_default();
+        }
+        g
+    };
+    let c = cycle(&graph(&[("a", "b"), ("b", "c"), ("c", "a"), ("c", "d")]))
+        .expect("a -> b -> c -> a is a cycle");
+    for m in ["a", "b", "c"] {
+        assert!(c.iter().any(|x| x == m), "{m} not in {c:?}");
+    }
+    assert!(cycle(&graph(&[("a", "b"), ("b", "c"), ("a", "c")])).is_none());
+    assert!(
+        cycle(&graph(&[("a", "a")])).is_some(),
+        "a self-loop is a cycle"
+    );
+}
+
 #[test]
 fn siblings_depend_on_each_other_without_a_cycle() {
     let g = graph();

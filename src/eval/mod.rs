@@ -484,6 +484,12 @@ mod tests {
             counts[shard_of(&format!("c{i}.mcap"), "abc", n) as usize] += 1;
         }
         assert!(counts.iter().all(|c| *c > 70), "{counts:?}");
-        assert_eq!(shard_of("x", "y", 3), shard_of("x", "y", 3));
+        // Shards run on different machines and builds: the assignment is pinned to its
+        // definition (SHA-256 of "capture\nconfig", first 8 bytes little-endian, mod n),
+        // computed here by another implementation (Python's hashlib).
+        assert_eq!(shard_of("x", "y", 3), 0);
+        assert_eq!(shard_of("mug.mcap", "3f2a9c", 32), 22);
+        assert_eq!(shard_of("c7.mcap", "abc", 5), 0);
+        assert_eq!(shard_of("c7.mcap", "abc", 0), 0, "n = 0 is one shard");
     }
 }
