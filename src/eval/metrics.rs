@@ -182,7 +182,45 @@ mod tests {
             lo >= 0.5 && hi <= 0.75 && lo <= 0.625 && hi >= 0.625,
             "{lo} {hi}"
         );
-        assert_eq!(compute(&o, 1), m, "seeded: the same intervals every time");
+        // Twelve samples: the seeded percentile intervals lie inside the range and are pinned
+        // (a change of the resampling, the seed or the percentile rule moves them).
+        let ratios = [0.5, 0.9, 1.1, 1.3, 2.0, 0.8, 0.95, 1.6, 0.7, 1.05, 3.0, 1.2];
+        let twelve: Vec<Outcome> = ratios
+            .iter()
+            .enumerate()
+            .map(|(i, r)| Outcome {
+                estimate: (i != 4).then_some(r * 0.3),
+                truth: 0.3,
+            })
+            .collect();
+        let t = compute(&twelve, 1);
+        let ratios_min = |o: &[Outcome]| {
+            o.iter()
+                .filter_map(|x| x.estimate.map(|e| (e / x.truth).min(x.truth / e)))
+                .fold(f64::INFINITY, f64::min)
+        };
+        let pinned = |i: &Interval, want: [f64; 3]| {
+            let got = [i.value.unwrap(), i.lo.unwrap(), i.hi.unwrap()];
+            for (g, w) in got.iter().zip(want) {
+                assert!((g - w).abs() < 1e-12, "{got:?} vs {want:?}");
+            }
+            assert!(
+                got[1] > ratios_min(&twelve) && got[2] < 1.0,
+                "{got:?}: not inside the range"
+            );
+        };
+        pinned(
+            &t.mnre,
+            [0.7520335724881181, 0.6261612554112554, 0.8556507034632034],
+        );
+        pinned(
+            &t.mnre_with_failures,
+            [0.6893641081141082, 0.5203256639194139, 0.8338097492784994],
+        );
+        // Another salt draws other resamples: other intervals around the same value.
+        let other = compute(&twelve, 2);
+        assert_eq!(other.mnre.value, t.mnre.value);
+        assert_ne!((other.mnre.lo, other.mnre.hi), (t.mnre.lo, t.mnre.hi));
         assert_eq!(decade(0.35), "0.1–1 kg");
         assert_eq!(decade(0.035), "0.01–0.1 kg");
         assert_eq!(decade(2.0), "1–10 kg");
