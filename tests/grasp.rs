@@ -288,13 +288,21 @@ fn trials_round_trip_through_record_and_report() {
     for t in [0.15, 0.15, 0.3, 0.15, 0.12] {
         *want.entry(band(estimate / t)).or_default() += 1;
     }
-    for b in summary["mass_error"].as_array().unwrap() {
-        assert_eq!(
-            b["trials"].as_u64().unwrap() as usize,
-            want[b["band"].as_str().unwrap()],
-            "{b}"
-        );
-    }
+    // The summary's bands are exactly the bands the trials fall in, each with its count (an
+    // empty or a dropped band fails).
+    let got: std::collections::BTreeMap<&str, usize> = summary["mass_error"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .map(|b| {
+            (
+                b["band"].as_str().unwrap(),
+                b["trials"].as_u64().unwrap() as usize,
+            )
+        })
+        .collect();
+    assert_eq!(got, want);
+    assert_eq!(got.values().sum::<usize>(), 5);
     // The worst: failures by |ln(estimate / truth)|, largest first.
     let worst = summary["worst"].as_array().unwrap();
     assert_eq!(worst.len(), 2);
