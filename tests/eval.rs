@@ -173,7 +173,34 @@ fn every_metric_equals_its_hand_computation() {
     let t: std::collections::BTreeMap<String, f64> = truths(&manifest).into_iter().collect();
     let ade = (t["ping pong ball"] * 1.0 + t["can of soup"] * 0.2 + t["mug"] * 0.25) / 3.0;
     assert!((c["ade"]["value"].as_f64().unwrap() - ade).abs() < 1e-6);
-    close(&c["q2"]["value"], 1.0); // 2x is within a factor of 2
+    // 2x is within a factor of 2.
+    close(&c["q2"]["value"], 1.0);
+
+    // Per category (toy: the ball, packaging: the cube, food: the can, kitchenware: the mug)
+    // and per mass decade (ball and cube under 10 g, can and mug 0.1-1 kg).
+    let group = |by: &str, key: &str| -> (u64, Option<f64>, f64) {
+        let g = &c[by][key];
+        assert!(g.is_object(), "no {by} {key:?} in {c}");
+        (
+            g["n"].as_u64().unwrap(),
+            g["mnre"].as_f64(),
+            g["mnre_with_failures"].as_f64().unwrap(),
+        )
+    };
+    assert_eq!(c["by_category"].as_object().unwrap().len(), 4, "{c}");
+    assert_eq!(group("by_category", "toy"), (1, Some(0.5), 0.5));
+    assert_eq!(group("by_category", "packaging"), (1, None, 0.0));
+    let (n, m, f) = group("by_category", "food");
+    assert!(n == 1 && (m.unwrap() - 0.8).abs() < 1e-9 && (f - 0.8).abs() < 1e-9);
+    let (n, m, f) = group("by_category", "kitchenware");
+    assert!(n == 1 && (m.unwrap() - 0.8).abs() < 1e-9 && (f - 0.8).abs() < 1e-9);
+    assert_eq!(c["by_mass_decade"].as_object().unwrap().len(), 2, "{c}");
+    assert_eq!(
+        group("by_mass_decade", "0.001–0.01 kg"),
+        (2, Some(0.5), 0.25)
+    );
+    let (n, m, f) = group("by_mass_decade", "0.1–1 kg");
+    assert!(n == 2 && (m.unwrap() - 0.8).abs() < 1e-9 && (f - 0.8).abs() < 1e-9);
     let (lo, hi) = (
         c["mnre"]["lo"].as_f64().unwrap(),
         c["mnre"]["hi"].as_f64().unwrap(),
