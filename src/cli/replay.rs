@@ -442,7 +442,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
     if let Sink::Serve(s) = &sink {
         let line = format!("open the viewer at {}\n", s.page_url());
         if args.json {
-            tracing::info!("{}", line.trim_end());
+            tracing::warn!("{}", line.trim_end());
         } else {
             crate::cli::print(&line)?;
         }
