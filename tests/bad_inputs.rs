@@ -327,13 +327,13 @@ fn every_bad_input_gets_its_exit_code_and_says_what_is_wrong() {
             "a malformed box",
             &["replay", &mug, "--roi", "1,2,3"],
             2,
-            &["--roi"],
+            &["'1,2,3' for '--roi", "expected X0,Y0,X1,Y1"],
         ),
         row(
             "no frames asked for",
             &["replay", &mug, "--frames", "0"],
             2,
-            &["--frames"],
+            &["'0' for '--frames", "must be at least 1"],
         ),
         row(
             "missing intrinsics",
@@ -496,15 +496,35 @@ fn every_bad_input_gets_its_exit_code_and_says_what_is_wrong() {
             ));
         }
         assert!(!err.contains("panicked"), "{}: {err}", r.what);
-        // Each cause is said once: no part of a message repeats the one before it (as in
-        // "No such file or directory (os error 2): No such file or directory (os error 2)").
+        // Each cause is said once: no part of a message repeats an earlier one (as in
+        // "No such file or directory (os error 2): No such file or directory (os error 2)",
+        // or "A: B: A").
         for line in err.lines() {
-            let parts: Vec<&str> = line.split(": ").collect();
-            if let Some(w) = parts.windows(2).find(|w| w[0] == w[1]) {
-                failures.push(format!("{}: {:?} said twice in {line}", r.what, w[0]));
+            if let Some(part) = said_twice(line) {
+                failures.push(format!("{}: {part:?} said twice in {line}", r.what));
             }
         }
     }
     assert!(failures.is_empty(), "{}", failures.join("\n---\n"));
     assert_eq!(rows.len(), 27, "every row ran");
+}
+
+/// The first part of a `: `-joined message that an earlier part already said.
+fn said_twice(line: &str) -> Option<&str> {
+    let parts: Vec<&str> = line.split(": ").map(str::trim).collect();
+    parts
+        .iter()
+        .enumerate()
+        .find(|(i, p)| p.len() > 3 && parts[..*i].contains(p))
+        .map(|(_, p)| *p)
+}
+
+#[test]
+fn a_cause_said_twice_is_caught_adjacent_or_not() {
+    assert_eq!(said_twice("error: A file: x: A file"), Some("A file"));
+    assert_eq!(
+        said_twice("error: cannot open: cannot open"),
+        Some("cannot open")
+    );
+    assert_eq!(said_twice("error: cannot open m.mcap: no such file"), None);
 }
