@@ -9,9 +9,16 @@ use physquant::pipeline::{self, Recorder, ReplaySettings};
 use physquant::viewer::{paths, Viewer, ViewerRecorder};
 use rerun::log::{Chunk, LogMsg};
 
-/// What a replay logged: entity paths, timeline names, the number of blueprint messages, and
-/// every value on the `log_time` timeline.
-fn record(capture: &Path) -> (BTreeSet<String>, BTreeSet<String>, usize, Vec<i64>) {
+/// What a replay logged: entity paths (each with the components logged to it), timeline
+/// names, the number of blueprint messages, and every value on the `log_time` timeline.
+type Logged = (
+    std::collections::BTreeMap<String, BTreeSet<String>>,
+    BTreeSet<String>,
+    usize,
+    Vec<i64>,
+);
+
+fn record(capture: &Path) -> Logged {
     let (rec, storage) = rerun::RecordingStreamBuilder::new(physquant::viewer::APP_ID)
         .memory()
         .unwrap();
@@ -22,7 +29,7 @@ fn record(capture: &Path) -> (BTreeSet<String>, BTreeSet<String>, usize, Vec<i64
     for r in recorders {
         r.finish().unwrap();
     }
-    let mut entities = BTreeSet::new();
+    let mut entities = std::collections::BTreeMap::<String, BTreeSet<String>>::new();
     let mut timelines = BTreeSet::new();
     let mut blueprints = 0;
     let mut log_times = Vec::new();
@@ -33,7 +40,10 @@ fn record(capture: &Path) -> (BTreeSet<String>, BTreeSet<String>, usize, Vec<i64
                 continue;
             }
             let chunk = Chunk::from_arrow_msg(arrow).unwrap();
-            entities.insert(chunk.entity_path().to_string());
+            let components = entities.entry(chunk.entity_path().to_string()).or_default();
+            for d in chunk.component_descriptors() {
+                components.insert(d.to_string());
+            }
             for (t, col) in chunk.timelines() {
                 timelines.insert(t.as_str().to_owned());
                 if t.as_str() == "log_time" {
@@ -64,9 +74,44 @@ fn a_replay_logs_every_entity_of_the_contract_on_frame_and_log_time() {
     ];
     for path in want {
         assert!(
-            entities.contains(&format!("/{path}")),
-            "{path} is not logged; logged: {entities:?}"
+            entities.contains_key(&format!("/{path}")),
+            "{path} is not logged; logged: {:?}",
+            entities.keys()
         );
+    }
+    // Each entity holds the archetype the viewer contract names for it (not merely something).
+    let kinds: [(&str, &[&str]); 13] = [
+        (
+            paths::CAMERA,
+            &[
+                "Pinhole:image_from_camera",
+                "Pinhole:resolution",
+                "Transform3D:translation",
+            ],
+        ),
+        (paths::RGB, &["EncodedImage:blob"]),
+        (paths::DEPTH, &["DepthImage:buffer", "DepthImage:meter"]),
+        (paths::MASK, &["SegmentationImage:buffer"]),
+        (paths::DETECTION, &["Boxes2D:half_sizes", "Boxes2D:labels"]),
+        (
+            paths::SCALE_AXES,
+            &["LineStrips2D:strips", "LineStrips2D:labels"],
+        ),
+        (paths::OBJECT_POINTS, &["Points3D:positions"]),
+        (paths::OBJECT_BOX, &["Boxes3D:half_sizes", "Boxes3D:labels"]),
+        (paths::CROSS_SECTION, &["EncodedImage:blob"]),
+        ("stages/prompt/scale_estimation", &["EncodedImage:blob"]),
+        ("stages/vlm/mass", &["TextDocument:text"]),
+        (paths::MASS, &["Scalars:scalars"]),
+        (paths::WARNINGS, &["TextLog:text", "TextLog:level"]),
+    ];
+    for (path, want) in kinds {
+        let got = entities
+            .get(&format!("/{path}"))
+            .unwrap_or_else(|| panic!("{path} is not logged"));
+        for c in want {
+            assert!(got.contains(*c), "{path} has no {c}: {got:?}");
+        }
     }
     // Only the two timelines of the contract: no wall clock, no tick counter.
     assert_eq!(
