@@ -18,21 +18,9 @@ use std::time::Instant;
 
 use physquant::capture::{Capture, CaptureOptions};
 use physquant::contracts::TargetHint;
+use physquant::geometry::median;
 use physquant::pipeline::{self, ReplaySettings};
 use physquant::synth::clutter::{self, ClutterRow};
-
-fn median(v: &mut [f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    })
-}
 
 fn main() {
     let dir = common::data_dir().join("clutter");

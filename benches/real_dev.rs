@@ -16,24 +16,12 @@ use std::time::Instant;
 
 use physquant::capture::{Capture, CaptureOptions};
 use physquant::contracts::TargetHint;
+use physquant::geometry::median;
 use physquant::pipeline::{self, ReplaySettings};
 use serde_json::Value;
 
 fn fixtures() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures/real_dev")
-}
-
-fn median(v: &mut [f64]) -> Option<f64> {
-    if v.is_empty() {
-        return None;
-    }
-    v.sort_by(f64::total_cmp);
-    let n = v.len();
-    Some(if n % 2 == 1 {
-        v[n / 2]
-    } else {
-        (v[n / 2 - 1] + v[n / 2]) / 2.0
-    })
 }
 
 fn pct(v: f64) -> String {

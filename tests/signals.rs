@@ -208,20 +208,50 @@ fn sigterm_during_eval_keeps_every_finished_line_and_resume_does_the_rest() {
     assert!(tmp.join("out/summary.json").exists());
 }
 
+/// A loopback port nothing listens on (the listener is dropped at once).
+fn free_port() -> u16 {
+    std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port()
+}
+
+/// Reads the child's stdout until `until` appears; what it printed by then.
+fn read_until(stdout: &mut impl std::io::Read, until: &str, what: &str) -> String {
+    let (mut printed, mut buf) = (Vec::new(), [0u8; 4096]);
+    while !String::from_utf8_lossy(&printed).contains(until) {
+        let n = stdout.read(&mut buf).unwrap();
+        assert!(
+            n > 0,
+            "{what} exited: {}",
+            String::from_utf8_lossy(&printed)
+        );
+        printed.extend_from_slice(&buf[..n]);
+    }
+    String::from_utf8_lossy(&printed).into_owned()
+}
+
+/// The raw HTTP/1.1 reply to `GET path` on a loopback port.
+fn http_get(port: u16, path: &str) -> String {
+    use std::io::{Read as _, Write as _};
+    let mut s = std::net::TcpStream::connect(("127.0.0.1", port)).expect("the web port");
+    write!(
+        s,
+        "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
+    )
+    .unwrap();
+    let mut reply = String::new();
+    s.read_to_string(&mut reply).ok();
+    reply
+}
+
 /// `replay --serve` serves the web viewer's page and the recording's gRPC port on 127.0.0.1,
 /// prints the URL to open, keeps serving after the replay, and Ctrl-C ends it cleanly.
 #[test]
 fn a_served_replay_keeps_serving_until_ctrl_c() {
-    use std::io::{Read as _, Write as _};
     let tmp = crate::common::TempDir::new("signals-serve");
-    let port = || {
-        std::net::TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port()
-    };
-    let (web, grpc) = (port(), port());
+    let (web, grpc) = (free_port(), free_port());
     let args: Vec<String> = [
         "replay",
         &crate::common::recording("mug.mcap"),
@@ -236,35 +266,13 @@ fn a_served_replay_keeps_serving_until_ctrl_c() {
     .collect();
     let mut child = spawn(tmp.path(), &args);
     let mut stdout = child.stdout.take().unwrap();
-    let mut printed = Vec::new();
-    let mut buf = [0u8; 4096];
     // The summary is printed once the replay is done; the servers are still up after it.
-    while !String::from_utf8_lossy(&printed).contains("mug:") {
-        let n = stdout.read(&mut buf).unwrap();
-        assert!(
-            n > 0,
-            "replay --serve exited: {}",
-            String::from_utf8_lossy(&printed)
-        );
-        printed.extend_from_slice(&buf[..n]);
-    }
-    let text = String::from_utf8_lossy(&printed).into_owned();
+    let text = read_until(&mut stdout, "mug:", "replay --serve");
     let want = format!(
         "open the viewer at http://127.0.0.1:{web}/?url=rerun%2Bhttp%3A%2F%2F127%2E0%2E0%2E1%3A{grpc}%2Fproxy"
     );
     assert!(text.contains(&want), "{text}");
-    let get = |path: &str| {
-        let mut s = std::net::TcpStream::connect(("127.0.0.1", web)).expect("the web port");
-        write!(
-            s,
-            "GET {path} HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
-        )
-        .unwrap();
-        let mut reply = String::new();
-        s.read_to_string(&mut reply).ok();
-        reply
-    };
-    let page = get("/");
+    let page = http_get(web, "/");
     assert!(page.starts_with("HTTP/1.1 200"), "{page}");
     assert!(page.contains("re_viewer"), "the web viewer's page: {page}");
     std::thread::sleep(Duration::from_millis(500));
@@ -283,7 +291,6 @@ fn a_served_replay_keeps_serving_until_ctrl_c() {
 /// its flag; a file that is neither a recording nor a run file is a usage error.
 #[test]
 fn a_saved_recording_is_served_and_taken_ports_are_named() {
-    use std::io::{Read as _, Write as _};
     let tmp = crate::common::TempDir::new("signals-view");
     let rrd = tmp.join("mug.rrd");
     let out = Command::new(crate::common::bin())
@@ -298,14 +305,7 @@ fn a_saved_recording_is_served_and_taken_ports_are_named() {
     );
     let taken = std::net::TcpListener::bind("127.0.0.1:0").unwrap();
     let taken_port = taken.local_addr().unwrap().port();
-    let free = || {
-        std::net::TcpListener::bind("127.0.0.1:0")
-            .unwrap()
-            .local_addr()
-            .unwrap()
-            .port()
-    };
-    let (web, grpc) = (free(), free());
+    let (web, grpc) = (free_port(), free_port());
     let view = |web: u16, grpc: u16| -> Vec<String> {
         [
             "view",
@@ -333,23 +333,9 @@ fn a_saved_recording_is_served_and_taken_ports_are_named() {
 
     let mut child = spawn(tmp.path(), &view(web, grpc));
     let mut stdout = child.stdout.take().unwrap();
-    let mut printed = Vec::new();
-    let mut buf = [0u8; 1024];
-    while !String::from_utf8_lossy(&printed).contains('\n') {
-        let n = stdout.read(&mut buf).unwrap();
-        assert!(n > 0, "view --serve exited");
-        printed.extend_from_slice(&buf[..n]);
-    }
-    assert!(String::from_utf8_lossy(&printed)
-        .starts_with(&format!("open the viewer at http://127.0.0.1:{web}/?url=")));
-    let mut s = std::net::TcpStream::connect(("127.0.0.1", web)).expect("the web port");
-    write!(
-        s,
-        "GET / HTTP/1.1\r\nHost: 127.0.0.1\r\nConnection: close\r\n\r\n"
-    )
-    .unwrap();
-    let mut page = String::new();
-    s.read_to_string(&mut page).ok();
+    let printed = read_until(&mut stdout, "\n", "view --serve");
+    assert!(printed.starts_with(&format!("open the viewer at http://127.0.0.1:{web}/?url=")));
+    let page = http_get(web, "/");
     assert!(
         page.starts_with("HTTP/1.1 200") && page.contains("re_viewer"),
         "{page}"

@@ -192,3 +192,44 @@ mod tests {
         );
     }
 }
+
+/// Where `--serve` listens: the flags shared by `replay` and `view`.
+#[derive(Debug, Clone, clap::Args)]
+pub struct ServeArgs {
+    /// The web viewer's HTTP port (with --serve).
+    #[arg(long, value_name = "PORT", default_value_t = 9090, requires = "serve")]
+    pub web_port: u16,
+    /// The recording's gRPC port (with --serve).
+    #[arg(long, value_name = "PORT", default_value_t = 9876, requires = "serve")]
+    pub grpc_port: u16,
+    /// The address to serve on (with --serve): 0.0.0.0 lets other machines in.
+    #[arg(
+        long,
+        value_name = "IP",
+        default_value = "127.0.0.1",
+        requires = "serve"
+    )]
+    pub bind: String,
+}
+
+impl ServeArgs {
+    pub fn serve(&self) -> crate::viewer::Serve {
+        crate::viewer::Serve {
+            bind: self.bind.clone(),
+            web_port: self.web_port,
+            grpc_port: self.grpc_port,
+        }
+    }
+
+    /// The same flags, for a command line handed on.
+    pub fn to_args(&self) -> [String; 6] {
+        [
+            "--web-port".to_owned(),
+            self.web_port.to_string(),
+            "--grpc-port".to_owned(),
+            self.grpc_port.to_string(),
+            "--bind".to_owned(),
+            self.bind.clone(),
+        ]
+    }
+}

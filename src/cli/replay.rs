@@ -54,20 +54,8 @@ pub struct ReplayArgs {
     /// keep serving after the replay until Ctrl-C.
     #[arg(long, conflicts_with_all = ["save", "spawn"])]
     pub serve: bool,
-    /// The web viewer's HTTP port (with --serve).
-    #[arg(long, value_name = "PORT", default_value_t = 9090, requires = "serve")]
-    pub web_port: u16,
-    /// The recording's gRPC port (with --serve).
-    #[arg(long, value_name = "PORT", default_value_t = 9876, requires = "serve")]
-    pub grpc_port: u16,
-    /// The address to serve on (with --serve): 0.0.0.0 lets other machines in.
-    #[arg(
-        long,
-        value_name = "IP",
-        default_value = "127.0.0.1",
-        requires = "serve"
-    )]
-    pub bind: String,
+    #[command(flatten)]
+    pub ports: super::args::ServeArgs,
     /// Write every stage's output to this run MCAP.
     #[arg(long, value_name = "RUN.mcap")]
     pub results: Option<PathBuf>,
@@ -428,11 +416,7 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
     let sink = if args.spawn {
         Sink::Spawn
     } else if args.serve {
-        Sink::Serve(Serve {
-            bind: args.bind.clone(),
-            web_port: args.web_port,
-            grpc_port: args.grpc_port,
-        })
+        Sink::Serve(args.ports.serve())
     } else if let Some(url) = &args.connect {
         Sink::Connect(url.clone())
     } else {

@@ -6,7 +6,6 @@ use std::path::PathBuf;
 use clap::Args;
 
 use super::{usage, Outcome};
-use crate::viewer::Serve;
 
 #[derive(Debug, Args)]
 pub struct ViewArgs {
@@ -17,20 +16,8 @@ pub struct ViewArgs {
     /// Ctrl-C; without it, a native Rerun viewer (`rerun` on PATH) opens the file.
     #[arg(long)]
     pub serve: bool,
-    /// The web viewer's HTTP port (with --serve).
-    #[arg(long, value_name = "PORT", default_value_t = 9090, requires = "serve")]
-    pub web_port: u16,
-    /// The recording's gRPC port (with --serve).
-    #[arg(long, value_name = "PORT", default_value_t = 9876, requires = "serve")]
-    pub grpc_port: u16,
-    /// The address to serve on (with --serve): 0.0.0.0 lets other machines in.
-    #[arg(
-        long,
-        value_name = "IP",
-        default_value = "127.0.0.1",
-        requires = "serve"
-    )]
-    pub bind: String,
+    #[command(flatten)]
+    pub ports: super::args::ServeArgs,
 }
 
 pub fn run(args: ViewArgs) -> anyhow::Result<Outcome> {
@@ -51,15 +38,8 @@ pub fn run(args: ViewArgs) -> anyhow::Result<Outcome> {
                 args.file.display().to_string(),
             ];
             if args.serve {
-                argv.extend([
-                    "--serve".to_owned(),
-                    "--web-port".to_owned(),
-                    args.web_port.to_string(),
-                    "--grpc-port".to_owned(),
-                    args.grpc_port.to_string(),
-                    "--bind".to_owned(),
-                    args.bind.clone(),
-                ]);
+                argv.push("--serve".to_owned());
+                argv.extend(args.ports.to_args());
             } else {
                 argv.push("--spawn".to_owned());
             }
@@ -68,11 +48,7 @@ pub fn run(args: ViewArgs) -> anyhow::Result<Outcome> {
             super::run(cli)
         }
         ("rrd", true) => {
-            let serve = Serve {
-                bind: args.bind,
-                web_port: args.web_port,
-                grpc_port: args.grpc_port,
-            };
+            let serve = args.ports.serve();
             let served = crate::viewer::serve_rrd(&args.file, &serve)?;
             super::print(&format!("open the viewer at {}\n", serve.page_url()))?;
             super::replay::serve_until_stopped(served, &serve)?;

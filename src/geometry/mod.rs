@@ -134,6 +134,31 @@ pub fn median(values: &mut [f64]) -> Option<f64> {
     })
 }
 
+/// Intersection over union of two boxes [x0, y0, x1, y1].
+pub fn box_iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
+    let ix = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
+    let iy = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
+    let inter = ix * iy;
+    let area = |r: &[f64; 4]| (r[2] - r[0]).max(0.0) * (r[3] - r[1]).max(0.0);
+    let union = area(a) + area(b) - inter;
+    if union <= 0.0 {
+        0.0
+    } else {
+        inter / union
+    }
+}
+
+/// The middle of a box [x0, y0, x1, y1]: a quarter of its width and height in from each side.
+pub fn inner_half(b: &[f64; 4]) -> [f64; 4] {
+    let (w, h) = (b[2] - b[0], b[3] - b[1]);
+    [
+        b[0] + 0.25 * w,
+        b[1] + 0.25 * h,
+        b[2] - 0.25 * w,
+        b[3] - 0.25 * h,
+    ]
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;

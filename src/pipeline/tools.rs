@@ -100,20 +100,6 @@ pub fn frame_hints(
 /// Boxes agree when they overlap by at least this IoU.
 pub const AGREEING_IOU: f64 = 0.5;
 
-/// Intersection over union of two boxes [x0, y0, x1, y1].
-pub fn box_iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
-    let ix = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
-    let iy = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
-    let inter = ix * iy;
-    let area = |r: &[f64; 4]| (r[2] - r[0]).max(0.0) * (r[3] - r[1]).max(0.0);
-    let union = area(a) + area(b) - inter;
-    if union <= 0.0 {
-        0.0
-    } else {
-        inter / union
-    }
-}
-
 /// The `grounding_disagrees` warning when a model's box and the user's prompt name different
 /// places: the user's box and the model's overlap by less than [`AGREEING_IOU`], or the
 /// user's point lies outside the model's box.
@@ -130,7 +116,7 @@ fn disagreement(
     };
     let why = match (&user.roi, &user.point) {
         (Some(roi), _) => {
-            let iou = box_iou(model, roi);
+            let iou = crate::geometry::box_iou(model, roi);
             (iou < AGREEING_IOU).then(|| {
                 format!(
                     "{who} box {} overlaps the --roi {} by IoU {iou:.2} (agreement needs {AGREEING_IOU})",

@@ -449,12 +449,7 @@ fn geometry_costs(
     // The target's core: the median standing point in the middle of the box (else anywhere
     // in the box), and its radius: the box's half diagonal at the core's depth.
     let (rw, rh) = (roi[2] - roi[0], roi[3] - roi[1]);
-    let inner = [
-        roi[0] + 0.25 * rw,
-        roi[1] + 0.25 * rh,
-        roi[2] - 0.25 * rw,
-        roi[3] - 0.25 * rh,
-    ];
+    let inner = crate::geometry::inner_half(&roi);
     let pick = |r: &[f64; 4]| -> Vec<Vector3<f64>> {
         let mut v = Vec::new();
         for cy in 0..cells.h {

@@ -173,13 +173,7 @@ fn choose_support(
         return candidates.first().map(|c| c.0);
     };
     // The prompt's middle: the points that project into its inner half.
-    let (rw, rh) = (roi[2] - roi[0], roi[3] - roi[1]);
-    let inner = [
-        roi[0] + 0.25 * rw,
-        roi[1] + 0.25 * rh,
-        roi[2] - 0.25 * rw,
-        roi[3] - 0.25 * rh,
-    ];
+    let inner = crate::geometry::inner_half(&roi);
     let core: Vec<&Vector3<f64>> = all
         .iter()
         .filter(|p| {

@@ -255,19 +255,6 @@ pub struct Layout<'a> {
     pub seeds: &'a [usize],
 }
 
-fn iou(a: &[f64; 4], b: &[f64; 4]) -> f64 {
-    let ix = (a[2].min(b[2]) - a[0].max(b[0])).max(0.0);
-    let iy = (a[3].min(b[3]) - a[1].max(b[1])).max(0.0);
-    let inter = ix * iy;
-    let area = |r: &[f64; 4]| (r[2] - r[0]).max(0.0) * (r[3] - r[1]).max(0.0);
-    let union = area(a) + area(b) - inter;
-    if union <= 0.0 {
-        0.0
-    } else {
-        inter / union
-    }
-}
-
 /// Per patch: the box of its cells' centres within the cut's domain, and its cells in and
 /// out of the domain.
 type PatchStats = (Vec<[f64; 4]>, Vec<usize>, Vec<usize>);
@@ -334,7 +321,7 @@ pub fn choose(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4]) -> Ch
         let tin: usize = set.iter().map(|&k| inside[k]).sum();
         let tout: usize = set.iter().map(|&k| outside[k]).sum();
         let spill = tout as f64 / (tin + tout).max(1) as f64;
-        iou(&union_box(set, &bbox), roi) - SPILL_PENALTY * spill
+        crate::geometry::box_iou(&union_box(set, &bbox), roi) - SPILL_PENALTY * spill
     };
     let seeded: Vec<usize> = at
         .seeds
