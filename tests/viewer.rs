@@ -90,7 +90,17 @@ fn a_replay_logs_every_entity_of_the_contract_on_frame_and_log_time() {
             ],
         ),
         (paths::RGB, &["EncodedImage:blob"]),
-        (paths::DEPTH, &["DepthImage:buffer", "DepthImage:meter"]),
+        // At the sensor's own resolution, placed on the color image by a scale.
+        (
+            paths::DEPTH,
+            &[
+                "DepthImage:buffer",
+                "DepthImage:format",
+                "DepthImage:meter",
+                "Transform3D:scale",
+                "Transform3D:translation",
+            ],
+        ),
         (paths::MASK, &["SegmentationImage:buffer"]),
         (paths::DETECTION, &["Boxes2D:half_sizes", "Boxes2D:labels"]),
         (

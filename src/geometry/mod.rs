@@ -58,6 +58,14 @@ impl Intrinsics {
         }
     }
 
+    /// Where this camera's pixels land in `other`'s, for two cameras that share their optical
+    /// centre and axes: `u' = sx·u + tx`, `v' = sy·v + ty` (pixel centres at integers), as
+    /// `[sx, sy, tx, ty]`.
+    pub fn pixels_in(&self, other: &Intrinsics) -> [f64; 4] {
+        let (sx, sy) = (other.fx / self.fx, other.fy / self.fy);
+        [sx, sy, other.cx - sx * self.cx, other.cy - sy * self.cy]
+    }
+
     pub fn contains(&self, u: f64, v: f64) -> bool {
         u >= -0.5 && v >= -0.5 && u < self.width as f64 - 0.5 && v < self.height as f64 - 0.5
     }
@@ -172,6 +180,30 @@ mod tests {
             cx: 319.5,
             cy: 239.5,
         }
+    }
+
+    #[test]
+    fn a_scaled_camera_maps_its_pixels_back_by_the_scale_alone() {
+        let color = Intrinsics {
+            width: 1920,
+            height: 1440,
+            fx: 1400.0,
+            fy: 1390.0,
+            cx: 955.0,
+            cy: 722.0,
+        };
+        let depth = color.scaled_to(256, 192);
+        let [sx, sy, tx, ty] = depth.pixels_in(&color);
+        assert!((sx - 7.5).abs() < 1e-12 && (sy - 7.5).abs() < 1e-12);
+        // Pixel centres: the depth pixel's centre lies at the centre of its 7.5 x 7.5 block.
+        assert!(
+            (tx - 3.25).abs() < 1e-9 && (ty - 3.25).abs() < 1e-9,
+            "{tx} {ty}"
+        );
+        // A ray through a depth pixel meets the color image where the map puts it.
+        let p = depth.back_project(100.0, 50.0, 0.8);
+        let (u, v) = color.project(&p).unwrap();
+        assert!((u - (sx * 100.0 + tx)).abs() < 1e-9 && (v - (sy * 50.0 + ty)).abs() < 1e-9);
     }
 
     #[test]

@@ -7,7 +7,6 @@
 use std::path::Path;
 
 use anyhow::Context as _;
-use rayon::prelude::*;
 use rerun::blueprint::{
     Blueprint, BlueprintActivation, BlueprintPanel, Horizontal, SelectionPanel, Spatial2DView,
     Spatial3DView, Tabs, TextDocumentView, TextLogView, TimePanel, TimeSeriesView, Vertical,
@@ -171,6 +170,32 @@ pub fn write_layout(path: &Path) -> anyhow::Result<()> {
     Ok(())
 }
 
+/// How a frame's depth goes to the viewer.
+pub enum DepthShown<'a> {
+    /// At the sensor's own resolution, placed on the color image by `[sx, sy, tx, ty]`
+    /// ([`Intrinsics::pixels_in`](crate::geometry::Intrinsics::pixels_in)): the two cameras
+    /// share their optical centre, so a scale and an offset are exact.
+    Own {
+        depth: &'a crate::geometry::DepthMap,
+        in_color: [f64; 4],
+    },
+    /// Registered to the color pixels: the depth camera sits apart from the color camera (an
+    /// extrinsic), so each point lands where its own parallax puts it.
+    Registered(crate::geometry::DepthMap),
+}
+
+impl<'a> DepthShown<'a> {
+    pub fn of(frame: &'a RgbdFrame) -> Self {
+        match frame.color_from_depth {
+            None => DepthShown::Own {
+                depth: &frame.depth,
+                in_color: frame.depth_k.pixels_in(&frame.color_k),
+            },
+            Some(_) => DepthShown::Registered(frame.depth_in_color()),
+        }
+    }
+}
+
 /// Logs stage outputs to a recording.
 pub struct Viewer {
     pub rec: RecordingStream,
@@ -231,12 +256,12 @@ impl Viewer {
             .set_timestamp_nanos_since_epoch(TIMELINE_LOG_TIME, log_time_ns as i64);
     }
 
-    /// Camera (pinhole and pose), color and depth registered to color pixels.
+    /// Camera (pinhole and pose), color, and depth as [`DepthShown`] says.
     pub fn frame(
         &self,
         frame: &RgbdFrame,
         color_encoded: Option<&[u8]>,
-        depth_in_color: &crate::geometry::DepthMap,
+        depth: DepthShown<'_>,
     ) -> anyhow::Result<()> {
         self.at(frame.index, frame.log_time_ns);
         let k = &frame.color_k;
@@ -288,21 +313,43 @@ impl Viewer {
                 )
                 .map_err(err)?,
         }
-        // Millimetres, rows in parallel; the float-to-int cast saturates at 0 and 65535.
-        let w = depth_in_color.width.max(1) as usize;
-        let mut mm = vec![0u8; depth_in_color.data.len() * 2];
-        mm.par_chunks_mut(2 * w)
-            .zip(depth_in_color.data.par_chunks(w))
-            .for_each(|(out, row)| {
-                for (o, z) in out.chunks_exact_mut(2).zip(row) {
-                    o.copy_from_slice(&((z * 1000.0 + 0.5) as u16).to_ne_bytes());
-                }
-            });
+        // The depth pixels' place on the color image: Rerun's pixel (i, j) spans [i, i+1), so
+        // a centre at integer u lies at u + 0.5 there.
+        let (map, registered);
+        let depth = match depth {
+            DepthShown::Own { depth, in_color } => {
+                map = in_color;
+                depth
+            }
+            DepthShown::Registered(d) => {
+                (map, registered) = ([1.0, 1.0, 0.0, 0.0], d);
+                &registered
+            }
+        };
+        let [sx, sy, tx, ty] = map;
         self.rec
             .log(
                 paths::DEPTH,
-                &rerun::DepthImage::from_gray16(mm, [depth_in_color.width, depth_in_color.height])
-                    .with_meter(1000.0),
+                &rerun::Transform3D::from_translation_scale(
+                    [
+                        (tx + 0.5 - 0.5 * sx) as f32,
+                        (ty + 0.5 - 0.5 * sy) as f32,
+                        0.0,
+                    ],
+                    rerun::Scale3D::from([sx as f32, sy as f32, 1.0]),
+                ),
+            )
+            .map_err(err)?;
+        // Millimetres; the float-to-int cast saturates at 0 and 65535.
+        let mm: Vec<u8> = depth
+            .data
+            .iter()
+            .flat_map(|z| ((z * 1000.0 + 0.5) as u16).to_ne_bytes())
+            .collect();
+        self.rec
+            .log(
+                paths::DEPTH,
+                &rerun::DepthImage::from_gray16(mm, [depth.width, depth.height]).with_meter(1000.0),
             )
             .map_err(err)?;
         Ok(())
@@ -562,7 +609,7 @@ impl Recorder for ViewerRecorder {
     fn frame(&mut self, frame: &RgbdFrame) -> anyhow::Result<()> {
         // JPEG and PNG frames go in as they are; raw frames as pixels.
         let encoded = frame.color_encoded.as_ref().map(|e| e.bytes.as_slice());
-        self.viewer.frame(frame, encoded, &frame.depth_in_color())
+        self.viewer.frame(frame, encoded, DepthShown::of(frame))
     }
 
     fn detection(&mut self, frame: &RgbdFrame, det: &Detection, label: &str) -> anyhow::Result<()> {
@@ -672,5 +719,57 @@ impl Recorder for ViewerRecorder {
 
     fn finish(self: Box<Self>) -> anyhow::Result<()> {
         self.viewer.finish()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{DepthMap, Intrinsics};
+
+    fn frame(color_from_depth: Option<nalgebra::Isometry3<f64>>) -> RgbdFrame {
+        let color_k = Intrinsics {
+            width: 640,
+            height: 480,
+            fx: 532.6,
+            fy: 532.6,
+            cx: 319.5,
+            cy: 239.5,
+        };
+        let depth_k = color_k.scaled_to(256, 192);
+        let mut depth = DepthMap::new(256, 192);
+        depth.data.fill(0.8);
+        RgbdFrame {
+            index: 0,
+            pair: 0,
+            log_time_ns: 0,
+            color: image::RgbImage::new(640, 480),
+            color_k,
+            color_encoded: None,
+            depth,
+            depth_k,
+            color_from_depth,
+            world_from_camera: None,
+            color_frame_id: "camera".into(),
+            source: Vec::new(),
+        }
+    }
+
+    #[test]
+    fn depth_goes_at_its_own_resolution_unless_the_cameras_sit_apart() {
+        // One optical centre: the sensor's 256 x 192, scaled by 2.5 onto the color image.
+        let f = frame(None);
+        let DepthShown::Own { depth, in_color } = DepthShown::of(&f) else {
+            panic!("registered although the cameras share their centre");
+        };
+        assert_eq!((depth.width, depth.height), (256, 192));
+        assert!((in_color[0] - 2.5).abs() < 1e-9 && (in_color[1] - 2.5).abs() < 1e-9);
+        // A baseline between them: registered, at the color resolution.
+        let apart = nalgebra::Isometry3::translation(0.015, 0.0, 0.0);
+        let f = frame(Some(apart));
+        let DepthShown::Registered(d) = DepthShown::of(&f) else {
+            panic!("placed by a scale although the cameras sit 15 mm apart");
+        };
+        assert_eq!((d.width, d.height), (640, 480));
     }
 }
