@@ -180,6 +180,31 @@ impl PlacedMask {
             && self.crop.get(x - self.x0, y - self.y0)
     }
 
+    /// The full grid's [x0, x1) × [y0, y1) as a mask of its own.
+    pub fn window(&self, x0: u32, y0: u32, x1: u32, y1: u32) -> Mask {
+        let mut out = Mask::new(x1.saturating_sub(x0), y1.saturating_sub(y0));
+        // The crop's rows and columns that fall inside the window.
+        let (cx0, cx1) = (self.x0.max(x0), (self.x0 + self.crop.width).min(x1));
+        let (cy0, cy1) = (self.y0.max(y0), (self.y0 + self.crop.height).min(y1));
+        if cx0 >= cx1 {
+            return out;
+        }
+        for y in cy0..cy1 {
+            let src = ((y - self.y0) * self.crop.width + (cx0 - self.x0)) as usize;
+            let dst = ((y - y0) * out.width + (cx0 - x0)) as usize;
+            let n = (cx1 - cx0) as usize;
+            out.data[dst..dst + n].copy_from_slice(&self.crop.data[src..src + n]);
+        }
+        out
+    }
+
+    /// The set pixels' box on the full grid, [x0, y0, x1, y1) (None when empty).
+    pub fn bbox(&self) -> Option<[u32; 4]> {
+        self.crop
+            .bbox()
+            .map(|[a, b, c, d]| [a + self.x0, b + self.y0, c + self.x0, d + self.y0])
+    }
+
     /// The mask on the full grid.
     pub fn full(&self) -> Mask {
         let mut m = Mask::new(self.width, self.height);
@@ -275,18 +300,34 @@ pub fn register_depth(
     color_k: &Intrinsics,
     color_from_depth: Option<&Isometry3<f64>>,
 ) -> DepthMap {
+    let all = [0, 0, color_k.width, color_k.height];
+    register_depth_in(depth, depth_k, color_k, color_from_depth, all)
+}
+
+/// [`register_depth`] filled only inside `window` = [x0, y0, x1, y1) of the color image (the
+/// rest reads 0, no depth): inside it the values are those of the whole registration. A stage
+/// that looks at one object's box pays for that box alone.
+pub fn register_depth_in(
+    depth: &DepthMap,
+    depth_k: &Intrinsics,
+    color_k: &Intrinsics,
+    color_from_depth: Option<&Isometry3<f64>>,
+    window: [u32; 4],
+) -> DepthMap {
     let (w, h) = (color_k.width, color_k.height);
+    let [wx0, wy0] = [window[0].min(w), window[1].min(h)];
+    let [wx1, wy1] = [window[2].clamp(wx0, w), window[3].clamp(wy0, h)];
     let mut out = DepthMap::new(w, h);
     match color_from_depth {
         None => {
-            let col: Vec<Option<u32>> = (0..w)
+            let col: Vec<Option<u32>> = (wx0..wx1)
                 .map(|u| {
                     let x = (u as f64 - color_k.cx) / color_k.fx;
                     let du = (depth_k.fx * x + depth_k.cx).round();
                     (du >= 0.0 && du < depth.width as f64).then_some(du as u32)
                 })
                 .collect();
-            let row: Vec<Option<u32>> = (0..h)
+            let row: Vec<Option<u32>> = (wy0..wy1)
                 .map(|v| {
                     let y = (v as f64 - color_k.cy) / color_k.fy;
                     let dv = (depth_k.fy * y + depth_k.cy).round();
@@ -296,11 +337,12 @@ pub fn register_depth(
             let dw = depth.width as usize;
             out.data
                 .par_chunks_mut(w.max(1) as usize)
+                .skip(wy0 as usize)
                 .zip(&row)
                 .for_each(|(dst, dv)| {
                     let Some(dv) = dv else { return };
                     let src = &depth.data[*dv as usize * dw..(*dv as usize + 1) * dw];
-                    for (d, du) in dst.iter_mut().zip(&col) {
+                    for (d, du) in dst[wx0 as usize..].iter_mut().zip(&col) {
                         if let Some(du) = du {
                             *d = src[*du as usize];
                         }
@@ -326,7 +368,11 @@ pub fn register_depth(
                     let zc = p.z as f32;
                     for y in v0..v0 + footprint {
                         for x in u0..u0 + footprint {
-                            if x < 0 || y < 0 || x >= w as i64 || y >= h as i64 {
+                            if x < wx0 as i64
+                                || y < wy0 as i64
+                                || x >= wx1 as i64
+                                || y >= wy1 as i64
+                            {
                                 continue;
                             }
                             let cur = out.get(x as u32, y as u32);
@@ -380,6 +426,44 @@ mod tests {
     }
 
     #[test]
+    fn a_window_of_the_registration_is_the_registration_there_and_empty_elsewhere() {
+        let mut rng = crate::geometry::Rng::new(7);
+        let depth_k = k().scaled_to(64, 48);
+        let mut small = DepthMap::new(64, 48);
+        let mut full = DepthMap::new(640, 480);
+        for d in [&mut small, &mut full] {
+            for z in d.data.iter_mut() {
+                *z = if rng.f64() < 0.1 {
+                    0.0
+                } else {
+                    0.5 + rng.f64() as f32
+                };
+            }
+        }
+        let t = Isometry3::translation(-0.03, 0.01, 0.0);
+        let window = [101, 57, 333, 290];
+        for (depth, dk, extr) in [(&small, depth_k, None), (&full, k(), Some(&t))] {
+            let whole = register_depth(depth, &dk, &k(), extr);
+            let part = register_depth_in(depth, &dk, &k(), extr, window);
+            let mut filled = 0;
+            for y in 0..480 {
+                for x in 0..640 {
+                    let inside = x >= window[0] && x < window[2] && y >= window[1] && y < window[3];
+                    let want = if inside { whole.get(x, y) } else { 0.0 };
+                    assert_eq!(
+                        part.get(x, y),
+                        want,
+                        "({x}, {y}) extrinsic {}",
+                        extr.is_some()
+                    );
+                    filled += usize::from(inside && want > 0.0);
+                }
+            }
+            assert!(filled > 25_000, "{filled}");
+        }
+    }
+
+    #[test]
     fn erosion_removes_r_pixels_per_side() {
         let mut m = Mask::new(20, 20);
         for y in 5..15 {
@@ -390,6 +474,34 @@ mod tests {
         let e = m.erode(2);
         assert_eq!(e.bbox(), Some([4, 7, 16, 13]));
         assert_eq!(m.erode(6).count(), 0);
+    }
+
+    #[test]
+    fn a_window_of_a_placed_mask_is_the_same_window_of_the_full_mask() {
+        let mut m = Mask::new(30, 20);
+        for (x, y) in [(3, 4), (10, 4), (7, 15), (29, 19), (12, 9)] {
+            m.data[y * 30 + x] = true;
+        }
+        let p = PlacedMask::from_mask(&m);
+        assert_eq!(p.bbox(), m.bbox());
+        for (x0, y0, x1, y1) in [
+            (0, 0, 30, 20),
+            (5, 2, 14, 16),
+            (11, 8, 30, 20),
+            (20, 0, 25, 3),
+        ] {
+            let w = p.window(x0, y0, x1, y1);
+            assert_eq!((w.width, w.height), (x1 - x0, y1 - y0));
+            for y in y0..y1 {
+                for x in x0..x1 {
+                    assert_eq!(
+                        w.get(x - x0, y - y0),
+                        m.get(x, y),
+                        "({x}, {y}) in {x0},{y0}"
+                    );
+                }
+            }
+        }
     }
 
     #[test]

@@ -26,11 +26,14 @@ use crate::contracts::{
     DepthSource, Detection, ExtremePoint, FrameOutput, Fused, RgbdFrame, ScaleMethod, ScaleResult,
     Warning, WarningCode, WarningStage, Warnings,
 };
+use crate::geometry::raster::{register_depth_in, PlacedMask};
 use crate::geometry::{median, DepthMap, Intrinsics, Mask, Plane};
 
 pub const EROSION_PX: u32 = 5;
 /// Half-size of the depth patch (5x5).
 pub const PATCH_HALF: i64 = 2;
+/// How far beyond the mask's box [`measure`] reads depth: the erosion and the widest patch.
+const READ_MARGIN: u32 = EROSION_PX + 2 * PATCH_HALF as u32 + 2;
 
 /// Depth at a color pixel: median of the non-zero values in a (2h+1)² patch.
 fn patch_depth(depth: &DepthMap, u: f64, v: f64, half: i64) -> Option<f64> {
@@ -47,18 +50,6 @@ fn patch_depth(depth: &DepthMap, u: f64, v: f64, half: i64) -> Option<f64> {
         }
     }
     median(&mut vals)
-}
-
-/// The part of a mask inside [x0, x1) × [y0, y1).
-fn crop_mask(mask: &Mask, x0: u32, y0: u32, x1: u32, y1: u32) -> Mask {
-    let (w, h) = (x1 - x0, y1 - y0);
-    let mut out = Mask::new(w, h);
-    for y in 0..h {
-        let src = ((y0 + y) * mask.width + x0) as usize;
-        out.data[(y * w) as usize..((y + 1) * w) as usize]
-            .copy_from_slice(&mask.data[src..src + w as usize]);
-    }
-    out
 }
 
 /// The four extreme points of a mask; each is the middle of the pixels on its extreme row or
@@ -86,7 +77,7 @@ fn extremes(mask: &Mask) -> Option<[[f64; 2]; 4]> {
 /// Measures one frame. `mask` and `depth` are on the color pixel grid.
 pub fn measure(
     frame: usize,
-    mask: &Mask,
+    mask: &PlacedMask,
     depth: &DepthMap,
     k: &Intrinsics,
     plane: &Plane,
@@ -96,13 +87,13 @@ pub fn measure(
     let Some(bb) = mask.bbox() else {
         return Err("the mask is empty".into());
     };
-    let margin = EROSION_PX + 2 * PATCH_HALF as u32 + 2;
+    let margin = READ_MARGIN;
     let (x0, y0) = (bb[0].saturating_sub(margin), bb[1].saturating_sub(margin));
     let (x1, y1) = (
         (bb[2] + margin).min(mask.width),
         (bb[3] + margin).min(mask.height),
     );
-    let crop = crop_mask(mask, x0, y0, x1, y1);
+    let crop = mask.window(x0, y0, x1, y1);
     let total = crop.count();
     // Depth validity inside the (uneroded) mask.
     let h_min = min_height(plane_threshold_m);
@@ -313,13 +304,27 @@ pub fn measure_frames(
 }
 
 fn measure_frame(f: &RgbdFrame, det: &Detection) -> (Option<ScaleResult>, Option<Warning>) {
-    let depth_color = f.depth_in_color();
+    // Depth in color pixels where `measure` reads it: the mask's box and its margin.
+    let m = &det.mask_color;
+    let window = [
+        m.x0.saturating_sub(READ_MARGIN),
+        m.y0.saturating_sub(READ_MARGIN),
+        m.x0 + m.crop.width + READ_MARGIN,
+        m.y0 + m.crop.height + READ_MARGIN,
+    ];
+    let depth_color = register_depth_in(
+        &f.depth,
+        &f.depth_k,
+        &f.color_k,
+        f.color_from_depth.as_ref(),
+        window,
+    );
     let warn = |code, message: String| {
         Some(Warning::new(WarningStage::Scale, code, message).at_frame(f.index))
     };
     match measure(
         f.index,
-        &det.mask_color.full(),
+        &det.mask_color,
         &depth_color,
         &f.color_k,
         &det.plane,
@@ -476,7 +481,15 @@ mod tests {
     #[test]
     fn extents_add_back_the_erosion() {
         let (mask, depth, plane) = scene(0.5);
-        let r = measure(0, &mask, &depth, &k(), &plane, 0.005).unwrap();
+        let r = measure(
+            0,
+            &PlacedMask::from_mask(&mask),
+            &depth,
+            &k(),
+            &plane,
+            0.005,
+        )
+        .unwrap();
         // 40 px at 0.5 m and f = 200: 0.1 m; 80 px: 0.2 m.
         let x = r.extent_x_m.unwrap();
         let y = r.extent_y_m.unwrap();
@@ -491,7 +504,15 @@ mod tests {
     #[test]
     fn depth_through_the_object_is_flagged_and_falls_back_to_the_plane() {
         let (mask, depth, plane) = scene(1.0);
-        let r = measure(0, &mask, &depth, &k(), &plane, 0.005).unwrap();
+        let r = measure(
+            0,
+            &PlacedMask::from_mask(&mask),
+            &depth,
+            &k(),
+            &plane,
+            0.005,
+        )
+        .unwrap();
         assert!(r.through_object);
         assert_eq!(r.method, ScaleMethod::PlaneFootprint);
         assert_eq!(r.min_x.depth_source, Some(DepthSource::Plane));
