@@ -51,11 +51,13 @@ fn main() {
         .into_iter()
         .map(|f| f.expect("frame"))
         .collect();
+    // Decoded before the clock starts: what is timed below is the resizing and encoding.
+    let colors: Vec<&image::RgbImage> = frames.iter().map(|f| f.color.pixels().unwrap()).collect();
     println!(
         "capture: {} frames of {}x{}",
         frames.len(),
-        frames[0].color.width(),
-        frames[0].color.height()
+        colors[0].width(),
+        colors[0].height()
     );
 
     // Prompt images: a frame resized to 1024 px and JPEG-encoded, as every Stage 2 frame is;
@@ -63,9 +65,9 @@ fn main() {
     let mut encode = Vec::new();
     let mut images = Vec::new();
     for _ in 0..3 {
-        for f in &frames {
+        for (f, color) in frames.iter().zip(&colors) {
             let t = Instant::now();
-            let im = agent::frame_image(&f.color, 1024, format!("frame {}", f.index)).unwrap();
+            let im = agent::frame_image(color, 1024, format!("frame {}", f.index)).unwrap();
             encode.push(t.elapsed());
             if images.len() < frames.len() {
                 images.push(im);
@@ -73,10 +75,10 @@ fn main() {
         }
     }
     let mut bbox = Vec::new();
-    for f in &frames {
+    for color in &colors {
         let t = Instant::now();
         let img = physquant::pipeline::prompt::bbox_image(
-            &f.color,
+            color,
             [700.0, 500.0, 1250.0, 1050.0],
             "mug",
             1024,

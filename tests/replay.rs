@@ -477,3 +477,61 @@ fn synthetic_captures_of_the_default_length_come_out_within_three_percent() {
         }
     }
 }
+
+#[test]
+fn a_frame_cut_short_is_skipped_with_a_warning_though_its_pixels_are_never_decoded() {
+    use physquant::capture::writer::{CaptureWriter, DepthEncoding, FrameOut};
+    use physquant::pipeline::FrameSource;
+    let tmp = crate::common::TempDir::new("cut-short");
+    let whole = render(
+        tmp.path(),
+        "whole",
+        ShapeKind::Box,
+        &[0.1, 0.06, 0.05],
+        0.5,
+        3,
+    );
+    // The same capture with frame 6's JPEG cut in half (a partly written frame): its header
+    // is intact, its end-of-image marker is gone.
+    let cap = Capture::open(&whole, &CaptureOptions::default()).unwrap();
+    let cut = tmp.path().join("cut.mcap");
+    let mut w = CaptureWriter::create(&cut, cap.meta(), DepthEncoding::Millimetres).unwrap();
+    for i in 0..cap.frame_count() {
+        let f = cap.load_frame(i).unwrap();
+        let jpeg = &f.color.encoded_image().expect("JPEG frames").bytes;
+        let bytes = if i == 6 {
+            &jpeg[..jpeg.len() / 2]
+        } else {
+            &jpeg[..]
+        };
+        w.frame(&FrameOut {
+            log_time_ns: f.log_time_ns,
+            color: bytes,
+            color_format: "jpeg",
+            color_k: &f.color_k,
+            depth: &f.depth,
+            depth_k: &f.depth_k,
+            world_from_camera: f.world_from_camera.as_ref(),
+        })
+        .unwrap();
+    }
+    w.finish().unwrap();
+    // Without a prompt or a model no stage needs frame 6's pixels; it is still refused.
+    let settings = ReplaySettings {
+        frames: Some(cap.frame_count()),
+        ..ReplaySettings::default()
+    };
+    let s = replay(&cut, &settings);
+    assert!(!s.frames_used.contains(&6), "{:?}", s.frames_used);
+    assert_eq!(s.frames_used.len(), cap.frame_count() - 1);
+    let w = s
+        .warnings
+        .iter()
+        .find(|w| w.code == WarningCode::FrameUnreadable)
+        .expect("a frame_unreadable warning");
+    assert!(
+        w.message.contains("frame 6") && w.message.contains("cut short"),
+        "{}",
+        w.message
+    );
+}

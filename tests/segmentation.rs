@@ -184,7 +184,7 @@ fn segment(file: &str, roi: [f64; 4]) -> (Mask, image::RgbImage) {
         .unwrap()
         .remove(0)
         .expect("a detection");
-    (d.mask_color.full(), frame.color)
+    (d.mask_color.full(), frame.color.pixels().unwrap().clone())
 }
 
 #[test]
@@ -367,7 +367,7 @@ fn in_clutter_the_box_gets_its_own_object_and_not_its_neighbours() {
             let m = d.mask_color.full();
             artifact(
                 &format!("tabletop-{}{tag}", c.name),
-                &frame.color,
+                frame.color.pixels().unwrap(),
                 &m,
                 &Mask::new(m.width, m.height),
                 roi,

@@ -373,6 +373,53 @@ pub fn compressed_payload(kind: MessageKind, data: &Bytes) -> Option<Vec<u8>> {
     known.then_some(bytes)
 }
 
+/// How far from its end an image's end marker may lie (encoders may pad after it).
+const TRAILER_SEARCH: usize = 1024;
+
+/// The size a JPEG or PNG declares in its header, read without decoding it. Larger than
+/// physquant decodes is an error, as in [`compressed_image`], and so is an image cut short
+/// (no end-of-image marker: JPEG's EOI, PNG's IEND, near its end), the usual damage of a
+/// partly written frame. Damage inside the coded data shows only when it is decoded (and in
+/// `inspect --check`, which decodes every message).
+pub fn compressed_dimensions(data: &[u8]) -> Result<(u32, u32), String> {
+    let tail = &data[data.len().saturating_sub(TRAILER_SEARCH)..];
+    let (fmt, end, name): (_, &[u8], _) = if data.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        (
+            image::ImageFormat::Jpeg,
+            &[0xFF, 0xD9],
+            "JPEG's end-of-image marker (FF D9)",
+        )
+    } else if data.starts_with(b"\x89PNG\r\n\x1a\n") {
+        (image::ImageFormat::Png, b"IEND", "PNG's IEND chunk")
+    } else {
+        return Err(format!("the {} bytes are neither JPEG nor PNG", data.len()));
+    };
+    if !tail.windows(end.len()).any(|w| w == end) {
+        return Err(format!(
+            "the image is cut short: the {} bytes do not end with {name}",
+            data.len()
+        ));
+    }
+    let (w, h) = image::ImageReader::with_format(std::io::Cursor::new(data), fmt)
+        .into_dimensions()
+        .map_err(|e| format!("cannot read the header of the {} bytes: {e}", data.len()))?;
+    if w == 0 || h == 0 || w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE {
+        return Err(format!(
+            "its header says {w}x{h} (at most {MAX_IMAGE_SIDE} a side, at least 1)"
+        ));
+    }
+    Ok((w, h))
+}
+
+/// A JPEG or PNG color image to RGB pixels: the decoder a frame's color uses when a stage
+/// first asks for its pixels (the same decoding as [`compressed_image`]).
+pub fn color_pixels(data: &[u8]) -> Result<image::RgbImage, String> {
+    match compressed_image("", data)? {
+        ImageData::Color(c) => Ok(c),
+        ImageData::Depth(_) => Err("a 16-bit image, not color".into()),
+    }
+}
+
 /// Decodes raw pixels. `step` is the row stride in bytes.
 pub fn raw_image(
     width: u32,

@@ -22,8 +22,8 @@ use crate::contracts::capture::CAPTURE_METADATA;
 use crate::contracts::frame::SourceChannel;
 use crate::contracts::run::{RunRecord, RUN_METADATA};
 use crate::contracts::{
-    CaptureMeta, EncodedImage, ImageFormat, RgbdFrame, SourceMessage, Warning, WarningCode,
-    WarningStage,
+    CaptureMeta, EncodedImage, FrameColor, ImageFormat, RgbdFrame, SourceMessage, Warning,
+    WarningCode, WarningStage,
 };
 use crate::geometry::Intrinsics;
 use crate::mcapio::read::{McapSource, MsgLoc, ReadError};
@@ -247,13 +247,39 @@ impl Capture {
                 .map_err(|e| format!("{}: {e}", where_(loc)))
         };
         let cdata = read(&pair.color)?;
-        let color = decode::decode_image(self.color.kind, &cdata)
-            .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
-        let ImageData::Color(color_img) = color.image else {
-            return Err(format!(
-                "{}: the color topic carries depth",
-                where_(&pair.color)
-            ));
+        // A JPEG or PNG is decoded when a stage first asks for its pixels; its header is read
+        // here (its size sets the intrinsics, and a broken header fails the frame now).
+        let (color_img, color_frame_id) = match decode::compressed_payload(self.color.kind, &cdata)
+        {
+            Some(bytes) => {
+                let header = decode::image_header(self.color.kind, &cdata)
+                    .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
+                let size = decode::compressed_dimensions(&bytes)
+                    .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
+                let format = if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
+                    ImageFormat::Jpeg
+                } else {
+                    ImageFormat::Png
+                };
+                let color = FrameColor::encoded(
+                    EncodedImage { format, bytes },
+                    size,
+                    decode::color_pixels,
+                    where_(&pair.color),
+                );
+                (color, header.frame_id)
+            }
+            None => {
+                let color = decode::decode_image(self.color.kind, &cdata)
+                    .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
+                let ImageData::Color(img) = color.image else {
+                    return Err(format!(
+                        "{}: the color topic carries depth",
+                        where_(&pair.color)
+                    ));
+                };
+                (FrameColor::decoded(img), color.frame_id)
+            }
         };
         let ddata = read(&depth_loc)?;
         let depth = decode::decode_image(self.depth.kind, &ddata)
@@ -286,7 +312,7 @@ impl Capture {
         if !self.poses.is_empty() {
             let tfs = self.transforms_near(t, 100_000_000);
             let tree = TfTree::new(&tfs, t);
-            let cf = color.frame_id.as_str();
+            let cf = color_frame_id.as_str();
             let df = depth.frame_id.as_str();
             if !cf.is_empty() && !df.is_empty() && cf != df {
                 color_from_depth = tree.relative(cf, df);
@@ -303,17 +329,7 @@ impl Capture {
             depth_k,
             color_from_depth,
             world_from_camera,
-            color_frame_id: color.frame_id,
-            color_encoded: decode::compressed_payload(self.color.kind, &cdata).map(|bytes| {
-                EncodedImage {
-                    format: if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
-                        ImageFormat::Jpeg
-                    } else {
-                        ImageFormat::Png
-                    },
-                    bytes,
-                }
-            }),
+            color_frame_id,
             source: self.source_messages(index, &read)?,
         })
     }

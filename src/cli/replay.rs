@@ -159,7 +159,8 @@ fn check_prompt_in_image(
         // An unreadable first frame is reported by the run itself.
         return Ok(());
     };
-    let (w, h) = (first.color.width() as f64, first.color.height() as f64);
+    let (w, h) = first.color.dimensions();
+    let (w, h) = (w as f64, h as f64);
     if let Some(r) = roi {
         if r[2] <= 0.0 || r[3] <= 0.0 || r[0] >= w || r[1] >= h {
             return Err(usage(format!(

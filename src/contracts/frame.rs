@@ -4,7 +4,7 @@
 //! the capture.
 
 use std::collections::BTreeMap;
-use std::sync::Arc;
+use std::sync::{Arc, OnceLock};
 
 use bytes::Bytes;
 use image::RgbImage;
@@ -46,6 +46,102 @@ pub struct EncodedImage {
     pub bytes: Vec<u8>,
 }
 
+/// A JPEG or PNG color image to pixels (the capture adapter's decoder), or why not.
+pub type ColorDecoder = fn(&[u8]) -> Result<RgbImage, String>;
+
+/// The color image of a frame cannot be decoded.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+#[error("{origin}: the color image cannot be decoded: {reason}")]
+pub struct ColorError {
+    /// Where the image came from (topic and log time).
+    pub origin: String,
+    pub reason: String,
+}
+
+/// A frame's color image. A JPEG or PNG stays encoded until a stage asks for its pixels, and
+/// is then decoded once: detection by depth, the viewer and the run file never do (they take
+/// the encoded bytes), so a replay decodes only the frames whose pixels something looks at.
+#[derive(Debug, Clone)]
+pub struct FrameColor {
+    width: u32,
+    height: u32,
+    encoded: Option<EncodedImage>,
+    decoder: Option<ColorDecoder>,
+    origin: String,
+    pixels: OnceLock<Result<RgbImage, ColorError>>,
+}
+
+impl FrameColor {
+    /// Pixels already decoded (raw frames, or an image made here).
+    pub fn decoded(img: RgbImage) -> Self {
+        let pixels = OnceLock::new();
+        let (width, height) = img.dimensions();
+        let _ = pixels.set(Ok(img));
+        Self {
+            width,
+            height,
+            encoded: None,
+            decoder: None,
+            origin: String::new(),
+            pixels,
+        }
+    }
+
+    /// An encoded image whose header gave its size; `origin` names it in a decoding error.
+    pub fn encoded(
+        image: EncodedImage,
+        (width, height): (u32, u32),
+        decoder: ColorDecoder,
+        origin: String,
+    ) -> Self {
+        Self {
+            width,
+            height,
+            encoded: Some(image),
+            decoder: Some(decoder),
+            origin,
+            pixels: OnceLock::new(),
+        }
+    }
+
+    pub fn dimensions(&self) -> (u32, u32) {
+        (self.width, self.height)
+    }
+
+    /// The image as it was encoded in the capture, when it was JPEG or PNG.
+    pub fn encoded_image(&self) -> Option<&EncodedImage> {
+        self.encoded.as_ref()
+    }
+
+    /// The pixels, decoded on the first call (a decoded size other than the header's is an
+    /// error: every stage measures in the header's pixels).
+    pub fn pixels(&self) -> Result<&RgbImage, ColorError> {
+        self.pixels
+            .get_or_init(|| {
+                let fail = |reason: String| ColorError {
+                    origin: self.origin.clone(),
+                    reason,
+                };
+                let (Some(e), Some(decode)) = (&self.encoded, self.decoder) else {
+                    return Err(fail("no pixels and no encoded image".into()));
+                };
+                let img = decode(&e.bytes).map_err(fail)?;
+                if img.dimensions() != (self.width, self.height) {
+                    return Err(fail(format!(
+                        "decoded to {}x{}, its header says {}x{}",
+                        img.width(),
+                        img.height(),
+                        self.width,
+                        self.height
+                    )));
+                }
+                Ok(img)
+            })
+            .as_ref()
+            .map_err(Clone::clone)
+    }
+}
+
 /// The channel a source message was read from, as the capture declares it.
 #[derive(Debug, Clone, PartialEq)]
 pub struct SourceChannel {
@@ -78,10 +174,8 @@ pub struct RgbdFrame {
     /// Which pair of the capture it is (the capture's own numbering).
     pub pair: usize,
     pub log_time_ns: u64,
-    pub color: RgbImage,
+    pub color: FrameColor,
     pub color_k: Intrinsics,
-    /// The color image as it was encoded in the capture, when it was JPEG or PNG.
-    pub color_encoded: Option<EncodedImage>,
     /// Depth in metres at the depth sensor's resolution; 0 = no depth.
     pub depth: DepthMap,
     pub depth_k: Intrinsics,
@@ -104,5 +198,49 @@ impl RgbdFrame {
             &self.color_k,
             self.color_from_depth.as_ref(),
         )
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn gray_4x3(_: &[u8]) -> Result<RgbImage, String> {
+        Ok(RgbImage::from_pixel(4, 3, image::Rgb([9, 9, 9])))
+    }
+
+    fn broken(_: &[u8]) -> Result<RgbImage, String> {
+        Err("bad Huffman code".into())
+    }
+
+    fn jpeg() -> EncodedImage {
+        EncodedImage {
+            format: ImageFormat::Jpeg,
+            bytes: vec![0xFF, 0xD8, 0xFF, 0xD9],
+        }
+    }
+
+    #[test]
+    fn encoded_color_is_decoded_when_asked_and_its_failures_name_where_it_came_from() {
+        let c = FrameColor::encoded(jpeg(), (4, 3), gray_4x3, "/color at 5".into());
+        assert_eq!(c.dimensions(), (4, 3));
+        assert_eq!(c.pixels().unwrap().get_pixel(3, 2).0, [9, 9, 9]);
+        assert!(c.encoded_image().is_some());
+        // A header that disagrees with the pixels is refused: stages measure in its pixels.
+        let wrong = FrameColor::encoded(jpeg(), (8, 6), gray_4x3, "/color at 5".into());
+        let e = wrong.pixels().unwrap_err().to_string();
+        assert!(
+            e.contains("/color at 5") && e.contains("4x3") && e.contains("8x6"),
+            "{e}"
+        );
+        let bad = FrameColor::encoded(jpeg(), (4, 3), broken, "/color at 7".into());
+        let e = bad.pixels().unwrap_err().to_string();
+        assert_eq!(
+            e,
+            "/color at 7: the color image cannot be decoded: bad Huffman code"
+        );
+        // Raw pixels are there from the start and have no encoded form.
+        let raw = FrameColor::decoded(RgbImage::new(2, 2));
+        assert!(raw.pixels().is_ok() && raw.encoded_image().is_none());
     }
 }

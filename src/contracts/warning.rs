@@ -161,6 +161,13 @@ impl Warnings {
         Self::default()
     }
 
+    /// Starting with what came before (the source's own warnings), each logged once.
+    pub fn starting_with(earlier: &[Warning]) -> Self {
+        let mut w = Self::new();
+        w.extend(earlier.iter().cloned());
+        w
+    }
+
     /// Records a warning and logs it once, on stderr through `tracing`.
     pub fn push(&mut self, warning: Warning) {
         tracing::warn!("{warning}");

@@ -188,13 +188,14 @@ pub fn run(
 ) -> anyhow::Result<Replay> {
     let (started, mut clock, mut trace) =
         (Instant::now(), Clock::default(), agent::Trace::default());
-    let mut warnings = Warnings::new();
-    warnings.extend(source.warnings().iter().cloned());
+    let mut warnings = Warnings::starting_with(source.warnings());
     let run = RunInfo::of(source, settings);
     let (file, label) = (&run.file, &run.label);
-
     let picks = clock.time("sample", || sample::sample(source, settings, &mut warnings))?;
-    let frames = clock.time("decode", || decode(source, &picks, file, &mut warnings))?;
+    let pixels = every_frames_pixels(settings, agent);
+    let frames = clock.time("decode", || {
+        decode(source, &picks, pixels, file, &mut warnings)
+    })?;
     let (tools, tools_reason) = tools::choose(&settings.tools, agent, &frames, label, &mut trace);
     let hints = tools::frame_hints(agent, &tools, &frames, &settings.hint, label, &mut trace);
     let hints = clock.time("detect", || {
@@ -259,17 +260,36 @@ pub fn run(
     Ok(replay)
 }
 
-/// Decodes the sampled frames on all cores; a frame that cannot be read is skipped with a
-/// warning, and it is an error when none can.
+/// Whether every frame's color pixels are needed: a model sees every frame, and a prompt box
+/// is cut in every frame's colors. Otherwise only the frames a stage looks at are decoded
+/// (see `FrameColor`).
+fn every_frames_pixels(settings: &ReplaySettings, model: Option<&agent::Agent<'_>>) -> bool {
+    model.is_some() || settings.hint.roi.is_some() || settings.hint.point.is_some()
+}
+
+/// Decodes the sampled frames on all cores (with `pixels`, their color images too); a frame
+/// that cannot be read is skipped with a warning, and it is an error when none can.
 fn decode(
     source: &dyn FrameSource,
     picks: &[sample::Choice],
+    pixels: bool,
     file: &str,
     warnings: &mut Warnings,
 ) -> anyhow::Result<Vec<RgbdFrame>> {
     let loaded: Vec<(usize, Result<RgbdFrame, String>)> = picks
         .par_iter()
-        .map(|c| (c.chosen, source.load(c.chosen)))
+        .map(|c| {
+            let f = source.load(c.chosen).and_then(|f| match pixels {
+                true => f
+                    .color
+                    .pixels()
+                    .map(|_| ())
+                    .map_err(|e| e.to_string())
+                    .map(|()| f),
+                false => Ok(f),
+            });
+            (c.chosen, f)
+        })
         .collect();
     let mut frames = Vec::with_capacity(loaded.len());
     for (i, r) in loaded {

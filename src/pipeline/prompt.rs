@@ -11,6 +11,7 @@ use crate::contracts::stages::{PromptImage, PromptKind};
 use crate::contracts::units::length_text;
 use crate::contracts::{
     EncodedImage, ExtremePoint, FrameOutput, Fused, ImageFormat, RgbdFrame, ScaleResult, Tool,
+    Warning, WarningCode, WarningStage,
 };
 use crate::draw::{self, BLUE, GREEN, RED, WHITE, YELLOW};
 use crate::geometry::{PlacedMask, VoxelGrid};
@@ -387,13 +388,24 @@ pub fn tool_images(
     let Some(det) = &o.detection else {
         return Ok(Prompts { reference, images });
     };
+    let color = match f.color.pixels() {
+        Ok(c) => c,
+        Err(e) => {
+            trace.warnings.push(Warning::new(
+                WarningStage::Prompt,
+                WarningCode::FrameUnreadable,
+                format!("frame {}: {e}; no prompt images are drawn", f.index),
+            ));
+            return Ok(Prompts { reference, images });
+        }
+    };
     let label = inp.label.as_deref().unwrap_or("object");
     let max_side = inp.max_side;
     let want = |t: Tool| inp.tools.contains(&t);
     // The image model's sheet when there is one (a model call, made first); the drawn images
     // in parallel: the box, the scale axes, and the geometric sheet when no model drew one.
     let generated = want(Tool::CrossSection)
-        .then(|| agent.and_then(|a| a.cross_section(&f.color, det.bbox_px, trace)))
+        .then(|| agent.and_then(|a| a.cross_section(color, det.bbox_px, trace)))
         .flatten();
     let jpeg = |img: RgbImage| -> anyhow::Result<EncodedImage> {
         Ok(EncodedImage {
@@ -404,7 +416,7 @@ pub fn tool_images(
     let (bbox, (scale, sheet)) = rayon::join(
         || {
             want(Tool::ObjectDetection)
-                .then(|| jpeg(bbox_image(&f.color, det.bbox_px, label, max_side)))
+                .then(|| jpeg(bbox_image(color, det.bbox_px, label, max_side)))
                 .transpose()
         },
         || {
@@ -416,7 +428,7 @@ pub fn tool_images(
                         .map(|s| {
                             let doubt = inp.scale_doubt.map(|d| d.short());
                             jpeg(scale_image(
-                                &f.color,
+                                color,
                                 &det.mask_color,
                                 s,
                                 doubt.as_deref(),
@@ -435,9 +447,7 @@ pub fn tool_images(
                     let drawn = want(Tool::CrossSection)
                         .then_some(inp.fused)
                         .flatten()
-                        .and_then(|fu| {
-                            cross_section_sheet(&f.color, det.bbox_px, fu, max_side / 2)
-                        });
+                        .and_then(|fu| cross_section_sheet(color, det.bbox_px, fu, max_side / 2));
                     drawn
                         .map(|img| {
                             Ok(EncodedImage {

@@ -22,7 +22,10 @@ pub fn choose(
 ) -> (Vec<Tool>, Option<String>) {
     match (setting, agent) {
         (ToolsSetting::Auto, Some(a)) => {
-            let colors: Vec<&image::RgbImage> = frames.iter().map(|f| &f.color).collect();
+            let colors: Vec<&image::RgbImage> = frames
+                .iter()
+                .filter_map(|f| f.color.pixels().ok())
+                .collect();
             let (t, r) = a.select_tools(&colors, label.as_deref(), trace);
             (t, Some(r))
         }
@@ -58,8 +61,10 @@ pub fn frame_hints(
     let grounder = agent.filter(|a| a.grounds(tools));
     let boxes: Vec<Option<[f64; 4]>> = match grounder {
         Some(a) => {
-            let views: Vec<(usize, &image::RgbImage)> =
-                frames.iter().map(|f| (f.index, &f.color)).collect();
+            let views: Vec<(usize, &image::RgbImage)> = frames
+                .iter()
+                .filter_map(|f| Some((f.index, f.color.pixels().ok()?)))
+                .collect();
             a.ground(&views, label.as_deref().unwrap_or("object"), trace)
         }
         None => vec![None; frames.len()],
@@ -172,7 +177,7 @@ pub fn ask_mass(
     let mut frame_images = Vec::with_capacity(frames.len());
     for f in frames {
         frame_images.push(agent::frame_image(
-            &f.color,
+            f.color.pixels()?,
             a.settings.max_image_side,
             format!("frame {}", f.index),
         )?);

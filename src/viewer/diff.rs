@@ -89,13 +89,22 @@ pub fn save_diff(path: &Path, a: &RunView, b: &RunView, d: &RunDiff) -> anyhow::
                 continue;
             };
             rec.set_time_sequence(super::TIMELINE_FRAME, n as i64);
-            rec.log(
-                paths::rgb(side),
-                &rerun::Image::from_rgb24(
-                    frame.color.as_raw().clone(),
-                    [frame.color.width(), frame.color.height()],
-                ),
-            )?;
+            match frame.color.encoded_image() {
+                Some(e) => rec.log(
+                    paths::rgb(side),
+                    &rerun::EncodedImage::from_file_contents(e.bytes.clone()),
+                )?,
+                None => {
+                    let img = frame.color.pixels()?;
+                    rec.log(
+                        paths::rgb(side),
+                        &rerun::Image::from_rgb24(
+                            img.as_raw().clone(),
+                            [img.width(), img.height()],
+                        ),
+                    )?
+                }
+            }
             let f = &run.frames[&n];
             if let Some(m) = &f.mask {
                 let data: Vec<u8> = m.data.iter().map(|b| u8::from(*b)).collect();

@@ -302,16 +302,18 @@ impl Viewer {
                     &rerun::EncodedImage::from_file_contents(bytes.to_vec()),
                 )
                 .map_err(err)?,
-            None => self
-                .rec
-                .log(
-                    paths::RGB,
-                    &rerun::Image::from_rgb24(
-                        frame.color.as_raw().clone(),
-                        [frame.color.width(), frame.color.height()],
-                    ),
-                )
-                .map_err(err)?,
+            None => {
+                let img = frame.color.pixels()?;
+                self.rec
+                    .log(
+                        paths::RGB,
+                        &rerun::Image::from_rgb24(
+                            img.as_raw().clone(),
+                            [img.width(), img.height()],
+                        ),
+                    )
+                    .map_err(err)?
+            }
         }
         // The depth pixels' place on the color image: Rerun's pixel (i, j) spans [i, i+1), so
         // a centre at integer u lies at u + 0.5 there.
@@ -608,7 +610,7 @@ impl ViewerRecorder {
 impl Recorder for ViewerRecorder {
     fn frame(&mut self, frame: &RgbdFrame) -> anyhow::Result<()> {
         // JPEG and PNG frames go in as they are; raw frames as pixels.
-        let encoded = frame.color_encoded.as_ref().map(|e| e.bytes.as_slice());
+        let encoded = frame.color.encoded_image().map(|e| e.bytes.as_slice());
         self.viewer.frame(frame, encoded, DepthShown::of(frame))
     }
 
@@ -725,6 +727,7 @@ impl Recorder for ViewerRecorder {
 #[cfg(test)]
 mod tests {
     use super::*;
+    use crate::contracts::FrameColor;
     use crate::geometry::{DepthMap, Intrinsics};
 
     fn frame(color_from_depth: Option<nalgebra::Isometry3<f64>>) -> RgbdFrame {
@@ -743,9 +746,8 @@ mod tests {
             index: 0,
             pair: 0,
             log_time_ns: 0,
-            color: image::RgbImage::new(640, 480),
+            color: FrameColor::decoded(image::RgbImage::new(640, 480)),
             color_k,
-            color_encoded: None,
             depth,
             depth_k,
             color_from_depth,

@@ -133,7 +133,9 @@ pub fn cut(frame: &RgbdFrame, support: &Support, prompt: &Prompt) -> Option<CutO
         iw,
         ih,
     )?;
-    let cells = build_cells(frame, context, domain, r);
+    // A prompted run decodes every frame's pixels first and skips the frames it cannot (the
+    // replay's decode stage), so this fails only where no prompt was cut.
+    let cells = build_cells(frame, context, domain, r).ok()?;
     let seeds: Vec<usize> = prompt
         .seeds
         .iter()
@@ -385,7 +387,13 @@ impl<'a> DepthLookup<'a> {
     }
 }
 
-fn build_cells(frame: &RgbdFrame, context: [f64; 4], domain: [f64; 4], roi: [f64; 4]) -> Cells {
+/// The cells, or why the frame's colors cannot be read.
+fn build_cells(
+    frame: &RgbdFrame,
+    context: [f64; 4],
+    domain: [f64; 4],
+    roi: [f64; 4],
+) -> Result<Cells, crate::contracts::ColorError> {
     let (x0, y0) = (context[0].floor() as u32, context[1].floor() as u32);
     let (x1, y1) = (
         (context[2].ceil() as u32).min(frame.color_k.width),
@@ -397,6 +405,7 @@ fn build_cells(frame: &RgbdFrame, context: [f64; 4], domain: [f64; 4], roi: [f64
     let w = (x1 - x0).div_ceil(size) as usize;
     let h = (y1 - y0).div_ceil(size) as usize;
     let depth = DepthLookup::new(frame);
+    let color = frame.color.pixels()?;
     let mut cells = Cells {
         x0,
         y0,
@@ -416,7 +425,7 @@ fn build_cells(frame: &RgbdFrame, context: [f64; 4], domain: [f64; 4], roi: [f64
             let mut n = 0.0;
             for y in py..(py + size).min(frame.color_k.height) {
                 for x in px..(px + size).min(frame.color_k.width) {
-                    let p = frame.color.get_pixel(x, y).0;
+                    let p = color.get_pixel(x, y).0;
                     sum[0] += p[0] as f64;
                     sum[1] += p[1] as f64;
                     sum[2] += p[2] as f64;
@@ -434,7 +443,7 @@ fn build_cells(frame: &RgbdFrame, context: [f64; 4], domain: [f64; 4], roi: [f64
             cells.in_box.push(inside(&roi, c));
         }
     }
-    cells
+    Ok(cells)
 }
 
 /// Per cell: (extra cost as object, extra cost as background) from depth and the plane.

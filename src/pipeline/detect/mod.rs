@@ -145,7 +145,7 @@ pub fn detect(
         })
         .collect();
     choose::agree_across_views(frames, &segs, hints, &mut picks);
-    let cues = parallax::cues(frames, &segs, &picks, hints);
+    let cues = parallax::cues(frames, &segs, &picks, hints, warnings);
     let found: Vec<assemble::Found> = frames
         .par_iter()
         .zip(&segs)

@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 
 use super::segment::Segmentation;
-use crate::contracts::{RgbdFrame, TargetHint};
+use crate::contracts::{RgbdFrame, TargetHint, WarningCode, WarningStage, Warnings};
 use crate::geometry::raster::{components, dilate1};
 use crate::geometry::{median, DepthMap, Intrinsics, Mask, Plane};
 
@@ -209,6 +209,7 @@ pub fn cues(
     segs: &[Option<Segmentation>],
     picks: &[Option<usize>],
     hints: &[super::FrameHint],
+    warnings: &mut Warnings,
 ) -> Vec<Option<Mask>> {
     let needed = picks
         .iter()
@@ -221,14 +222,23 @@ pub fn cues(
         .par_iter()
         .map(|f| {
             let usable = f.world_from_camera.is_some() && f.color_from_depth.is_none();
-            usable.then(|| {
-                let (w, h) = (f.depth.width, f.depth.height);
-                let img =
-                    image::imageops::resize(&f.color, w, h, image::imageops::FilterType::Triangle);
-                (img, f.color_k.scaled_to(w, h))
-            })
+            // A frame whose colors cannot be decoded gives no thumbnail (warned below).
+            let color = f.color.pixels().ok().filter(|_| usable)?;
+            let (w, h) = (f.depth.width, f.depth.height);
+            let img = image::imageops::resize(color, w, h, image::imageops::FilterType::Triangle);
+            Some((img, f.color_k.scaled_to(w, h)))
         })
         .collect();
+    for (f, s) in frames.iter().zip(&small) {
+        let usable = f.world_from_camera.is_some() && f.color_from_depth.is_none();
+        if let (true, None, Err(e)) = (usable, s, f.color.pixels()) {
+            warnings.warn(
+                WarningStage::Decode,
+                WarningCode::FrameUnreadable,
+                format!("frame {}: {e}; the color cue leaves it out", f.index),
+            );
+        }
+    }
     (0..frames.len())
         .into_par_iter()
         .map(|i| {
