@@ -183,3 +183,43 @@ fn every_conformance_file_reads_exactly_as_listed() {
         failures.join("\n")
     );
 }
+
+#[test]
+fn a_messages_length_read_from_the_index_is_its_length() {
+    // Every layout of the suite (chunked or not, with and without indexes, padding, ...):
+    // the length from the catalog alone is the message's data length, or an upper bound for
+    // the message before a schema or channel record inside a chunk (at most one per record).
+    let mut files: Vec<PathBuf> = std::fs::read_dir(suite_dir())
+        .expect("the conformance suite is at ../shared/fixtures/mcap_conformance")
+        .flat_map(|d| std::fs::read_dir(d.unwrap().path()).into_iter().flatten())
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    files.sort();
+    let (mut exact, mut over) = (0usize, 0usize);
+    for mcap in &files {
+        let src = McapSource::open(mcap).unwrap();
+        let records = src.channels().count() + src.channels().filter(|c| c.schema_id != 0).count();
+        let mut over_here = 0;
+        for loc in src.messages() {
+            let got = src.data_len(loc).expect("a length");
+            let want = src.read(loc).unwrap().data.len() as u64;
+            assert!(got >= want, "{}: {got} < {want}", mcap.display());
+            if got == want {
+                exact += 1;
+            } else {
+                over_here += 1;
+            }
+        }
+        assert!(
+            over_here <= records,
+            "{}: {over_here} lengths over",
+            mcap.display()
+        );
+        over += over_here;
+    }
+    assert!(
+        exact > 1000 && over < exact / 10,
+        "{exact} exact, {over} over"
+    );
+}

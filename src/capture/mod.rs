@@ -375,14 +375,15 @@ impl Capture {
     }
 
     /// Sharpness of a frame's color message: its compressed size (blur removes the detail
-    /// that costs bits); for raw frames, the mean squared gradient of a subsampled luma.
+    /// that costs bits), read from the file's index without decompressing anything; for raw
+    /// frames, the mean squared gradient of a subsampled luma.
     pub fn sharpness(&self, index: usize) -> Option<f64> {
         let pair = self.pairs.get(index)?;
-        let data = self.source.read(&pair.color).ok()?.data;
         let kind = self.color.kind;
         if kind.is_compressed_image() {
-            return Some(data.len() as f64);
+            return self.source.data_len(&pair.color).map(|n| n as f64);
         }
+        let data = self.source.read(&pair.color).ok()?.data;
         let msg = decode::decode_image(kind, &data).ok()?;
         let ImageData::Color(img) = msg.image else {
             return None;

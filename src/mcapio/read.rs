@@ -241,6 +241,8 @@ pub struct McapSource {
     failed_chunks: Mutex<BTreeSet<u32>>,
     /// Chunks decompressed to read messages (each miss of the cache).
     decompressions: std::sync::atomic::AtomicUsize,
+    /// Per chunk, the sorted offsets of its messages (built on the first [`Self::data_len`]).
+    chunk_offsets: std::sync::OnceLock<BTreeMap<u32, Vec<u64>>>,
 }
 
 impl std::fmt::Debug for McapSource {
@@ -357,6 +359,40 @@ impl McapSource {
     pub fn chunk_decompressions(&self) -> usize {
         self.decompressions
             .load(std::sync::atomic::Ordering::Relaxed)
+    }
+
+    /// The length of a message's data, from the catalog alone (no chunk is decompressed): in
+    /// a chunk, the distance to the next message's record (or to the chunk's end) less the
+    /// record's header. A schema or channel record between two messages (once per channel)
+    /// counts toward the message before it, so it is an upper bound there; exact otherwise.
+    pub fn data_len(&self, loc: &MsgLoc) -> Option<u64> {
+        const OVERHEAD: u64 = 9 + MESSAGE_HEADER_LEN as u64;
+        let end = match loc.place {
+            Place::File { offset } => return loc.record_end.checked_sub(offset + OVERHEAD),
+            Place::Chunk { chunk, offset } => {
+                let offsets = self.chunk_offsets.get_or_init(|| {
+                    let mut by_chunk: BTreeMap<u32, Vec<u64>> = BTreeMap::new();
+                    for m in &self.messages {
+                        if let Place::Chunk { chunk, offset } = m.place {
+                            by_chunk.entry(chunk).or_default().push(offset);
+                        }
+                    }
+                    for v in by_chunk.values_mut() {
+                        v.sort_unstable();
+                        v.dedup();
+                    }
+                    by_chunk
+                });
+                let here = offsets.get(&chunk)?;
+                let next = here.partition_point(|&o| o <= offset);
+                match here.get(next) {
+                    Some(&n) => n,
+                    None => self.chunks.get(chunk as usize)?.header.uncompressed_size,
+                }
+                .checked_sub(offset)?
+            }
+        };
+        end.checked_sub(OVERHEAD)
     }
 
     /// Fetches one message.
@@ -519,6 +555,7 @@ impl McapSource {
             cache: Mutex::new(ChunkCache::default()),
             decompressions: std::sync::atomic::AtomicUsize::new(0),
             failed_chunks: Mutex::new(BTreeSet::new()),
+            chunk_offsets: std::sync::OnceLock::new(),
         };
         if len < MAGIC.len() as u64 {
             return Err(ReadError::NotMcap {
