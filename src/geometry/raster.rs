@@ -170,6 +170,20 @@ impl PlacedMask {
         }
     }
 
+    /// A mask of a window of a `width` x `height` grid whose first pixel lies at (x0, y0),
+    /// cropped to its set pixels.
+    pub fn from_window(window: &Mask, x0: u32, y0: u32, width: u32, height: u32) -> Self {
+        let tight = Self::from_mask(window);
+        let empty = tight.crop.width == 0 || tight.crop.height == 0;
+        Self {
+            width,
+            height,
+            x0: if empty { 0 } else { tight.x0 + x0 },
+            y0: if empty { 0 } else { tight.y0 + y0 },
+            crop: tight.crop,
+        }
+    }
+
     /// Whether pixel (x, y) of the full grid is set.
     #[inline]
     pub fn get(&self, x: u32, y: u32) -> bool {

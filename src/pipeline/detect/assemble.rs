@@ -23,6 +23,49 @@ pub fn component_mask(seg: &Segmentation, index: usize) -> Mask {
     }
 }
 
+/// [`mask_to_color`] kept as its bounding box. Without an extrinsic only the color pixels
+/// whose rays meet the mask's box are visited (a small part of a large frame).
+pub fn mask_to_color_placed(mask: &Mask, view: &DepthView<'_>) -> PlacedMask {
+    let (cw, ch) = (view.color_k.width, view.color_k.height);
+    let shared_centre = view.color_from_depth.translation.vector.norm() < 1e-9
+        && view.color_from_depth.rotation.angle() < 1e-9;
+    let Some([bx0, by0, bx1, by1]) = mask.bbox().filter(|_| shared_centre) else {
+        return PlacedMask::from_mask(&mask_to_color(mask, view));
+    };
+    // Each color column (row) reads the depth column (row) on its ray; the map is monotone,
+    // so the columns reading inside the box are one run.
+    let map = |n: u32, c: f64, f: f64, dc: f64, df: f64, len: u32| -> Vec<Option<u32>> {
+        (0..n)
+            .map(|u| {
+                let d = (df * ((u as f64 - c) / f) + dc).round();
+                (d >= 0.0 && d < len as f64).then_some(d as u32)
+            })
+            .collect()
+    };
+    let (ck, dk) = (view.color_k, view.depth_k);
+    let col = map(cw, ck.cx, ck.fx, dk.cx, dk.fx, mask.width);
+    let row = map(ch, ck.cy, ck.fy, dk.cy, dk.fy, mask.height);
+    let run = |t: &[Option<u32>], lo: u32, hi: u32| {
+        let inside = |d: &Option<u32>| d.is_some_and(|d| d >= lo && d < hi);
+        let first = t.iter().position(inside)?;
+        let last = t.iter().rposition(inside)?;
+        Some((first as u32, last as u32 + 1))
+    };
+    let (Some((x0, x1)), Some((y0, y1))) = (run(&col, bx0, bx1), run(&row, by0, by1)) else {
+        return PlacedMask::from_window(&Mask::new(0, 0), 0, 0, cw, ch);
+    };
+    let mut window = Mask::new(x1 - x0, y1 - y0);
+    for v in y0..y1 {
+        let Some(dv) = row[v as usize] else { continue };
+        for u in x0..x1 {
+            if let Some(du) = col[u as usize] {
+                window.data[((v - y0) * window.width + (u - x0)) as usize] = mask.get(du, dv);
+            }
+        }
+    }
+    PlacedMask::from_window(&window, x0, y0, cw, ch)
+}
+
 /// Maps a depth-grid mask into color pixels. Without an extrinsic each color pixel takes the
 /// depth pixel on its ray; with one, the mask's points are splatted and the gaps closed.
 pub fn mask_to_color(mask: &Mask, view: &DepthView<'_>) -> Mask {
@@ -267,11 +310,11 @@ pub fn assemble(
         d.prompt_box_px = hint.roi;
         d.target_from = target_from(h);
         if d.mask_color.width == 0 {
-            d.mask_color = PlacedMask::from_mask(&if d.source == DetectionSource::Roi {
-                rect_mask(f.color_k.width, f.color_k.height, &d.bbox_px)
+            d.mask_color = if d.source == DetectionSource::Roi {
+                PlacedMask::from_mask(&rect_mask(f.color_k.width, f.color_k.height, &d.bbox_px))
             } else {
-                mask_to_color(&d.mask, &view)
-            });
+                mask_to_color_placed(&d.mask, &view)
+            };
         }
         if d.partial {
             warnings.push(
@@ -540,4 +583,56 @@ pub fn color_to_depth_grid(colour: &Mask, view: &DepthView<'_>) -> Mask {
         }
     }
     m
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use crate::geometry::{DepthMap, Intrinsics, Rng};
+
+    #[test]
+    fn the_placed_color_mask_is_the_full_one_cropped() {
+        let color_k = Intrinsics {
+            width: 1920,
+            height: 1440,
+            fx: 1400.0,
+            fy: 1395.0,
+            cx: 957.0,
+            cy: 721.0,
+        };
+        // Depth at its own resolution with the same centre, and one whose centre is off.
+        let scaled = color_k.scaled_to(256, 192);
+        let off = Intrinsics {
+            cx: scaled.cx + 3.0,
+            fy: scaled.fy * 1.02,
+            ..scaled
+        };
+        let depth = DepthMap::new(256, 192);
+        let mut rng = Rng::new(11);
+        for depth_k in [scaled, off] {
+            let view = DepthView {
+                depth: &depth,
+                depth_k: &depth_k,
+                color_k: &color_k,
+                color_from_depth: nalgebra::Isometry3::identity(),
+                up: None,
+            };
+            for (x0, y0, x1, y1) in [(40, 30, 90, 120), (0, 0, 256, 192), (200, 150, 256, 192)] {
+                let mut m = Mask::new(256, 192);
+                for y in y0..y1 {
+                    for x in x0..x1 {
+                        m.data[(y * 256 + x) as usize] = rng.f64() < 0.7;
+                    }
+                }
+                let want = PlacedMask::from_mask(&mask_to_color(&m, &view));
+                assert_eq!(
+                    mask_to_color_placed(&m, &view),
+                    want,
+                    "{depth_k:?} {x0},{y0}"
+                );
+            }
+            let empty = mask_to_color_placed(&Mask::new(256, 192), &view);
+            assert_eq!(empty.crop.count(), 0);
+        }
+    }
 }
