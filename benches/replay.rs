@@ -3,15 +3,20 @@
 //! `physquant replay` on the 450-frame 1920x1440 synthetic capture (15 frames sampled, the
 //! paper's default), writing the .rrd and the run file, as a user runs it. Each run is a fresh
 //! process: wall time, the per-stage breakdown from its `--json` summary, and its peak
-//! resident memory.
+//! resident memory. Beside it, when a `rerun` binary is on PATH, Rerun's own `rerun mcap
+//! convert` of the same file (all 450 frames) as the yardstick, runs interleaved with ours so
+//! that both see the same machine.
 
 mod common;
 
 fn main() {
     let base = common::base_capture();
     let out = common::data_dir();
+    const RUNS: usize = 5;
+    let rerun = which("rerun");
     let mut runs = Vec::new();
-    for i in 0..7 {
+    let mut converts = Vec::new();
+    for i in 0..RUNS {
         let rrd = out.join(format!("replay_{i}.rrd"));
         let run = out.join(format!("replay_{i}.mcap"));
         let (summary, wall, peak) = common::replay_measured(&base, &rrd, &run);
@@ -21,6 +26,21 @@ fn main() {
                 .unwrap_or(0.0)
         };
         runs.push((wall, summary, size(&rrd), size(&run), peak));
+        if let Some(bin) = &rerun {
+            let (res, wall, peak) = common::run_measured(
+                std::process::Command::new(bin)
+                    .args(["mcap", "convert"])
+                    .arg(&base)
+                    .arg("-o")
+                    .arg(out.join("rerun_convert.rrd")),
+            );
+            assert!(
+                res.status.success(),
+                "{}",
+                String::from_utf8_lossy(&res.stderr)
+            );
+            converts.push((wall, peak));
+        }
     }
     runs.sort_by(|a, b| a.0.total_cmp(&b.0));
     let peak = runs.iter().map(|r| r.4).fold(0.0, f64::max);
@@ -39,14 +59,39 @@ fn main() {
         summary["true_mass_kg"].as_f64().unwrap_or(f64::NAN)
     );
     println!(
-        "  wall time (median of 7): {wall:.3} s   [all: {}]",
+        "  wall time (median of {RUNS}): {wall:.3} s   [all: {}]",
         runs.iter()
             .map(|r| format!("{:.3}", r.0))
             .collect::<Vec<_>>()
             .join(", ")
     );
     println!("  per stage (ms): {}", summary["timings_ms"]);
-    println!("  peak RSS (largest of the 7 runs): {peak:.1} MB");
+    println!("  peak RSS (largest of the {RUNS} runs): {peak:.1} MB");
     println!("  outputs: .rrd {rrd_mb:.1} MB, run file {run_mb:.1} MB");
-    println!("goals: at most 0.8 s wall (the floor is about 0.4 s: 15 JPEG decodes and the arithmetic on their depth), peak RSS under 300 MB");
+    if converts.is_empty() {
+        println!("rerun mcap convert: skipped (no rerun binary on PATH)");
+    } else {
+        converts.sort_by(|a, b| a.0.total_cmp(&b.0));
+        let (cwall, _) = converts[converts.len() / 2];
+        let cpeak = converts.iter().map(|c| c.1).fold(0.0, f64::max);
+        println!(
+            "rerun mcap convert of the whole file (median of {RUNS}): {cwall:.3} s   [all: {}], peak RSS {cpeak:.1} MB",
+            converts
+                .iter()
+                .map(|c| format!("{:.3}", c.0))
+                .collect::<Vec<_>>()
+                .join(", ")
+        );
+        println!("  ratio replay / convert: {:.2}", wall / cwall);
+    }
+    println!("goals: replay at most 0.6 s wall and no slower than rerun mcap convert (ratio <= 1.0), peak RSS under 300 MB");
+}
+
+/// The first executable `name` on PATH.
+fn which(name: &str) -> Option<std::path::PathBuf> {
+    std::env::var_os("PATH").and_then(|paths| {
+        std::env::split_paths(&paths)
+            .map(|d| d.join(name))
+            .find(|p| p.is_file())
+    })
 }

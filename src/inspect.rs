@@ -10,7 +10,7 @@ use serde::Serialize;
 use crate::capture::roles::{self, Roles, TopicInfo, TopicOverrides};
 use crate::contracts::CaptureMeta;
 use crate::contracts::{Warning, WarningCode, WarningStage};
-use crate::mcapio::read::{McapSource, ReadError, ScanStats};
+use crate::mcapio::read::{McapSource, MsgLoc, ReadError, ScanStats};
 
 #[derive(Debug, Serialize)]
 pub struct InspectReport {
@@ -73,55 +73,70 @@ pub fn inspect(
 
 /// Decodes every message whose type physquant reads; each failure is a warning naming the
 /// topic, sequence and log time.
+///
+/// The messages are decoded on every core in file order, all topics together, so each chunk
+/// is decompressed once (topic by topic, a chunk holding several topics would be decompressed
+/// once for each); the counts and warnings are reported topic by topic, in file order within
+/// each.
 pub fn check_messages(src: &McapSource, topics: &[TopicInfo]) -> (Vec<TopicCheck>, Vec<Warning>) {
     use crate::capture::decode::{self, MessageKind};
-    let mut checks = Vec::new();
-    let mut warnings = Vec::new();
-    for t in topics {
-        let kind = t.kind;
-        if matches!(kind, MessageKind::Other | MessageKind::OtherJson) {
-            continue;
-        }
-        let mut c = TopicCheck {
+    let checked: Vec<&TopicInfo> = topics
+        .iter()
+        .filter(|t| !matches!(t.kind, MessageKind::Other | MessageKind::OtherJson))
+        .collect();
+    let topic_of: BTreeMap<u16, usize> = checked
+        .iter()
+        .enumerate()
+        .map(|(i, t)| (t.channel_id, i))
+        .collect();
+    let locs: Vec<(usize, &MsgLoc)> = src
+        .messages()
+        .iter()
+        .filter_map(|loc| Some((*topic_of.get(&loc.channel_id)?, loc)))
+        .collect();
+    let results: Vec<(usize, Result<(), String>)> = locs
+        .par_iter()
+        .map(|&(i, loc)| {
+            let kind = checked[i].kind;
+            let r = src.read(loc).map_err(|e| e.to_string()).and_then(|m| {
+                let r = if kind.is_raw_image() || kind.is_compressed_image() {
+                    decode::decode_image(kind, &m.data).map(drop)
+                } else if kind.is_camera_model() {
+                    decode::decode_camera(kind, &m.data).map(drop)
+                } else if kind.is_transform() {
+                    decode::decode_transforms(kind, &m.data).map(drop)
+                } else {
+                    decode::decode_joint_state(&m.data).map(drop)
+                };
+                r.map_err(|e| format!("message {} at log time {}: {e}", m.sequence, m.log_time))
+            });
+            (i, r)
+        })
+        .collect();
+    let mut checks: Vec<TopicCheck> = checked
+        .iter()
+        .map(|t| TopicCheck {
             topic: t.topic.clone(),
             decoded: 0,
             failed: 0,
-        };
-        // Decoded on every core, in file order within the topic (so are the warnings).
-        let locs = src.channel_messages(t.channel_id);
-        let results: Vec<Result<(), String>> = locs
-            .par_iter()
-            .map(|loc| {
-                src.read(loc).map_err(|e| e.to_string()).and_then(|m| {
-                    let r = if kind.is_raw_image() || kind.is_compressed_image() {
-                        decode::decode_image(kind, &m.data).map(drop)
-                    } else if kind.is_camera_model() {
-                        decode::decode_camera(kind, &m.data).map(drop)
-                    } else if kind.is_transform() {
-                        decode::decode_transforms(kind, &m.data).map(drop)
-                    } else {
-                        decode::decode_joint_state(&m.data).map(drop)
-                    };
-                    r.map_err(|e| format!("message {} at log time {}: {e}", m.sequence, m.log_time))
-                })
-            })
-            .collect();
-        for res in results {
-            match res {
-                Ok(()) => c.decoded += 1,
-                Err(e) => {
-                    c.failed += 1;
-                    warnings.push(Warning::new(
-                        WarningStage::Decode,
-                        WarningCode::BadMessage,
-                        format!("{} ({}): {e}", t.topic, t.schema),
-                    ));
-                }
+        })
+        .collect();
+    let mut failures: Vec<Vec<Warning>> = vec![Vec::new(); checked.len()];
+    for (i, res) in results {
+        match res {
+            Ok(()) => checks[i].decoded += 1,
+            Err(e) => {
+                checks[i].failed += 1;
+                let t = checked[i];
+                failures[i].push(Warning::new(
+                    WarningStage::Decode,
+                    WarningCode::BadMessage,
+                    format!("{} ({}): {e}", t.topic, t.schema),
+                ));
             }
         }
-        checks.push(c);
     }
-    (checks, warnings)
+    (checks, failures.into_iter().flatten().collect())
 }
 
 pub fn report(src: &McapSource, overrides: &TopicOverrides) -> InspectReport {

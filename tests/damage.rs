@@ -370,3 +370,29 @@ fn opening_decompresses_nothing_and_a_streaming_read_is_bounded_by_the_cache() {
     );
     assert!(read_peak < total as isize / 2, "{read_peak} of {total}");
 }
+
+#[test]
+fn checking_every_message_decompresses_each_chunk_once() {
+    // A capture whose chunks hold color, depth, camera models and poses together: checked
+    // topic by topic, each chunk would be decompressed once per topic.
+    let tmp = crate::common::TempDir::new("check-chunks");
+    let path = tmp.join("orbit.mcap");
+    let spec = physquant::synth::SynthSpec {
+        frames: 40,
+        color: (640, 480),
+        ..physquant::synth::SynthSpec::new(physquant::synth::ShapeKind::Box)
+    };
+    physquant::synth::write_capture(&spec, &path, &mut |_, _| {}).unwrap();
+    let src = McapSource::open(&path).unwrap();
+    let topics = physquant::capture::roles::describe_topics(&src);
+    let (checks, warnings) = physquant::inspect::check_messages(&src, &topics);
+    assert!(warnings.is_empty(), "{warnings:?}");
+    assert!(checks.len() >= 4, "{checks:?}");
+    assert!(
+        checks.iter().all(|c| c.decoded == 40 && c.failed == 0),
+        "{checks:?}"
+    );
+    let chunks = src.stats().chunks_indexed;
+    assert!(chunks >= 2, "{:?}", src.stats());
+    assert_eq!(src.chunk_decompressions(), chunks, "{:?}", src.stats());
+}
