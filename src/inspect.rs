@@ -94,8 +94,14 @@ pub fn check_messages(src: &McapSource, topics: &[TopicInfo]) -> (Vec<TopicCheck
         .iter()
         .filter_map(|loc| Some((*topic_of.get(&loc.channel_id)?, loc)))
         .collect();
-    let results: Vec<(usize, Result<(), String>)> = locs
+    // One task per chunk (messages outside chunks one each): a chunk's messages are decoded
+    // by the thread that decompressed it, so no two threads decompress the same chunk.
+    let groups: Vec<&[(usize, &MsgLoc)]> = locs
+        .chunk_by(|a, b| a.1.chunk().is_some() && a.1.chunk() == b.1.chunk())
+        .collect();
+    let results: Vec<(usize, Result<(), String>)> = groups
         .par_iter()
+        .flat_map_iter(|g| g.iter())
         .map(|&(i, loc)| {
             let kind = checked[i].kind;
             let r = src.read(loc).map_err(|e| e.to_string()).and_then(|m| {
