@@ -101,7 +101,11 @@ fn a_replay_logs_every_entity_of_the_contract_on_frame_and_log_time() {
                 "Transform3D:translation",
             ],
         ),
-        (paths::MASK, &["SegmentationImage:buffer"]),
+        // The mask's bounding box, placed on the color image by a translation.
+        (
+            paths::MASK,
+            &["SegmentationImage:buffer", "Transform3D:translation"],
+        ),
         (paths::DETECTION, &["Boxes2D:half_sizes", "Boxes2D:labels"]),
         (
             paths::SCALE_AXES,

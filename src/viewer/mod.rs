@@ -19,7 +19,7 @@ use crate::contracts::units::length_text;
 use crate::contracts::{
     Backend, Detection, FrameOutput, FuseMethod, Fused, RgbdFrame, ScaleResult, Tool, Warning,
 };
-use crate::geometry::{isometry_parts, Mask};
+use crate::geometry::{isometry_parts, PlacedMask};
 use crate::pipeline::{Recorder, Replay};
 
 mod diff;
@@ -391,16 +391,26 @@ impl Viewer {
             .map_err(err)
     }
 
-    pub fn mask(&self, frame: usize, log_time_ns: u64, mask: &Mask) -> anyhow::Result<()> {
+    /// The target's mask as its bounding box, placed on the color image by a translation
+    /// (a 1920x1440 frame's mask is a small part of it).
+    pub fn mask(&self, frame: usize, log_time_ns: u64, mask: &PlacedMask) -> anyhow::Result<()> {
         self.at(frame, log_time_ns);
-        let data: Vec<u8> = mask.data.iter().map(|b| u8::from(*b)).collect();
+        let (w, h) = (mask.crop.width.max(1), mask.crop.height.max(1));
+        let mut data: Vec<u8> = mask.crop.data.iter().map(|b| u8::from(*b)).collect();
+        data.resize((w * h) as usize, 0);
+        self.rec
+            .log(
+                paths::MASK,
+                &rerun::Transform3D::from_translation([mask.x0 as f32, mask.y0 as f32, 0.0]),
+            )
+            .map_err(err)?;
         self.rec
             .log(
                 paths::MASK,
                 &rerun::SegmentationImage::new(
                     data,
                     rerun::components::ImageFormat::segmentation(
-                        [mask.width, mask.height],
+                        [w, h],
                         rerun::datatypes::ChannelDatatype::U8,
                     ),
                 )
@@ -624,7 +634,7 @@ impl Recorder for ViewerRecorder {
             det.model_box_px,
         )?;
         self.viewer
-            .mask(frame.index, frame.log_time_ns, &det.mask_color.full())
+            .mask(frame.index, frame.log_time_ns, &det.mask_color)
     }
 
     fn scale(&mut self, frame: &RgbdFrame, s: &ScaleResult) -> anyhow::Result<()> {
