@@ -47,7 +47,7 @@ pub trait FrameSource: Sync {
 
 /// Receives each stage's output as it is produced (the viewer, the run file). Every method
 /// has an empty default, so a recorder implements what it shows.
-pub trait Recorder {
+pub trait Recorder: Send {
     /// A sampled frame, decoded, with its source messages.
     fn frame(&mut self, _frame: &RgbdFrame) -> anyhow::Result<()> {
         Ok(())
@@ -147,6 +147,13 @@ impl Clock {
         out
     }
 
+    /// Another clock's stages, added to this one's.
+    fn add(&mut self, other: Clock) {
+        for (stage, ms) in other.0 {
+            *self.0.entry(stage).or_default() += ms;
+        }
+    }
+
     /// The timings, with the model's time and the total.
     fn finish(mut self, started: Instant, vlm_ms: u64) -> BTreeMap<String, u64> {
         self.0.insert("vlm".into(), vlm_ms);
@@ -208,22 +215,14 @@ pub fn run(
         scale::measure_frames(&frames, &detections, &mut warnings)
     });
     let mut outputs = record::frame_outputs(&frames, detections, scales);
-    clock.time("record", || {
-        record::frames(recorders, &frames, &outputs, label.as_deref())
-    })?;
-    let contributions = fuse::contributions(&frames, &outputs);
-    let fused = clock.time("fuse", || {
-        fuse::fuse_stage(&contributions, label.as_deref(), &mut warnings)
-    });
-    let (estimate, singles) = clock.time("mass", || {
-        mass::stage(
-            label.as_deref(),
-            fused.as_ref(),
-            &contributions,
-            &mut warnings,
-        )
-    });
-    drop(contributions);
+    let (fused, estimate, singles) = record_while_fusing(
+        recorders,
+        &frames,
+        &outputs,
+        label,
+        &mut clock,
+        &mut warnings,
+    )?;
     record::single_view_masses(&mut outputs, singles);
     let reference = prompt::reference_frame(&outputs);
     let scale_doubt = scale::check_plausible(&outputs, reference, fused.as_ref(), &mut warnings);
@@ -258,6 +257,42 @@ pub fn run(
     })?;
     replay.summary.timings_ms = clock.finish(started, trace.vlm_ms);
     Ok(replay)
+}
+
+/// The fused shape, the estimate from it, and each frame's single-view mass (frame, kg).
+type FusedAndWeighed = (Option<Fused>, Option<MassEstimate>, Vec<(usize, f64)>);
+
+/// The frames go to the recorders while the other cores fuse them and estimate the mass
+/// (the recorders' work, mostly copying and compressing, is serial). Each is timed as its own
+/// stage.
+fn record_while_fusing(
+    recorders: &mut [Box<dyn Recorder>],
+    frames: &[RgbdFrame],
+    outputs: &[FrameOutput],
+    label: &Option<String>,
+    clock: &mut Clock,
+    warnings: &mut Warnings,
+) -> anyhow::Result<FusedAndWeighed> {
+    let label = label.as_deref();
+    let mut fusing = Clock::default();
+    let (recorded, (fused, (estimate, singles))) = rayon::join(
+        || {
+            clock.time("record", || {
+                record::frames(recorders, frames, outputs, label)
+            })
+        },
+        || {
+            let contributions = fuse::contributions(frames, outputs);
+            let fused = fusing.time("fuse", || fuse::fuse_stage(&contributions, label, warnings));
+            let mass = fusing.time("mass", || {
+                mass::stage(label, fused.as_ref(), &contributions, warnings)
+            });
+            (fused, mass)
+        },
+    );
+    recorded?;
+    clock.add(fusing);
+    Ok((fused, estimate, singles))
 }
 
 /// Whether every frame's color pixels are needed: a model sees every frame, and a prompt box
