@@ -4,8 +4,7 @@
 //! paper's default), writing the .rrd and the run file, as a user runs it. Each run is a fresh
 //! process: wall time, the per-stage breakdown from its `--json` summary, and its peak
 //! resident memory. Beside it, when a `rerun` binary is on PATH, Rerun's own `rerun mcap
-//! convert` of the same file (all 450 frames) as the yardstick, runs interleaved with ours so
-//! that both see the same machine.
+//! convert` of the same file (all 450 frames) as the yardstick, in the same session.
 
 mod common;
 
@@ -26,19 +25,25 @@ fn main() {
                 .unwrap_or(0.0)
         };
         runs.push((wall, summary, size(&rrd), size(&run), peak));
+    }
+    // Rerun's runs after ours, not interleaved: each writes a 165 MB .rrd, and the kernel's
+    // writeback of it slowed the replay that followed by about 0.2 s here.
+    for _ in 0..RUNS {
         if let Some(bin) = &rerun {
+            let out_rrd = out.join("rerun_convert.rrd");
             let (res, wall, peak) = common::run_measured(
                 std::process::Command::new(bin)
                     .args(["mcap", "convert"])
                     .arg(&base)
                     .arg("-o")
-                    .arg(out.join("rerun_convert.rrd")),
+                    .arg(&out_rrd),
             );
             assert!(
                 res.status.success(),
                 "{}",
                 String::from_utf8_lossy(&res.stderr)
             );
+            let _ = std::fs::remove_file(&out_rrd);
             converts.push((wall, peak));
         }
     }

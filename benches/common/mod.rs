@@ -125,7 +125,10 @@ pub fn run_measured(cmd: &mut std::process::Command) -> (std::process::Output, f
                         peak_kb = peak_kb.max(kb);
                     }
                 }
-                std::thread::sleep(std::time::Duration::from_millis(5));
+                // Not more often: each read of the status file takes the child's memory-map lock,
+                // and polling every 5 ms added about 0.1 s to a 0.5 s replay here. VmHWM is a
+                // high-water mark, so a read after the peak still sees it.
+                std::thread::sleep(std::time::Duration::from_millis(25));
             }
             peak_kb
         })
