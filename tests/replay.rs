@@ -241,9 +241,12 @@ fn the_json_summary_has_every_contract_key() {
     assert_eq!(v["backend"], "geometry");
     assert!(v["model"].is_null());
     assert_eq!(v["parsed"], true);
-    for t in ["decode", "detect", "scale", "vlm", "total"] {
-        assert!(v["timings_ms"][t].is_u64(), "timing {t}");
+    // Every timed stage, and nothing else.
+    let stages = physquant::contracts::stages::Stage::ALL;
+    for t in stages {
+        assert!(v["timings_ms"][t.name()].is_u64(), "timing {t}");
     }
+    assert_eq!(v["timings_ms"].as_object().unwrap().len(), stages.len());
     let answer = v["answer_text"].as_str().unwrap();
     assert!(answer.contains("Answer: "), "{answer}");
     // The wooden box's mass from pine-like wood: measured MnRE 0.82; within 1.33x of the

@@ -339,7 +339,7 @@ pub fn render(s: &Summary, rrd: Option<&Path>, results: Option<&Path>) -> String
             out.push_str(&format!("    {w}\n"));
         }
     }
-    if let Some(total) = s.timings_ms.get("total") {
+    if let Some(total) = s.timings_ms.get(&crate::contracts::stages::Stage::Total) {
         out.push_str(&format!("  {total} ms\n"));
     }
     out

@@ -12,6 +12,23 @@ use super::{Backend, PromptSet, Tool};
 use crate::geometry::{Mask, PlacedMask, Plane, VoxelGrid};
 
 named_enum! {
+    /// A timed stage of a replay: the keys of the summary's `timings_ms`, in the order they run
+    /// (`vlm` is the model calls' time, `total` the whole run's).
+    pub enum Stage {
+        Sample = "sample",
+        Decode = "decode",
+        Detect = "detect",
+        Scale = "scale",
+        Record = "record",
+        Fuse = "fuse",
+        Mass = "mass",
+        Prompt = "prompt",
+        Vlm = "vlm",
+        Total = "total",
+    }
+}
+
+named_enum! {
     /// Where a frame's target mask came from.
     pub enum DetectionSource {
         /// A component of what stands on the support plane (the embedded depth detector).
@@ -379,7 +396,7 @@ pub struct Summary {
     /// The model's reasoning or thought summary, when it returns one.
     pub reasoning: Option<String>,
     pub warnings: Vec<Warning>,
-    pub timings_ms: BTreeMap<String, u64>,
+    pub timings_ms: BTreeMap<Stage, u64>,
     /// The grip-force plan of `--gripper` (null without one).
     #[serde(default)]
     pub grasp: Option<super::grasp::GraspPlan>,

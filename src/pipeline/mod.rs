@@ -21,7 +21,7 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use crate::contracts::model::Exchange;
-use crate::contracts::stages::PromptImage;
+use crate::contracts::stages::{PromptImage, Stage};
 use crate::contracts::{
     CaptureMeta, Detection, FrameOutput, Fused, MassEstimate, RgbdFrame, ScaleResult, Summary,
     TargetHint, ToolsSetting, Warning, WarningCode, WarningStage, Warnings,
@@ -136,14 +136,14 @@ pub struct Replay {
 
 /// Milliseconds spent per stage.
 #[derive(Debug, Default)]
-struct Clock(BTreeMap<String, u64>);
+struct Clock(BTreeMap<Stage, u64>);
 
 impl Clock {
-    fn time<T>(&mut self, stage: &str, f: impl FnOnce() -> T) -> T {
-        crate::status::say(stage);
+    fn time<T>(&mut self, stage: Stage, f: impl FnOnce() -> T) -> T {
+        crate::status::say(stage.name());
         let t = Instant::now();
         let out = f();
-        *self.0.entry(stage.to_owned()).or_default() += t.elapsed().as_millis() as u64;
+        *self.0.entry(stage).or_default() += t.elapsed().as_millis() as u64;
         out
     }
 
@@ -155,10 +155,10 @@ impl Clock {
     }
 
     /// The timings, with the model's time and the total.
-    fn finish(mut self, started: Instant, vlm_ms: u64) -> BTreeMap<String, u64> {
-        self.0.insert("vlm".into(), vlm_ms);
+    fn finish(mut self, started: Instant, vlm_ms: u64) -> BTreeMap<Stage, u64> {
+        self.0.insert(Stage::Vlm, vlm_ms);
         let total = started.elapsed().as_millis() as u64;
-        self.0.insert("total".into(), total);
+        self.0.insert(Stage::Total, total);
         self.0
     }
 }
@@ -198,20 +198,22 @@ pub fn run(
     let mut warnings = Warnings::starting_with(source.warnings());
     let run = RunInfo::of(source, settings);
     let (file, label) = (&run.file, &run.label);
-    let picks = clock.time("sample", || sample::sample(source, settings, &mut warnings))?;
+    let picks = clock.time(Stage::Sample, || {
+        sample::sample(source, settings, &mut warnings)
+    })?;
     let pixels = every_frames_pixels(settings, agent);
-    let frames = clock.time("decode", || {
+    let frames = clock.time(Stage::Decode, || {
         decode(source, &picks, pixels, file, &mut warnings)
     })?;
     let (tools, tools_reason) = tools::choose(&settings.tools, agent, &frames, label, &mut trace);
     let hints = tools::frame_hints(agent, &tools, &frames, &settings.hint, label, &mut trace);
-    let hints = clock.time("detect", || {
+    let hints = clock.time(Stage::Detect, || {
         detect::carry_prompt(&frames, &hints, settings.seed)
     });
-    let detections = clock.time("detect", || {
+    let detections = clock.time(Stage::Detect, || {
         detect::detect(&frames, &hints, settings.seed, file, &mut warnings)
     })?;
-    let scales = clock.time("scale", || {
+    let scales = clock.time(Stage::Scale, || {
         scale::measure_frames(&frames, &detections, &mut warnings)
     });
     let mut outputs = record::frame_outputs(&frames, detections, scales);
@@ -236,7 +238,9 @@ pub fn run(
         label,
         max_side: settings.prompt_max_side,
     };
-    let prompts = clock.time("prompt", || prompt::tool_images(&inputs, agent, &mut trace))?;
+    let prompts = clock.time(Stage::Prompt, || {
+        prompt::tool_images(&inputs, agent, &mut trace)
+    })?;
     let answer = tools::ask_mass(agent, &frames, &prompts.images, label, &mut trace)?;
     warnings.extend(trace.warnings.drain(..));
     let outcome = summary::Outcome {
@@ -251,7 +255,7 @@ pub fn run(
         .grasp
         .as_ref()
         .and_then(|g| grasp::for_replay(&replay, g));
-    clock.time("record", || {
+    clock.time(Stage::Record, || {
         let exchanges = &trace.exchanges;
         record::run_outputs(recorders, &frames, &replay, &prompts, exchanges, &answer)
     })?;
@@ -277,14 +281,16 @@ fn record_while_fusing(
     let mut fusing = Clock::default();
     let (recorded, (fused, (estimate, singles))) = rayon::join(
         || {
-            clock.time("record", || {
+            clock.time(Stage::Record, || {
                 record::frames(recorders, frames, outputs, label)
             })
         },
         || {
             let contributions = fuse::contributions(frames, outputs);
-            let fused = fusing.time("fuse", || fuse::fuse_stage(&contributions, label, warnings));
-            let mass = fusing.time("mass", || {
+            let fused = fusing.time(Stage::Fuse, || {
+                fuse::fuse_stage(&contributions, label, warnings)
+            });
+            let mass = fusing.time(Stage::Mass, || {
                 mass::stage(label, fused.as_ref(), &contributions, warnings)
             });
             (fused, mass)
