@@ -11,6 +11,18 @@ fn suite_dir() -> PathBuf {
     Path::new(env!("CARGO_MANIFEST_DIR")).join("../shared/fixtures/mcap_conformance")
 }
 
+/// Every .mcap of the suite, sorted.
+fn suite_files() -> Vec<PathBuf> {
+    let mut files: Vec<PathBuf> = std::fs::read_dir(suite_dir())
+        .expect("the conformance suite is at ../shared/fixtures/mcap_conformance")
+        .flat_map(|d| std::fs::read_dir(d.unwrap().path()).into_iter().flatten())
+        .map(|e| e.unwrap().path())
+        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
+        .collect();
+    files.sort();
+    files
+}
+
 fn field<'a>(rec: &'a Value, name: &str) -> &'a Value {
     rec["fields"]
         .as_array()
@@ -146,13 +158,7 @@ fn found(src: &McapSource) -> Found {
 
 #[test]
 fn every_conformance_file_reads_exactly_as_listed() {
-    let mut files: Vec<PathBuf> = std::fs::read_dir(suite_dir())
-        .expect("the conformance suite is at ../shared/fixtures/mcap_conformance")
-        .flat_map(|d| std::fs::read_dir(d.unwrap().path()).into_iter().flatten())
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    files.sort();
+    let files = suite_files();
     assert_eq!(files.len(), 416, "the suite has 416 files");
     let mut failures = Vec::new();
     for mcap in &files {
@@ -189,13 +195,7 @@ fn a_messages_length_read_from_the_index_is_its_length() {
     // Every layout of the suite (chunked or not, with and without indexes, padding, ...):
     // the length from the catalog alone is the message's data length, or an upper bound for
     // the message before a schema or channel record inside a chunk (at most one per record).
-    let mut files: Vec<PathBuf> = std::fs::read_dir(suite_dir())
-        .expect("the conformance suite is at ../shared/fixtures/mcap_conformance")
-        .flat_map(|d| std::fs::read_dir(d.unwrap().path()).into_iter().flatten())
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|e| e == "mcap"))
-        .collect();
-    files.sort();
+    let files = suite_files();
     let (mut exact, mut over) = (0usize, 0usize);
     for mcap in &files {
         let src = McapSource::open(mcap).unwrap();

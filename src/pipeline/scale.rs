@@ -464,7 +464,7 @@ mod tests {
     }
 
     /// A fronto-parallel plate 40 px wide at 0.5 m in front of a wall at 1 m.
-    fn scene(plate_depth: f32) -> (Mask, DepthMap, Plane) {
+    fn scene(plate_depth: f32) -> (PlacedMask, DepthMap, Plane) {
         let mut mask = Mask::new(200, 200);
         let mut depth = DepthMap::new(200, 200);
         for y in 0..200 {
@@ -475,21 +475,13 @@ mod tests {
             }
         }
         let plane = Plane::from_normal_point(Vector3::z(), Vector3::new(0.0, 0.0, 1.0)).unwrap();
-        (mask, depth, plane)
+        (PlacedMask::from_mask(&mask), depth, plane)
     }
 
     #[test]
     fn extents_add_back_the_erosion() {
         let (mask, depth, plane) = scene(0.5);
-        let r = measure(
-            0,
-            &PlacedMask::from_mask(&mask),
-            &depth,
-            &k(),
-            &plane,
-            0.005,
-        )
-        .unwrap();
+        let r = measure(0, &mask, &depth, &k(), &plane, 0.005).unwrap();
         // 40 px at 0.5 m and f = 200: 0.1 m; 80 px: 0.2 m.
         let x = r.extent_x_m.unwrap();
         let y = r.extent_y_m.unwrap();
@@ -504,15 +496,7 @@ mod tests {
     #[test]
     fn depth_through_the_object_is_flagged_and_falls_back_to_the_plane() {
         let (mask, depth, plane) = scene(1.0);
-        let r = measure(
-            0,
-            &PlacedMask::from_mask(&mask),
-            &depth,
-            &k(),
-            &plane,
-            0.005,
-        )
-        .unwrap();
+        let r = measure(0, &mask, &depth, &k(), &plane, 0.005).unwrap();
         assert!(r.through_object);
         assert_eq!(r.method, ScaleMethod::PlaneFootprint);
         assert_eq!(r.min_x.depth_source, Some(DepthSource::Plane));
