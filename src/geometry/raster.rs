@@ -301,6 +301,33 @@ pub fn rect_mask(width: u32, height: u32, r: &[f64; 4]) -> Mask {
     m
 }
 
+/// For two cameras that share their optical centre and axes: for each color pixel in
+/// `columns` (`rows`), the depth pixel column (row) on the same ray, None where the ray leaves
+/// the `depth_w` x `depth_h` depth image. The lookup depth registration and mask mapping use.
+pub fn rays_into(
+    color_k: &Intrinsics,
+    depth_k: &Intrinsics,
+    (depth_w, depth_h): (u32, u32),
+    columns: std::ops::Range<u32>,
+    rows: std::ops::Range<u32>,
+) -> (Vec<Option<u32>>, Vec<Option<u32>>) {
+    let axis = |r: std::ops::Range<u32>, c: f64, f: f64, dc: f64, df: f64, len: u32| {
+        r.map(|u| {
+            let d = (df * ((u as f64 - c) / f) + dc).round();
+            (d >= 0.0 && d < len as f64).then_some(d as u32)
+        })
+        .collect()
+    };
+    (
+        axis(
+            columns, color_k.cx, color_k.fx, depth_k.cx, depth_k.fx, depth_w,
+        ),
+        axis(
+            rows, color_k.cy, color_k.fy, depth_k.cy, depth_k.fy, depth_h,
+        ),
+    )
+}
+
 /// Depth re-sampled onto the color camera's pixel grid.
 ///
 /// Without an extrinsic the two cameras are taken to share their optical centre and
@@ -334,20 +361,13 @@ pub fn register_depth_in(
     let mut out = DepthMap::new(w, h);
     match color_from_depth {
         None => {
-            let col: Vec<Option<u32>> = (wx0..wx1)
-                .map(|u| {
-                    let x = (u as f64 - color_k.cx) / color_k.fx;
-                    let du = (depth_k.fx * x + depth_k.cx).round();
-                    (du >= 0.0 && du < depth.width as f64).then_some(du as u32)
-                })
-                .collect();
-            let row: Vec<Option<u32>> = (wy0..wy1)
-                .map(|v| {
-                    let y = (v as f64 - color_k.cy) / color_k.fy;
-                    let dv = (depth_k.fy * y + depth_k.cy).round();
-                    (dv >= 0.0 && dv < depth.height as f64).then_some(dv as u32)
-                })
-                .collect();
+            let (col, row) = rays_into(
+                color_k,
+                depth_k,
+                (depth.width, depth.height),
+                wx0..wx1,
+                wy0..wy1,
+            );
             let dw = depth.width as usize;
             out.data
                 .par_chunks_mut(w.max(1) as usize)

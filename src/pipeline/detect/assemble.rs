@@ -10,7 +10,7 @@ use crate::contracts::stages::{Separation, TargetFrom};
 use crate::contracts::{
     Detection, DetectionSource, RgbdFrame, TargetHint, Warning, WarningCode, WarningStage,
 };
-use crate::geometry::raster::rect_mask;
+use crate::geometry::raster::{rays_into, rect_mask};
 use crate::geometry::{Mask, PlacedMask};
 
 /// The chosen component's mask on the depth grid.
@@ -27,24 +27,20 @@ pub fn component_mask(seg: &Segmentation, index: usize) -> Mask {
 /// whose rays meet the mask's box are visited (a small part of a large frame).
 pub fn mask_to_color_placed(mask: &Mask, view: &DepthView<'_>) -> PlacedMask {
     let (cw, ch) = (view.color_k.width, view.color_k.height);
-    let shared_centre = view.color_from_depth.translation.vector.norm() < 1e-9
-        && view.color_from_depth.rotation.angle() < 1e-9;
-    let Some([bx0, by0, bx1, by1]) = mask.bbox().filter(|_| shared_centre) else {
+    if !view.shares_centre_and_axes() {
         return PlacedMask::from_mask(&mask_to_color(mask, view));
+    }
+    let empty = PlacedMask {
+        width: cw,
+        height: ch,
+        ..PlacedMask::default()
     };
-    // Each color column (row) reads the depth column (row) on its ray; the map is monotone,
-    // so the columns reading inside the box are one run.
-    let map = |n: u32, c: f64, f: f64, dc: f64, df: f64, len: u32| -> Vec<Option<u32>> {
-        (0..n)
-            .map(|u| {
-                let d = (df * ((u as f64 - c) / f) + dc).round();
-                (d >= 0.0 && d < len as f64).then_some(d as u32)
-            })
-            .collect()
+    let Some([bx0, by0, bx1, by1]) = mask.bbox() else {
+        return empty;
     };
-    let (ck, dk) = (view.color_k, view.depth_k);
-    let col = map(cw, ck.cx, ck.fx, dk.cx, dk.fx, mask.width);
-    let row = map(ch, ck.cy, ck.fy, dk.cy, dk.fy, mask.height);
+    let dims = (mask.width, mask.height);
+    let (col, row) = rays_into(view.color_k, view.depth_k, dims, 0..cw, 0..ch);
+    // The map is monotone, so the columns (rows) reading inside the box are one run.
     let run = |t: &[Option<u32>], lo: u32, hi: u32| {
         let inside = |d: &Option<u32>| d.is_some_and(|d| d >= lo && d < hi);
         let first = t.iter().position(inside)?;
@@ -52,7 +48,7 @@ pub fn mask_to_color_placed(mask: &Mask, view: &DepthView<'_>) -> PlacedMask {
         Some((first as u32, last as u32 + 1))
     };
     let (Some((x0, x1)), Some((y0, y1))) = (run(&col, bx0, bx1), run(&row, by0, by1)) else {
-        return PlacedMask::from_window(&Mask::new(0, 0), 0, 0, cw, ch);
+        return empty;
     };
     let mut window = Mask::new(x1 - x0, y1 - y0);
     for v in y0..y1 {
@@ -71,26 +67,14 @@ pub fn mask_to_color_placed(mask: &Mask, view: &DepthView<'_>) -> PlacedMask {
 pub fn mask_to_color(mask: &Mask, view: &DepthView<'_>) -> Mask {
     let (cw, ch) = (view.color_k.width, view.color_k.height);
     let mut out = Mask::new(cw, ch);
-    if view.color_from_depth.translation.vector.norm() < 1e-9
-        && view.color_from_depth.rotation.angle() < 1e-9
-    {
-        let col: Vec<Option<u32>> = (0..cw)
-            .map(|u| {
-                let x = (u as f64 - view.color_k.cx) / view.color_k.fx;
-                let du = (view.depth_k.fx * x + view.depth_k.cx).round();
-                (du >= 0.0 && du < mask.width as f64).then_some(du as u32)
-            })
-            .collect();
-        for v in 0..ch {
-            let y = (v as f64 - view.color_k.cy) / view.color_k.fy;
-            let dv = (view.depth_k.fy * y + view.depth_k.cy).round();
-            if dv < 0.0 || dv >= mask.height as f64 {
-                continue;
-            }
-            let row = dv as u32;
+    if view.shares_centre_and_axes() {
+        let dims = (mask.width, mask.height);
+        let (col, row) = rays_into(view.color_k, view.depth_k, dims, 0..cw, 0..ch);
+        for (v, dv) in row.iter().enumerate() {
+            let Some(dv) = dv else { continue };
             for (u, du) in col.iter().enumerate() {
                 if let Some(du) = du {
-                    out.data[v as usize * cw as usize + u] = mask.get(*du, row);
+                    out.data[v * cw as usize + u] = mask.get(*du, *dv);
                 }
             }
         }

@@ -34,6 +34,13 @@ impl<'a> DepthView<'a> {
         }
     }
 
+    /// The depth and color cameras share their optical centre and axes (no extrinsic, or an
+    /// identity one): a color pixel and the depth pixel on its ray see the same point.
+    pub fn shares_centre_and_axes(&self) -> bool {
+        self.color_from_depth.translation.vector.norm() < 1e-9
+            && self.color_from_depth.rotation.angle() < 1e-9
+    }
+
     /// The 3D point (color camera frame) and color pixel of depth pixel (u, v), if it has depth.
     #[inline]
     pub fn point(&self, u: u32, v: u32) -> Option<(Vector3<f64>, (f64, f64))> {
