@@ -74,6 +74,18 @@ fn extremes(mask: &Mask) -> Option<[[f64; 2]; 4]> {
     ])
 }
 
+/// The part of the color grid [`measure`] reads, [x0, y0, x1, y1): the mask's box grown by
+/// [`READ_MARGIN`] (None for an empty mask).
+fn read_window(mask: &PlacedMask) -> Option<[u32; 4]> {
+    let bb = mask.bbox()?;
+    Some([
+        bb[0].saturating_sub(READ_MARGIN),
+        bb[1].saturating_sub(READ_MARGIN),
+        (bb[2] + READ_MARGIN).min(mask.width),
+        (bb[3] + READ_MARGIN).min(mask.height),
+    ])
+}
+
 /// Measures one frame. `mask` and `depth` are on the color pixel grid.
 pub fn measure(
     frame: usize,
@@ -84,15 +96,9 @@ pub fn measure(
     plane_threshold_m: f64,
 ) -> Result<ScaleResult, String> {
     // Work on the mask's bounding box (plus the patch margin): a small part of a large frame.
-    let Some(bb) = mask.bbox() else {
+    let Some([x0, y0, x1, y1]) = read_window(mask) else {
         return Err("the mask is empty".into());
     };
-    let margin = READ_MARGIN;
-    let (x0, y0) = (bb[0].saturating_sub(margin), bb[1].saturating_sub(margin));
-    let (x1, y1) = (
-        (bb[2] + margin).min(mask.width),
-        (bb[3] + margin).min(mask.height),
-    );
     let crop = mask.window(x0, y0, x1, y1);
     let total = crop.count();
     // Depth validity inside the (uneroded) mask.
@@ -304,14 +310,8 @@ pub fn measure_frames(
 }
 
 fn measure_frame(f: &RgbdFrame, det: &Detection) -> (Option<ScaleResult>, Option<Warning>) {
-    // Depth in color pixels where `measure` reads it: the mask's box and its margin.
-    let m = &det.mask_color;
-    let window = [
-        m.x0.saturating_sub(READ_MARGIN),
-        m.y0.saturating_sub(READ_MARGIN),
-        m.x0 + m.crop.width + READ_MARGIN,
-        m.y0 + m.crop.height + READ_MARGIN,
-    ];
+    // Depth in color pixels where `measure` reads it.
+    let window = read_window(&det.mask_color).unwrap_or_default();
     let depth_color = register_depth_in(
         &f.depth,
         &f.depth_k,
