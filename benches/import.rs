@@ -10,7 +10,6 @@ mod r3d;
 
 use std::process::Command;
 
-use physquant::capture::decode::{compressed_payload, MessageKind};
 use physquant::capture::{Capture, CaptureOptions};
 
 fn build_r3d() -> std::path::PathBuf {
@@ -25,11 +24,7 @@ fn build_r3d() -> std::path::PathBuf {
     let mut frames = Vec::new();
     for i in 0..cap.frame_count() {
         let f = cap.load_frame(i).unwrap();
-        let jpeg = compressed_payload(
-            MessageKind::FoxgloveCompressedImage { json: false },
-            &cap.color_bytes(i).unwrap(),
-        )
-        .unwrap();
+        let jpeg = f.color.encoded_image().expect("JPEG frames").bytes.clone();
         // Back to ARKit: OpenCV camera in a z-up world → OpenGL camera in a y-up world.
         let pose = f.world_from_camera.unwrap();
         let y_up = nalgebra::Rotation3::from_matrix_unchecked(nalgebra::Matrix3::new(

@@ -143,7 +143,7 @@ fn r3d_imports_exactly_intrinsics_poses_depth_and_jpegs() {
         let msg = cap.color_bytes(i).unwrap();
         let payload =
             compressed_payload(MessageKind::FoxgloveCompressedImage { json: false }, &msg).unwrap();
-        assert_eq!(payload, s.frames[i].jpeg);
+        assert_eq!(payload.1.bytes, s.frames[i].jpeg);
     }
     // A stricter confidence threshold drops the confidence-1 pixel too.
     let strict = tmp.join("strict.mcap");

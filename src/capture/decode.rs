@@ -6,6 +6,7 @@
 //! Foxglove `RawImage`, `CompressedImage`, `CameraCalibration`, `FrameTransform(s)` and
 //! `PoseInFrame` in protobuf and in JSON encoding.
 
+use crate::contracts::{EncodedImage, ImageFormat};
 use crate::geometry::DepthMap;
 use base64::Engine as _;
 use bytes::Bytes;
@@ -349,28 +350,35 @@ fn ts_ns(t: foxglove::schemas::Timestamp) -> u64 {
     stamp(t.sec().into(), t.nsec().into())
 }
 
-/// The JPEG or PNG bytes inside a compressed-image message, without decoding them.
-pub fn compressed_payload(kind: MessageKind, data: &Bytes) -> Option<Vec<u8>> {
-    let bytes = match kind {
+/// The frame id and the JPEG or PNG inside a compressed-image message, without decoding
+/// the image (None for other messages and other formats).
+pub fn compressed_payload(kind: MessageKind, data: &Bytes) -> Option<(String, EncodedImage)> {
+    let (frame_id, bytes) = match kind {
         MessageKind::RosCompressedImage => {
             let mut c = Cdr::new(data).ok()?;
-            ros_header(&mut c).ok()?;
+            let (_, frame_id) = ros_header(&mut c).ok()?;
             c.string("format").ok()?;
-            c.bytes("data").ok()?.to_vec()
+            (frame_id, c.bytes("data").ok()?.to_vec())
         }
         MessageKind::FoxgloveCompressedImage { json: false } => {
-            foxglove::schemas::CompressedImage::decode(data.clone())
-                .ok()?
-                .data
-                .to_vec()
+            let m = foxglove::schemas::CompressedImage::decode(data.clone()).ok()?;
+            (m.frame_id, m.data.to_vec())
         }
         MessageKind::FoxgloveCompressedImage { json: true } => {
-            json_b64(&json_value(data).ok()?, "data").ok()?
+            let v = json_value(data).ok()?;
+            let frame_id = json_str(&v, "frame_id").unwrap_or_default();
+            (frame_id, json_b64(&v, "data").ok()?)
         }
         _ => return None,
     };
-    let known = bytes.starts_with(&[0xFF, 0xD8, 0xFF]) || bytes.starts_with(b"\x89PNG\r\n\x1a\n");
-    known.then_some(bytes)
+    let format = if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
+        ImageFormat::Jpeg
+    } else if bytes.starts_with(b"\x89PNG\r\n\x1a\n") {
+        ImageFormat::Png
+    } else {
+        return None;
+    };
+    Some((frame_id, EncodedImage { format, bytes }))
 }
 
 /// How far from its end an image's end marker may lie (encoders may pad after it).
@@ -381,18 +389,16 @@ const TRAILER_SEARCH: usize = 1024;
 /// (no end-of-image marker: JPEG's EOI, PNG's IEND, near its end), the usual damage of a
 /// partly written frame. Damage inside the coded data shows only when it is decoded (and in
 /// `inspect --check`, which decodes every message).
-pub fn compressed_dimensions(data: &[u8]) -> Result<(u32, u32), String> {
+pub fn compressed_dimensions(image: &EncodedImage) -> Result<(u32, u32), String> {
+    let data = &image.bytes[..];
     let tail = &data[data.len().saturating_sub(TRAILER_SEARCH)..];
-    let (fmt, end, name): (_, &[u8], _) = if data.starts_with(&[0xFF, 0xD8, 0xFF]) {
-        (
+    let (fmt, end, name): (_, &[u8], _) = match image.format {
+        ImageFormat::Jpeg => (
             image::ImageFormat::Jpeg,
             &[0xFF, 0xD9],
             "JPEG's end-of-image marker (FF D9)",
-        )
-    } else if data.starts_with(b"\x89PNG\r\n\x1a\n") {
-        (image::ImageFormat::Png, b"IEND", "PNG's IEND chunk")
-    } else {
-        return Err(format!("the {} bytes are neither JPEG nor PNG", data.len()));
+        ),
+        ImageFormat::Png => (image::ImageFormat::Png, b"IEND", "PNG's IEND chunk"),
     };
     if !tail.windows(end.len()).any(|w| w == end) {
         return Err(format!(

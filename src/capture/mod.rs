@@ -22,8 +22,7 @@ use crate::contracts::capture::CAPTURE_METADATA;
 use crate::contracts::frame::SourceChannel;
 use crate::contracts::run::{RunRecord, RUN_METADATA};
 use crate::contracts::{
-    CaptureMeta, EncodedImage, FrameColor, ImageFormat, RgbdFrame, SourceMessage, Warning,
-    WarningCode, WarningStage,
+    CaptureMeta, FrameColor, RgbdFrame, SourceMessage, Warning, WarningCode, WarningStage,
 };
 use crate::geometry::Intrinsics;
 use crate::mcapio::read::{McapSource, MsgLoc, ReadError};
@@ -251,23 +250,12 @@ impl Capture {
         // here (its size sets the intrinsics, and a broken header fails the frame now).
         let (color_img, color_frame_id) = match decode::compressed_payload(self.color.kind, &cdata)
         {
-            Some(bytes) => {
-                let header = decode::image_header(self.color.kind, &cdata)
+            Some((frame_id, image)) => {
+                let size = decode::compressed_dimensions(&image)
                     .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
-                let size = decode::compressed_dimensions(&bytes)
-                    .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
-                let format = if bytes.starts_with(&[0xFF, 0xD8, 0xFF]) {
-                    ImageFormat::Jpeg
-                } else {
-                    ImageFormat::Png
-                };
-                let color = FrameColor::encoded(
-                    EncodedImage { format, bytes },
-                    size,
-                    decode::color_pixels,
-                    where_(&pair.color),
-                );
-                (color, header.frame_id)
+                let origin = where_(&pair.color);
+                let color = FrameColor::encoded(image, size, decode::color_pixels, origin);
+                (color, frame_id)
             }
             None => {
                 let color = decode::decode_image(self.color.kind, &cdata)
