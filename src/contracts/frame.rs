@@ -65,10 +65,16 @@ pub struct ColorError {
 pub struct FrameColor {
     width: u32,
     height: u32,
-    encoded: Option<EncodedImage>,
-    decoder: Option<ColorDecoder>,
-    origin: String,
+    encoded: Option<Encoded>,
     pixels: OnceLock<Result<RgbImage, ColorError>>,
+}
+
+/// An encoded color image, how to decode it, and where it came from (for the error).
+#[derive(Debug, Clone)]
+struct Encoded {
+    image: EncodedImage,
+    decoder: ColorDecoder,
+    origin: String,
 }
 
 impl FrameColor {
@@ -81,8 +87,6 @@ impl FrameColor {
             width,
             height,
             encoded: None,
-            decoder: None,
-            origin: String::new(),
             pixels,
         }
     }
@@ -97,9 +101,11 @@ impl FrameColor {
         Self {
             width,
             height,
-            encoded: Some(image),
-            decoder: Some(decoder),
-            origin,
+            encoded: Some(Encoded {
+                image,
+                decoder,
+                origin,
+            }),
             pixels: OnceLock::new(),
         }
     }
@@ -110,7 +116,7 @@ impl FrameColor {
 
     /// The image as it was encoded in the capture, when it was JPEG or PNG.
     pub fn encoded_image(&self) -> Option<&EncodedImage> {
-        self.encoded.as_ref()
+        self.encoded.as_ref().map(|e| &e.image)
     }
 
     /// The pixels, decoded on the first call (a decoded size other than the header's is an
@@ -118,14 +124,18 @@ impl FrameColor {
     pub fn pixels(&self) -> Result<&RgbImage, ColorError> {
         self.pixels
             .get_or_init(|| {
+                // Decoded frames are made with their pixels set, so only an encoded one is here.
+                let Some(e) = &self.encoded else {
+                    return Err(ColorError {
+                        origin: String::new(),
+                        reason: "no pixels and no encoded image".into(),
+                    });
+                };
                 let fail = |reason: String| ColorError {
-                    origin: self.origin.clone(),
+                    origin: e.origin.clone(),
                     reason,
                 };
-                let (Some(e), Some(decode)) = (&self.encoded, self.decoder) else {
-                    return Err(fail("no pixels and no encoded image".into()));
-                };
-                let img = decode(&e.bytes).map_err(fail)?;
+                let img = (e.decoder)(&e.image.bytes).map_err(fail)?;
                 if img.dimensions() != (self.width, self.height) {
                     return Err(fail(format!(
                         "decoded to {}x{}, its header says {}x{}",

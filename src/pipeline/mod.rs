@@ -320,14 +320,11 @@ fn decode(
     let loaded: Vec<(usize, Result<RgbdFrame, String>)> = picks
         .par_iter()
         .map(|c| {
-            let f = source.load(c.chosen).and_then(|f| match pixels {
-                true => f
-                    .color
-                    .pixels()
-                    .map(|_| ())
-                    .map_err(|e| e.to_string())
-                    .map(|()| f),
-                false => Ok(f),
+            let f = source.load(c.chosen).and_then(|f| {
+                if pixels {
+                    f.color.pixels().map_err(|e| e.to_string())?;
+                }
+                Ok(f)
             });
             (c.chosen, f)
         })
