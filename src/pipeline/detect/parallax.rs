@@ -6,7 +6,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 
 use super::segment::Segmentation;
-use crate::contracts::{RgbdFrame, TargetHint, WarningCode, WarningStage, Warnings};
+use crate::contracts::{ColorError, RgbdFrame, TargetHint, WarningCode, WarningStage, Warnings};
 use crate::geometry::raster::{components, dilate1};
 use crate::geometry::{median, DepthMap, Intrinsics, Mask, Plane};
 
@@ -218,27 +218,36 @@ pub fn cues(
     if !needed {
         return vec![None; frames.len()];
     }
-    let small: Vec<Option<(image::RgbImage, Intrinsics)>> = frames
+    // Thumbnails of the usable frames (posed, depth sharing the color camera's centre); a
+    // frame whose colors cannot be decoded is warned about and left out.
+    let thumbs: Vec<Option<Result<(image::RgbImage, Intrinsics), ColorError>>> = frames
         .par_iter()
         .map(|f| {
             let usable = f.world_from_camera.is_some() && f.color_from_depth.is_none();
-            // A frame whose colors cannot be decoded gives no thumbnail (warned below).
-            let color = f.color.pixels().ok().filter(|_| usable)?;
-            let (w, h) = (f.depth.width, f.depth.height);
-            let img = image::imageops::resize(color, w, h, image::imageops::FilterType::Triangle);
-            Some((img, f.color_k.scaled_to(w, h)))
+            usable.then(|| {
+                let color = f.color.pixels()?;
+                let (w, h) = (f.depth.width, f.depth.height);
+                let img =
+                    image::imageops::resize(color, w, h, image::imageops::FilterType::Triangle);
+                Ok((img, f.color_k.scaled_to(w, h)))
+            })
         })
         .collect();
-    for (f, s) in frames.iter().zip(&small) {
-        let usable = f.world_from_camera.is_some() && f.color_from_depth.is_none();
-        if let (true, None, Err(e)) = (usable, s, f.color.pixels()) {
-            warnings.warn(
-                WarningStage::Decode,
-                WarningCode::FrameUnreadable,
-                format!("frame {}: {e}; the color cue leaves it out", f.index),
-            );
-        }
-    }
+    let small: Vec<Option<(image::RgbImage, Intrinsics)>> = thumbs
+        .into_iter()
+        .zip(frames)
+        .map(|(t, f)| match t? {
+            Ok(t) => Some(t),
+            Err(e) => {
+                warnings.warn(
+                    WarningStage::Decode,
+                    WarningCode::FrameUnreadable,
+                    format!("frame {}: {e}; the color cue leaves it out", f.index),
+                );
+                None
+            }
+        })
+        .collect();
     (0..frames.len())
         .into_par_iter()
         .map(|i| {
