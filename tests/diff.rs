@@ -34,6 +34,16 @@ fn diff(dir: &Path, a: &str, b: &str) -> Value {
     serde_json::from_slice(&out.stdout).unwrap()
 }
 
+/// The lines of a diff's `differences`.
+fn differences(d: &Value) -> Vec<&str> {
+    d["differences"]
+        .as_array()
+        .expect("differences")
+        .iter()
+        .map(|v| v.as_str().expect("a line"))
+        .collect()
+}
+
 #[test]
 fn two_frame_counts_differ_in_their_frames_and_what_follows_only() {
     let tmp = TempDir::new("diff-frames");
@@ -65,12 +75,7 @@ fn two_frame_counts_differ_in_their_frames_and_what_follows_only() {
         ],
     );
     let d = diff(tmp.path(), "a.mcap", "b.mcap");
-    let lines: Vec<&str> = d["differences"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_str().unwrap())
-        .collect();
+    let lines = differences(&d);
     assert_eq!(d["frames_a"], serde_json::json!([0, 6, 12, 17, 23]));
     assert_eq!(d["frames_b"], serde_json::json!([0, 12, 23]));
     assert_eq!(
@@ -188,12 +193,7 @@ fn a_changed_setting_tool_choice_warning_and_reply_are_each_reported() {
     let b = scripted("[]", "A heavy stoneware mug.\n\nAnswer: 0.5 kg");
     replay(&b, "zorblax", "b.mcap");
     let d = diff(tmp.path(), "a.mcap", "b.mcap");
-    let lines: Vec<&str> = d["differences"]
-        .as_array()
-        .unwrap()
-        .iter()
-        .map(|v| v.as_str().unwrap())
-        .collect();
+    let lines = differences(&d);
     let has = |prefix: &str| lines.iter().any(|l| l.starts_with(prefix));
     assert!(
         lines.contains(&"setting object: \"coffee mug\" → \"zorblax\""),
