@@ -185,6 +185,14 @@ pub enum DepthShown<'a> {
 }
 
 impl<'a> DepthShown<'a> {
+    /// The depth image and its map onto the color pixels, `[sx, sy, tx, ty]`.
+    fn placed(&self) -> (&crate::geometry::DepthMap, [f64; 4]) {
+        match self {
+            DepthShown::Own { depth, in_color } => (depth, *in_color),
+            DepthShown::Registered(d) => (d, [1.0, 1.0, 0.0, 0.0]),
+        }
+    }
+
     pub fn of(frame: &'a RgbdFrame) -> Self {
         match frame.color_from_depth {
             None => DepthShown::Own {
@@ -317,18 +325,7 @@ impl Viewer {
         }
         // The depth pixels' place on the color image: Rerun's pixel (i, j) spans [i, i+1), so
         // a centre at integer u lies at u + 0.5 there.
-        let (map, registered);
-        let depth = match depth {
-            DepthShown::Own { depth, in_color } => {
-                map = in_color;
-                depth
-            }
-            DepthShown::Registered(d) => {
-                (map, registered) = ([1.0, 1.0, 0.0, 0.0], d);
-                &registered
-            }
-        };
-        let [sx, sy, tx, ty] = map;
+        let (depth, [sx, sy, tx, ty]) = depth.placed();
         self.rec
             .log(
                 paths::DEPTH,
