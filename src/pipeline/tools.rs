@@ -12,6 +12,15 @@ use crate::contracts::{
 use super::agent::{self, Agent, MassAnswer, Trace};
 use super::detect::FrameHint;
 
+/// Each frame's number and pixels. With a model the decode stage decodes every frame and
+/// leaves out those it cannot (`pipeline::run`), so none is missing here.
+fn pixels_of(frames: &[RgbdFrame]) -> Vec<(usize, &image::RgbImage)> {
+    frames
+        .iter()
+        .filter_map(|f| Some((f.index, f.color.pixels().ok()?)))
+        .collect()
+}
+
 /// Stage 1: the tools whose images are made, and why.
 pub fn choose(
     setting: &ToolsSetting,
@@ -22,10 +31,8 @@ pub fn choose(
 ) -> (Vec<Tool>, Option<String>) {
     match (setting, agent) {
         (ToolsSetting::Auto, Some(a)) => {
-            let colors: Vec<&image::RgbImage> = frames
-                .iter()
-                .filter_map(|f| f.color.pixels().ok())
-                .collect();
+            let colors: Vec<&image::RgbImage> =
+                pixels_of(frames).into_iter().map(|p| p.1).collect();
             let (t, r) = a.select_tools(&colors, label.as_deref(), trace);
             (t, Some(r))
         }
@@ -61,10 +68,7 @@ pub fn frame_hints(
     let grounder = agent.filter(|a| a.grounds(tools));
     let boxes: Vec<Option<[f64; 4]>> = match grounder {
         Some(a) => {
-            let views: Vec<(usize, &image::RgbImage)> = frames
-                .iter()
-                .filter_map(|f| Some((f.index, f.color.pixels().ok()?)))
-                .collect();
+            let views = pixels_of(frames);
             a.ground(&views, label.as_deref().unwrap_or("object"), trace)
         }
         None => vec![None; frames.len()],
