@@ -259,3 +259,39 @@ fn a_bowl_keeps_its_inside_floor_around_the_ball_it_holds() {
     let (iou, _) = iou_of("ball");
     assert!(iou > 0.95, "ball IoU {iou:.3}");
 }
+
+#[test]
+fn touching_cans_of_one_colour_are_cut_apart_at_the_valley_between_them() {
+    // Scene 3 of the clutter suite: two red soup cans side by side, the right one in front.
+    // The concave crease band between them stopped short of their lids, so the two were one
+    // surface patch joined by a bridge of a few cells, and the band itself (a strip of the
+    // left can) was left for colour to decide: the same red, so the right can's mask took
+    // it (IoU 0.825, 9% of the mask on the left can). The patch is now split at the bridge
+    // (the box is a hard bound and the left can reaches out of it), and each cell of the
+    // band goes to the side its surface rises toward.
+    use physquant::synth::clutter::{self, ClutterSpec};
+    let tmp = crate::common::TempDir::new("clutter-cans");
+    let path = tmp.join("scene.mcap");
+    let spec = ClutterSpec {
+        seed: 3,
+        ..ClutterSpec::default()
+    };
+    let truth = clutter::write_clutter(&spec, &path, &mut |_, _| {}).unwrap();
+    let (_, ids) = clutter::read_truth(&path, 0).unwrap();
+    let left = truth.objects.iter().find(|o| o.name == "can_left").unwrap();
+    let right = truth
+        .objects
+        .iter()
+        .find(|o| o.name == "can_right")
+        .unwrap();
+    let r = replay(&path, &right.object, right.roi.unwrap());
+    let m = r.frames[0].detection.as_ref().unwrap().mask_color.full();
+    let (iou, on_left) = against_truth(&m, &ids, right.id, left.id);
+    let px = m.data.iter().filter(|b| **b).count();
+    // Measured: IoU 0.935 with none of the mask on the left can (before: 747 of 5975 pixels).
+    assert!(iou > 0.9, "right can IoU {iou:.3}");
+    assert!(
+        on_left * 100 < 3 * px,
+        "{on_left} of the mask's {px} pixels lie on the left can"
+    );
+}

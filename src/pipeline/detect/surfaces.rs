@@ -30,6 +30,11 @@ const STEP_M: f64 = 0.004;
 /// Weight of the share of a set's cells outside the cut's domain against its box's IoU with
 /// the prompt: a patch mostly outside the prompt box is a neighbour the box only clips.
 const SPILL_PENALTY: f64 = 1.5;
+/// A patch is split at a bridge when the narrowest connection between the prompt box's core
+/// and the patch's cells outside the cut's domain is at most this share of where the patch
+/// crosses the domain's edge: two objects merged through a few cells (two touching cans
+/// whose crease band stops short of their tops), not one object the box only clips.
+const BRIDGE_SHARE: f64 = 0.35;
 /// A patch joins the target when it improves the fit to the prompt box by at least this much
 /// (a few pixels of a neighbour in the box's corner do not).
 const MIN_GAIN: f64 = 0.02;
@@ -312,6 +317,8 @@ fn union_box(set: &[usize], bbox: &[[f64; 4]]) -> [f64; 4] {
 /// neighbour that the box only clips), grown greedily from the best single patch (or the
 /// patch under a seed). Patches too small to matter are left to colour.
 pub fn choose(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4]) -> Choice {
+    let split = split_at_bridges(g, s, at, roi);
+    let s = &split;
     let n = g.w * g.h;
     let count = s.count();
     let boxed = at.in_box.iter().filter(|b| **b).count().max(1);
@@ -417,6 +424,73 @@ pub fn choose(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4]) -> Ch
     choice
 }
 
+/// The patches with each one that the prompt box's core shares with cells outside the cut's
+/// domain cut apart at its narrowest connection, where that connection is a bridge
+/// ([`BRIDGE_SHARE`]): the box is a hard bound, so what reaches out of it through a few cells
+/// is a neighbour that the crease bands did not quite separate. The cut is a minimum cut over
+/// the patch's 4-connected cells between the core (the box's middle half) and the cells
+/// outside the domain; the far side becomes a patch of its own.
+fn split_at_bridges(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4]) -> Surfaces {
+    let n = g.w * g.h;
+    let (qw, qh) = (0.25 * (roi[2] - roi[0]), 0.25 * (roi[3] - roi[1]));
+    let core = |i: usize| {
+        let (u, v) = (at.centre)(i);
+        u >= roi[0] + qw && u <= roi[2] - qw && v >= roi[1] + qh && v <= roi[3] - qh
+    };
+    let mut out = s.clone();
+    let neighbours = |i: usize| {
+        let (x, y) = (i % g.w, i / g.w);
+        [(x + 1 < g.w).then(|| i + 1), (y + 1 < g.h).then(|| i + g.w)]
+    };
+    for id in 1..=s.count() as u32 {
+        let cells: Vec<usize> = (0..n).filter(|&i| s.patch[i] == id).collect();
+        let (sources, sinks) = (
+            cells.iter().filter(|&&i| core(i)).count(),
+            cells.iter().filter(|&&i| !at.domain[i]).count(),
+        );
+        if sources < 4 || sinks < 4 {
+            continue;
+        }
+        let mut local = vec![u32::MAX; n];
+        for (k, &i) in cells.iter().enumerate() {
+            local[i] = k as u32;
+        }
+        let mut graph = crate::geometry::maxflow::Graph::new(cells.len(), 2 * cells.len());
+        let mut crossing = 0usize;
+        for (k, &i) in cells.iter().enumerate() {
+            if core(i) {
+                graph.add_terminal(k, f64::INFINITY, 0.0);
+            } else if !at.domain[i] {
+                graph.add_terminal(k, 0.0, f64::INFINITY);
+            }
+            for j in neighbours(i).into_iter().flatten() {
+                if local[j] == u32::MAX {
+                    continue;
+                }
+                graph.add_edge(k, local[j] as usize, 1.0, 1.0);
+                if at.domain[i] != at.domain[j] {
+                    crossing += 1;
+                }
+            }
+        }
+        let bridge = graph.maxflow();
+        if bridge > BRIDGE_SHARE * crossing as f64 {
+            continue;
+        }
+        let new_id = out.sizes.len() as u32 + 1;
+        let mut moved = 0;
+        for (k, &i) in cells.iter().enumerate() {
+            if !graph.is_source_side(k) {
+                out.patch[i] = new_id;
+                moved += 1;
+            }
+        }
+        out.sizes[id as usize - 1] -= moved;
+        out.sizes.push(moved);
+    }
+    out
+}
+
 /// Crease bands belong to whichever patch is nearest: a band reached first from another
 /// object's patch is that object's (the inside of a neighbouring bowl, all creases, is the
 /// bowl's), one reached first from the target stays for colour to decide.
@@ -431,6 +505,21 @@ fn claim_creases(g: &Grid<'_>, s: &Surfaces, choice: &mut Choice) {
             queue.push_back(i);
         } else if choice.other[i] {
             *o = 2;
+            queue.push_back(i);
+        }
+    }
+    // Where a band lies between the target and another object, each of its cells goes to the
+    // side its surface rises toward (the valley where two objects meet is the band's deepest
+    // line); the rest are claimed from the nearest side.
+    for i in 0..n {
+        if s.crease[i] {
+            if let Some(side) = across_the_valley(g, s, &owner, i) {
+                owner[i] = side;
+            }
+        }
+    }
+    for (i, o) in owner.iter().enumerate() {
+        if s.crease[i] && *o != 0 {
             queue.push_back(i);
         }
     }
@@ -453,6 +542,50 @@ fn claim_creases(g: &Grid<'_>, s: &Surfaces, choice: &mut Choice) {
             *other = true;
         }
     }
+}
+
+/// The owner (1: target, 2: another object) of crease cell `i` when the band it lies in
+/// separates the target from another object: along the direction across the band whose two
+/// ends are patches of different owners (the shortest such crossing), the cell belongs to the
+/// side whose neighbouring cell is nearer the camera.
+fn across_the_valley(g: &Grid<'_>, s: &Surfaces, owner: &[u8], i: usize) -> Option<u8> {
+    let p = g.point[i]?;
+    let reach = 3 * g.stride(p.z) + 3;
+    let (x, y) = ((i % g.w) as i64, (i / g.w) as i64);
+    let inside = |x: i64, y: i64| x >= 0 && y >= 0 && x < g.w as i64 && y < g.h as i64;
+    let end = |dx: i64, dy: i64| -> Option<(i64, u8)> {
+        (1..=reach).find_map(|r| {
+            let (nx, ny) = (x + dx * r, y + dy * r);
+            if !inside(nx, ny) {
+                return Some(None);
+            }
+            let j = ny as usize * g.w + nx as usize;
+            if s.crease[j] {
+                return None;
+            }
+            Some((s.patch[j] != 0 && owner[j] != 0).then_some((r, owner[j])))
+        })?
+    };
+    let mut best: Option<(i64, u8)> = None;
+    for (dx, dy) in [(1i64, 0i64), (0, 1), (1, 1), (1, -1)] {
+        let (Some((ra, oa)), Some((rb, ob))) = (end(dx, dy), end(-dx, -dy)) else {
+            continue;
+        };
+        if oa == ob || best.is_some_and(|(span, _)| span <= ra + rb) {
+            continue;
+        }
+        let z = |dx: i64, dy: i64| {
+            inside(x + dx, y + dy)
+                .then(|| g.point[(y + dy) as usize * g.w + (x + dx) as usize])
+                .flatten()
+                .map(|q| q.z)
+        };
+        let (Some(za), Some(zb)) = (z(dx, dy), z(-dx, -dy)) else {
+            continue;
+        };
+        best = Some((ra + rb, if za < zb { oa } else { ob }));
+    }
+    best.map(|(_, side)| side)
 }
 
 /// Whether patch `id` meets one of the patches of `set` at continuous depth (across at most
