@@ -109,7 +109,13 @@ fn a_replay_logs_every_entity_of_the_contract_on_frame_and_log_time() {
         (paths::DETECTION, &["Boxes2D:half_sizes", "Boxes2D:labels"]),
         (
             paths::SCALE_AXES,
-            &["LineStrips2D:strips", "LineStrips2D:labels"],
+            // The lengths label points at the axes' ends (a strip's label sits where the
+            // two cross).
+            &[
+                "LineStrips2D:strips",
+                "Points2D:positions",
+                "Points2D:labels",
+            ],
         ),
         (paths::OBJECT_POINTS, &["Points3D:positions"]),
         (paths::OBJECT_BOX, &["Boxes3D:half_sizes", "Boxes3D:labels"]),

@@ -434,8 +434,22 @@ impl Viewer {
                     rerun::Color::from_rgb(40, 220, 60),
                     rerun::Color::from_rgb(40, 110, 255),
                 ])
-                .with_labels([fmt(s.extent_x_m, "X"), fmt(s.extent_y_m, "Y")])
                 .with_radii([rerun::Radius::new_ui_points(2.5)]),
+            )
+            .map_err(err)?;
+        // Each length at an end of its axis (the right end of X, the upper end of Y, clear of the
+        // detection box's label below the box): a
+        // strip's label sits at its middle, where the two axes cross and the labels overlap.
+        self.rec
+            .log(
+                paths::SCALE_AXES,
+                &rerun::Points2D::new([p(&s.max_x), p(&s.min_y)])
+                    .with_colors([
+                        rerun::Color::from_rgb(40, 220, 60),
+                        rerun::Color::from_rgb(40, 110, 255),
+                    ])
+                    .with_labels([fmt(s.extent_x_m, "X"), fmt(s.extent_y_m, "Y")])
+                    .with_radii([rerun::Radius::new_ui_points(4.0)]),
             )
             .map_err(err)
     }
