@@ -5,6 +5,7 @@
 //! defaults, and prints per object:
 //! - the size error of the two largest extents, against `size_m` (the object's true size)
 //!   where it is known, else `visible_extent_m` (what one view can support);
+//! - the mask's IoU with the reference mask (`masks/<name>.png`) on the first frame;
 //! - where the mass is known, the estimate, its ratio to the truth and the paper's MnRE term
 //!   min(m/m̂, m̂/m).
 //!
@@ -28,6 +29,42 @@ fn pct(v: f64) -> String {
     format!("{:.1}%", 100.0 * v)
 }
 
+/// The IoU of the replay's first-frame mask with `masks/<name>.png` (255 = object), when
+/// there is a reference mask of the same size.
+fn mask_iou(dir: &Path, file: &str, replay: &pipeline::Replay) -> Option<f64> {
+    let name = file.strip_suffix(".mcap")?;
+    let path = dir.join("masks").join(format!("{name}.png"));
+    if !path.exists() {
+        return None;
+    }
+    let reference = match image::open(&path) {
+        Ok(i) => i.to_luma8(),
+        Err(e) => {
+            eprintln!("warning: {}: {e}", path.display());
+            return None;
+        }
+    };
+    let mask = replay.frames.first()?.detection.as_ref()?.mask_color.full();
+    if (mask.width, mask.height) != reference.dimensions() {
+        eprintln!(
+            "warning: {} is {}x{}, the mask {}x{}",
+            path.display(),
+            reference.width(),
+            reference.height(),
+            mask.width,
+            mask.height
+        );
+        return None;
+    }
+    let (mut inter, mut union) = (0usize, 0usize);
+    for (i, px) in reference.as_raw().iter().enumerate() {
+        let (a, b) = (mask.data[i], *px >= 128);
+        inter += usize::from(a && b);
+        union += usize::from(a || b);
+    }
+    (union > 0).then(|| inter as f64 / union as f64)
+}
+
 fn main() {
     // `cargo bench` passes `--bench`; nothing else is taken.
     let dir = fixtures();
@@ -43,9 +80,10 @@ fn main() {
         }
     };
     let captures = truth["captures"].as_array().cloned().unwrap_or_default();
-    println!("| capture | object | primitive | size (cm) | reference (cm) | size error | mass (kg) | truth (kg) | ratio | MnRE | warnings |");
-    println!("|---|---|---|---|---|---|---|---|---|---|---|");
+    println!("| capture | object | mask IoU | primitive | size (cm) | reference (cm) | size error | mass (kg) | truth (kg) | ratio | MnRE | warnings |");
+    println!("|---|---|---|---|---|---|---|---|---|---|---|---|");
     let (mut size_errors, mut mnres, mut ratios) = (Vec::new(), Vec::new(), Vec::new());
+    let mut ious = Vec::new();
     let started = Instant::now();
     for c in &captures {
         let file = c["file"].as_str().unwrap_or_default();
@@ -77,6 +115,8 @@ fn main() {
             }
         };
         let s = &replay.summary;
+        let iou = mask_iou(&dir, file, &replay);
+        ious.extend(iou);
         let reference: Option<Vec<f64>> = c["size_m"]
             .as_array()
             .or_else(|| c["visible_extent_m"].as_array())
@@ -119,8 +159,9 @@ fn main() {
         codes.sort();
         codes.dedup();
         println!(
-            "| {file} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
+            "| {file} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} | {} |",
             label.as_deref().unwrap_or("-"),
+            iou.map(|v| format!("{v:.3}")).unwrap_or_else(|| "-".into()),
             s.primitive
                 .as_ref()
                 .map(|p| format!("{} ({:.1} mm)", p.kind.name(), p.residual_m * 1000.0))
@@ -146,6 +187,18 @@ fn main() {
     let med_size = median(&mut size_errors.clone());
     let mean_mnre = (!mnres.is_empty()).then(|| mnres.iter().sum::<f64>() / mnres.len() as f64);
     println!();
+    println!(
+        "mask IoU against the reference masks: median {}, min {} over {} masks",
+        median(&mut ious.clone())
+            .map(|v| format!("{v:.3}"))
+            .unwrap_or_else(|| "-".into()),
+        ious.iter()
+            .copied()
+            .reduce(f64::min)
+            .map(|v| format!("{v:.3}"))
+            .unwrap_or_else(|| "-".into()),
+        ious.len()
+    );
     println!(
         "median size error of the two largest extents: {} over {} extents; MnRE (mean of min(m/m̂, m̂/m)) {} over {} masses; {:.1} s",
         med_size.map(pct).unwrap_or_else(|| "-".into()),
