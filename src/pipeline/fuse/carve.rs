@@ -336,12 +336,13 @@ fn carve_voxel(
         let Some((u, v)) = p.k.project(&xd.coords) else {
             continue;
         };
-        let (ui, vi) = (u.round(), v.round());
-        if ui < 0.0 || vi < 0.0 || ui >= p.k.width as f64 || vi >= p.k.height as f64 {
+        let (Some(ui), Some(vi)) = (pixel_index(u), pixel_index(v)) else {
+            continue;
+        };
+        if ui >= p.k.width || vi >= p.k.height {
             continue;
         }
         seen += 1;
-        let (ui, vi) = (ui as u32, vi as u32);
         if !mask.get(ui, vi) {
             outside += 1;
             if outside >= votes.outside {
@@ -370,6 +371,15 @@ fn carve_voxel(
         0.0
     };
     (kept, mean, weight)
+}
+
+/// The pixel a coordinate rounds to (`x.round()`), None left of or above the image (x ≤ −0.5,
+/// or NaN). Carving looks up millions of projections and `f64::round` is a library call on
+/// baseline x86-64; `x + 0.5` truncated is the same index for every x > −0.5 (but a value one
+/// unit in the last place below a half-integer, where the sum rounds up).
+#[inline]
+fn pixel_index(x: f64) -> Option<u32> {
+    (x > -0.5).then(|| (x + 0.5) as u32)
 }
 
 /// Intersection over union of a frame's mask and the hull's projection into that frame.
