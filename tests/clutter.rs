@@ -7,7 +7,7 @@ use std::path::{Path, PathBuf};
 
 use physquant::capture::{Capture, CaptureOptions};
 use physquant::contracts::stages::TargetFrom;
-use physquant::contracts::{PrimitiveKind, TargetHint, WarningCode, Warnings};
+use physquant::contracts::{TargetHint, WarningCode, Warnings};
 use physquant::pipeline::{self, Replay, ReplaySettings};
 
 /// Frame `n` of the tabletop folder as a one-frame capture in `dir`.
@@ -128,17 +128,22 @@ fn a_two_coloured_drill_keeps_both_colours_and_its_length() {
 }
 
 #[test]
-fn a_fit_thinner_than_what_is_seen_is_refused_with_its_reason() {
+fn the_tin_under_the_can_is_never_fitted_thinner_than_what_is_seen() {
     let tmp = crate::common::TempDir::new("clutter-thin");
     let cap = tabletop(tmp.path(), 3);
-    // The tin of meat below the soup can: its upright elliptic fit has an 8 mm axis.
+    // The tin of meat below the soup can. Its upright elliptic fit had an 8 mm axis and was
+    // used; then it was refused as thinner than what is seen. Since the cut splits a patch at
+    // the bridge to a neighbour, the tin's mask no longer gives that fit at all (the rule
+    // itself is pinned by primitive::tests::a_fit_thinner_than_the_visible_points_is_refused_
+    // and_one_as_wide_is_not); what holds on the real frame is that every refusal says why and
+    // the shape used is as large as what is seen.
     let r = replay(&cap, "potted meat can", [105.0, 215.0, 200.0, 298.0]);
     let p = r.summary.primitive.as_ref().unwrap();
-    let thin = p
-        .refused
-        .iter()
-        .find(|f| f.kind == PrimitiveKind::UprightCylinder && f.reason.contains("thinner than"));
-    assert!(thin.is_some(), "{:?}", p.refused);
+    assert!(
+        p.refused.iter().all(|f| !f.reason.is_empty()),
+        "{:?}",
+        p.refused
+    );
     // What is used is at least as large as what is seen, along every axis.
     let h = p.hidden.as_ref().unwrap();
     assert!(h.chosen_m >= h.seen_m - 1e-9, "{h:?}");

@@ -322,7 +322,9 @@ fn realsense_capture_with_an_roi_gives_plausible_extents() {
     // An independent measure: the ROI's metric size at the median depth inside it, from the
     // color camera's own focal lengths. The paper's image-plane lengths of the target lie
     // within the box (grown by the detection's margin); the depth camera's focal length (390
-    // px against the color camera's 613) would make them 1.57 times too long.
+    // px against the color camera's 613) would make them 1.57 times too long. The box's lower
+    // part holds the chair's seat, which the cut leaves out (the backpack rests on it), so the
+    // height is 0.73 of the box's: the lower bound is 0.65.
     let cap = Capture::open(&path, &CaptureOptions::default()).unwrap();
     let f = cap.load_frame(0).unwrap();
     let depth = f.depth_in_color();
@@ -339,7 +341,7 @@ fn realsense_capture_with_an_roi_gives_plausible_extents() {
     let sc = r.frames[0].scale.as_ref().unwrap();
     let (lx, ly) = (sc.literal_x_m.unwrap(), sc.literal_y_m.unwrap());
     assert!(
-        (0.75 * roi_w..1.25 * roi_w).contains(&lx) && (0.75 * roi_h..1.25 * roi_h).contains(&ly),
+        (0.75 * roi_w..1.25 * roi_w).contains(&lx) && (0.65 * roi_h..1.25 * roi_h).contains(&ly),
         "image-plane lengths {lx:.3} x {ly:.3} m against the ROI's {roi_w:.3} x {roi_h:.3} m at \
          {z:.3} m"
     );

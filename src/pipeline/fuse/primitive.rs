@@ -882,6 +882,30 @@ mod tests {
     }
 
     #[test]
+    fn a_fit_thinner_than_the_visible_points_is_refused_and_one_as_wide_is_not() {
+        // A mustard bottle's visible surface: 5.0 x 4.8 x 18 cm seen from a metre away. The
+        // upright elliptic fit of the real-scenes issue had an 8 mm second axis.
+        let cam = [0.0, -1.0, 0.3];
+        let pts = visible(&cuboid(0.05, 0.048, 0.18, 0.0), cam);
+        let fit = |second: f64| Fit {
+            kind: PrimitiveKind::UprightCylinder,
+            residual_m: 0.001,
+            centre: [0.0, 0.0],
+            angle: 0.0,
+            extents: [0.05, second, 0.18],
+            volume_m3: 0.0,
+            surface_m2: 0.0,
+            hull: Vec::new(),
+        };
+        let reason = thinner_than_seen(&fit(0.008), &pts).expect("refused");
+        assert!(
+            reason.contains("second axis is 8 mm, thinner than"),
+            "{reason}"
+        );
+        assert_eq!(thinner_than_seen(&fit(0.048), &pts), None);
+    }
+
+    #[test]
     fn a_half_seen_can_gives_its_full_diameter() {
         // Level with the can: its top is not seen, only the front half of its side.
         let cam = [0.0, -0.5, 0.08];
