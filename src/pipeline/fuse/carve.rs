@@ -6,12 +6,12 @@ use nalgebra::{Isometry3, Point3, Vector3};
 use rayon::prelude::*;
 
 use super::size::{grid_size, points_size};
-use super::FuseFrame;
+use super::{FuseError, FuseFrame};
 use crate::contracts::{FuseMethod, Fused};
 use crate::geometry::{median, min_area_rect, Mask, Plane, VoxelGrid};
 
 /// Voxel carving of three or more posed frames.
-pub fn carve(frames: &[&FuseFrame<'_>]) -> Result<Fused, String> {
+pub fn carve(frames: &[&FuseFrame<'_>]) -> Result<Fused, FuseError> {
     let world_planes: Vec<Plane> = frames
         .iter()
         .filter_map(|f| {
@@ -20,11 +20,11 @@ pub fn carve(frames: &[&FuseFrame<'_>]) -> Result<Fused, String> {
             f.plane.in_frame(wc, &wc.translation.vector)
         })
         .collect();
-    let plane = combine_planes(&world_planes).ok_or("no support plane")?;
+    let plane = combine_planes(&world_planes).ok_or(FuseError::NoSupportPlane)?;
     let (solid, floor) = object_points(frames);
     let seeds = if solid.len() >= 30 { &solid } else { &floor };
     if seeds.len() < 10 {
-        return Err("too few object points to fuse".into());
+        return Err(FuseError::TooFewPoints);
     }
     let silhouette_only = solid.len() < 30;
     let grid = initial_grid(&plane, seeds, &solid, silhouette_only)?;
@@ -45,7 +45,7 @@ pub fn carve(frames: &[&FuseFrame<'_>]) -> Result<Fused, String> {
     let nviews = projectors.len();
     let cells = carve_cells(&grid, &projectors, &strict, voxel);
     if cells.len() != dims[0] * dims[1] * dims[2] {
-        return Err("voxel carving failed".into());
+        return Err(FuseError::CarvingFailed);
     }
     grid.occupied = cells.iter().map(|c| c.0).collect();
     let surface = zero_crossings(&grid, &cells);
@@ -56,7 +56,7 @@ pub fn carve(frames: &[&FuseFrame<'_>]) -> Result<Fused, String> {
     grid.fill_slices();
     let volume = grid.count() as f64 * voxel.powi(3);
     if grid.count() == 0 {
-        return Err("carving removed every voxel: the masks do not agree across views".into());
+        return Err(FuseError::NothingLeft);
     }
     let (length, width, height) = if silhouette_only {
         grid_size(&grid)
@@ -133,7 +133,7 @@ fn initial_grid(
     seeds: &[Vector3<f64>],
     solid: &[Vector3<f64>],
     silhouette_only: bool,
-) -> Result<VoxelGrid, String> {
+) -> Result<VoxelGrid, FuseError> {
     let (u0, v0, n) = plane.basis();
     // Plane coordinates around the seeds' median.
     let mut xs: Vec<f64> = seeds.iter().map(|p| p.x).collect();
@@ -162,7 +162,7 @@ fn initial_grid(
         .filter(|(_, d)| **d <= cut)
         .map(|(q, _)| *q)
         .collect();
-    let rect = min_area_rect(&kept).ok_or("no footprint")?;
+    let rect = min_area_rect(&kept).ok_or(FuseError::NoFootprint)?;
     let e1 = u0 * rect.axis[0] + v0 * rect.axis[1];
     let e2 = n.cross(&e1);
     let mut heights: Vec<f64> = solid.iter().map(|p| plane.distance(p)).collect();
@@ -379,7 +379,7 @@ fn carve_voxel(
 /// unit in the last place below a half-integer, where the sum rounds up).
 #[inline]
 fn pixel_index(x: f64) -> Option<u32> {
-    (x > -0.5).then(|| (x + 0.5) as u32)
+    (x > -0.5).then_some((x + 0.5) as u32)
 }
 
 /// Intersection over union of a frame's mask and the hull's projection into that frame.

@@ -44,8 +44,31 @@ pub struct FuseFrame<'a> {
     pub user_prompt: bool,
 }
 
+/// Why the frames give no shape (the text is the warning's, after "no volume: ").
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum FuseError {
+    #[error("no frame to measure")]
+    NoFrame,
+    #[error("no support plane")]
+    NoSupportPlane,
+    #[error("no footprint")]
+    NoFootprint,
+    #[error("too few object points to fuse")]
+    TooFewPoints,
+    #[error("too few object points with depth in any frame")]
+    TooFewPointsWithDepth,
+    #[error("too few object points above what it rests on")]
+    TooFewPointsAboveSupport,
+    #[error("no primitive fits the points")]
+    NoPrimitive,
+    #[error("voxel carving failed")]
+    CarvingFailed,
+    #[error("carving removed every voxel: the masks do not agree across views")]
+    NothingLeft,
+}
+
 /// Combines the frames; `min_views` posed frames are needed for carving.
-pub fn fuse(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fused, String> {
+pub fn fuse(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fused, FuseError> {
     let posed: Vec<&FuseFrame<'_>> = frames
         .iter()
         .filter(|f| f.world_from_camera.is_some())

@@ -17,7 +17,7 @@
 use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::primitive::{choose, fit_all, hint_from_label, thinner_than_seen, Fit};
-use super::FuseFrame;
+use super::{FuseError, FuseFrame};
 use crate::contracts::stages::{HiddenExtent, HiddenFrom, RefusedFit};
 use crate::contracts::{FuseMethod, Fused, Primitive, PrimitiveKind};
 use crate::geometry::{quantile, VoxelGrid};
@@ -176,7 +176,7 @@ const JUMP_DEG: f64 = 12.0;
 
 /// Single view: the fitted primitive's extents and volume, its hidden extent bounded by what
 /// the camera sees.
-pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fused, String> {
+pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fused, FuseError> {
     // The frame the user's prompt was drawn on (the first) when there is one: in other
     // frames of an unposed capture the same box may hold something else. Else the frame that
     // sees most of the object.
@@ -185,7 +185,7 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
         .find(|f| f.user_prompt && f.mask.count() >= 30)
         .or_else(|| usable().max_by_key(|f| f.mask.count()))
         .or_else(|| frames.iter().max_by_key(|f| f.mask.count()))
-        .ok_or("no frame to measure")?;
+        .ok_or(FuseError::NoFrame)?;
     let plane = f.plane;
     let (u0, v0, n) = plane.basis();
     // The silhouette's outer pixel ring is where sensors mix foreground and background
@@ -209,7 +209,7 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
         }
     }
     if pts.len() < 30 {
-        return Err("too few object points with depth in any frame".into());
+        return Err(FuseError::TooFewPointsWithDepth);
     }
     // What it stands on, when the cut found it on another object; an object resting on
     // another rises well above the contact (a contact near its top is a misreading: the
@@ -233,7 +233,7 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
         .filter(|q| q[2] > -0.005)
         .collect();
     if local.len() < 30 {
-        return Err("too few object points above what it rests on".into());
+        return Err(FuseError::TooFewPointsAboveSupport);
     }
     let camera = frame.local(&Vector3::zeros());
     let evidence = Evidence {
@@ -265,8 +265,7 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
             None => valid.push(fit),
         }
     }
-    let fit =
-        choose(&valid, label.and_then(hint_from_label)).ok_or("no primitive fits the points")?;
+    let fit = choose(&valid, label.and_then(hint_from_label)).ok_or(FuseError::NoPrimitive)?;
     let (fit, hidden, range) = hidden_extent(&fit, &local, camera, &evidence, label);
     let (c, s) = (fit.angle.cos(), fit.angle.sin());
     let e1 = u0 * c + v0 * s;
