@@ -39,3 +39,4 @@ pub mod trial;
 #[cfg(feature = "viewer")]
 pub mod viewer;
 pub mod vlm;
+pub mod wire;

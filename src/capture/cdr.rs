@@ -2,7 +2,9 @@
 //! field types of the messages physquant reads. Every read is bounds-checked; sequence
 //! lengths are checked against the bytes left before anything is allocated.
 
-pub type CdrResult<T> = Result<T, String>;
+pub type CdrResult<T> = Result<T, FieldError>;
+
+use crate::wire::FieldError;
 
 pub struct Cdr<'a> {
     body: &'a [u8],
@@ -16,21 +18,14 @@ impl<'a> Cdr<'a> {
     /// Checks the 4-byte encapsulation header and positions at the body.
     pub fn new(data: &'a [u8]) -> CdrResult<Self> {
         if data.len() < 4 {
-            return Err(format!(
-                "{} bytes is too short for a CDR message (4-byte encapsulation header)",
-                data.len()
-            ));
+            return Err(FieldError::NoEncapsulation { len: data.len() });
         }
         let (little_endian, max_align) = match (data[0], data[1]) {
             (0x00, 0x00) => (false, 8),
             (0x00, 0x01) => (true, 8),
             (0x00, 0x06) => (false, 4),
             (0x00, 0x07) => (true, 4),
-            (a, b) => {
-                return Err(format!(
-                    "unsupported CDR encapsulation {a:#04x} {b:#04x} (expected plain CDR or XCDR2)"
-                ))
-            }
+            (a, b) => return Err(FieldError::Encapsulation(a, b)),
         };
         Ok(Self {
             body: &data[4..],
@@ -56,11 +51,13 @@ impl<'a> Cdr<'a> {
                 self.pos = end;
                 Ok(out)
             }
-            _ => Err(format!(
-                "field `{field}` needs {n} bytes at offset {} but the message has {} left",
-                self.pos + 4,
-                self.body.len().saturating_sub(self.pos)
-            )),
+            _ => Err(FieldError::Short {
+                field: field.to_owned(),
+                need: n,
+                offset: Some(self.pos + 4),
+                container: "message",
+                left: self.body.len().saturating_sub(self.pos),
+            }),
         }
     }
 
@@ -95,7 +92,9 @@ impl<'a> Cdr<'a> {
         let len = self.u32(field)? as usize;
         let raw = self.take(len, field)?;
         let raw = raw.strip_suffix(&[0]).unwrap_or(raw);
-        String::from_utf8(raw.to_vec()).map_err(|_| format!("field `{field}` is not valid UTF-8"))
+        String::from_utf8(raw.to_vec()).map_err(|_| FieldError::NotUtf8 {
+            field: field.to_owned(),
+        })
     }
 
     /// `uint8[]`: borrowed, no copy.
@@ -133,9 +132,11 @@ impl<'a> Cdr<'a> {
     pub fn check_count(&self, count: usize, min_size: usize, field: &str) -> CdrResult<()> {
         let left = self.body.len().saturating_sub(self.pos);
         if count.saturating_mul(min_size) > left {
-            return Err(format!(
-                "field `{field}` declares {count} elements but only {left} bytes are left"
-            ));
+            return Err(FieldError::TooManyElements {
+                field: field.to_owned(),
+                count,
+                left,
+            });
         }
         Ok(())
     }
@@ -245,6 +246,16 @@ mod tests {
     fn oversized_sequences_fail_before_allocating() {
         let data = [0, 1, 0, 0, 0xFF, 0xFF, 0xFF, 0x7F];
         let err = Cdr::new(&data).unwrap().f64_seq("d").unwrap_err();
-        assert!(err.contains("declares"), "{err}");
+        assert!(
+            matches!(
+                err,
+                FieldError::TooManyElements {
+                    count: 0x7FFF_FFFF,
+                    left: 0,
+                    ..
+                }
+            ),
+            "{err}"
+        );
     }
 }

@@ -1021,7 +1021,7 @@ impl McapSource {
         let header = match win
             .get(&self.backing, self.len, body_at, n)
             .map_err(|e| e.to_string())
-            .and_then(parse_chunk_header)
+            .and_then(|b| parse_chunk_header(b).map_err(String::from))
         {
             Ok(h) => h,
             Err(e) => {

@@ -7,6 +7,8 @@
 
 use std::collections::BTreeMap;
 
+pub use crate::wire::FieldError;
+
 /// The MCAP magic, at both ends of a file.
 pub const MAGIC: &[u8; 8] = b"\x89MCAP0\r\n";
 
@@ -57,7 +59,7 @@ pub struct Cur<'a> {
     pos: usize,
 }
 
-pub type FieldResult<T> = Result<T, String>;
+pub type FieldResult<T> = Result<T, FieldError>;
 
 impl<'a> Cur<'a> {
     pub fn new(buf: &'a [u8]) -> Self {
@@ -74,10 +76,13 @@ impl<'a> Cur<'a> {
 
     pub fn bytes(&mut self, n: usize, field: &str) -> FieldResult<&'a [u8]> {
         if n > self.remaining() {
-            return Err(format!(
-                "field `{field}` needs {n} bytes but the record has {} left",
-                self.remaining()
-            ));
+            return Err(FieldError::Short {
+                field: field.to_owned(),
+                need: n,
+                offset: None,
+                container: "record",
+                left: self.remaining(),
+            });
         }
         let out = &self.buf[self.pos..self.pos + n];
         self.pos += n;
@@ -107,7 +112,9 @@ impl<'a> Cur<'a> {
     pub fn string(&mut self, field: &str) -> FieldResult<String> {
         let len = self.u32(field)? as usize;
         let b = self.bytes(len, field)?;
-        String::from_utf8(b.to_vec()).map_err(|_| format!("field `{field}` is not valid UTF-8"))
+        String::from_utf8(b.to_vec()).map_err(|_| FieldError::NotUtf8 {
+            field: field.to_owned(),
+        })
     }
 
     /// A u32-length-prefixed byte array.
@@ -119,7 +126,9 @@ impl<'a> Cur<'a> {
     /// A u64-length-prefixed byte array.
     pub fn bytes_u64(&mut self, field: &str) -> FieldResult<&'a [u8]> {
         let len = self.u64(field)?;
-        let len = usize::try_from(len).map_err(|_| format!("field `{field}` is too long"))?;
+        let len = usize::try_from(len).map_err(|_| FieldError::TooLong {
+            field: field.to_owned(),
+        })?;
         self.bytes(len, field)
     }
 
@@ -132,7 +141,10 @@ impl<'a> Cur<'a> {
             let k = c.string(field)?;
             let v = c.string(field)?;
             if out.insert(k.clone(), v).is_some() {
-                return Err(format!("field `{field}` repeats the key {k:?}"));
+                return Err(FieldError::RepeatedKey {
+                    field: field.to_owned(),
+                    key: k,
+                });
             }
         }
         Ok(out)
@@ -246,10 +258,11 @@ pub fn parse_message_index(body: &[u8]) -> FieldResult<(u16, Vec<(u64, u64)>)> {
     let channel_id = c.u16("message_index.channel_id")?;
     let entries = c.bytes_u32("message_index.records")?;
     if entries.len() % 16 != 0 {
-        return Err(format!(
-            "field `message_index.records` is {} bytes, not a multiple of 16",
-            entries.len()
-        ));
+        return Err(FieldError::Ragged {
+            field: "message_index.records".into(),
+            len: entries.len(),
+            entry: 16,
+        });
     }
     let mut out = Vec::with_capacity(entries.len() / 16);
     let mut e = Cur::new(entries);
@@ -347,7 +360,10 @@ mod tests {
         let mut body = vec![1, 0];
         body.extend_from_slice(&u32::MAX.to_le_bytes());
         let err = parse_schema(&body).unwrap_err();
-        assert!(err.contains("schema.name"), "{err}");
+        assert!(
+            matches!(&err, FieldError::Short { field, need, .. } if field == "schema.name" && *need == u32::MAX as usize),
+            "{err}"
+        );
     }
 
     #[test]
@@ -355,9 +371,14 @@ mod tests {
         let mut body = vec![3, 0];
         body.extend_from_slice(&5u32.to_le_bytes());
         body.extend_from_slice(&[0; 5]);
-        assert!(parse_message_index(&body)
-            .unwrap_err()
-            .contains("multiple of 16"));
+        assert_eq!(
+            parse_message_index(&body).unwrap_err(),
+            FieldError::Ragged {
+                field: "message_index.records".into(),
+                len: 5,
+                entry: 16
+            }
+        );
     }
 
     #[test]
@@ -374,6 +395,9 @@ mod tests {
         body.push(b'n');
         body.extend_from_slice(&(map.len() as u32).to_le_bytes());
         body.extend_from_slice(&map);
-        assert!(parse_metadata(&body).unwrap_err().contains("repeats"));
+        assert!(matches!(
+            parse_metadata(&body).unwrap_err(),
+            FieldError::RepeatedKey { key, .. } if key == "k"
+        ));
     }
 }
