@@ -281,9 +281,15 @@ fn record_while_fusing(
     let mut fusing = Clock::default();
     let (recorded, (fused, (estimate, singles))) = rayon::join(
         || {
-            clock.time(Stage::Record, || {
+            let recorded = clock.time(Stage::Record, || {
                 record::frames(recorders, frames, outputs, label)
-            })
+            });
+            // Recording takes less time than fusing: meanwhile the prompt images' frame is
+            // decoded (once; a failure is kept for the prompt stage to report).
+            if let Some(r) = prompt::reference_frame(outputs) {
+                clock.time(Stage::Decode, || frames[r].color.pixels().map(|_| ()).ok());
+            }
+            recorded
         },
         || {
             let contributions = fuse::contributions(frames, outputs);
