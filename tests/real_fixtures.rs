@@ -66,13 +66,17 @@ fn rosbags_rs_camera_info_decodes_and_bad_images_fail_one_by_one() {
     for loc in images {
         let m = src.read(loc).unwrap();
         let err = decode::decode_image(MessageKind::RosImage, &m.data).unwrap_err();
+        assert!(matches!(err, decode::MessageError::Invalid(_)), "{err:?}");
+        let err = err.to_string();
         assert!(err.contains("921600") && err.contains("has 30"), "{err}");
     }
     let jpegs = src.channel_messages(topic("/test/sensor_msgs/compressed_image"));
     assert_eq!(jpegs.len(), 2);
     for loc in jpegs {
         let m = src.read(loc).unwrap();
-        let err = decode::decode_image(MessageKind::RosCompressedImage, &m.data).unwrap_err();
+        let err = decode::decode_image(MessageKind::RosCompressedImage, &m.data)
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("10 bytes"), "{err}");
     }
     // The rest of the file still reads: every message (94 topics, two messages each).

@@ -8,6 +8,7 @@
 
 use crate::contracts::{EncodedImage, ImageFormat};
 use crate::geometry::DepthMap;
+use crate::wire::FieldError;
 use base64::Engine as _;
 use bytes::Bytes;
 use image::RgbImage;
@@ -18,6 +19,69 @@ use super::cdr::Cdr;
 
 /// Largest image side accepted from a message (guards allocations from damaged headers).
 pub const MAX_IMAGE_SIDE: u32 = 16_384;
+
+/// Why a message cannot be decoded. The texts are what the bad-input matrix pins; the
+/// capture layer puts the topic and log time in front of them.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum MessageError {
+    /// A CDR field that cannot be read.
+    #[error(transparent)]
+    Field(#[from] FieldError),
+    #[error("protobuf decoding failed: {0}")]
+    Protobuf(String),
+    #[error("invalid JSON: {0}")]
+    Json(String),
+    /// A JSON field that is missing or of the wrong type (`what` it should be).
+    #[error("field `{field}` is missing or not {what}")]
+    JsonField { field: String, what: &'static str },
+    #[error("field `{field}` is missing")]
+    Missing { field: String },
+    /// The channel's schema is not the kind of message asked for.
+    #[error("{kind:?} is not {want}")]
+    WrongKind {
+        kind: MessageKind,
+        want: &'static str,
+    },
+    /// The fields are read but do not make an image, a calibration or a transform (sizes,
+    /// encodings, values out of range).
+    #[error("{0}")]
+    Invalid(String),
+}
+
+impl MessageError {
+    fn json_field(field: &str, what: &'static str) -> Self {
+        Self::JsonField {
+            field: field.to_owned(),
+            what,
+        }
+    }
+}
+
+impl From<&str> for MessageError {
+    fn from(s: &str) -> Self {
+        Self::Invalid(s.to_owned())
+    }
+}
+
+impl From<String> for MessageError {
+    fn from(s: String) -> Self {
+        Self::Invalid(s)
+    }
+}
+
+/// The capture layer reports a message's failure inside its own text.
+impl From<MessageError> for String {
+    fn from(e: MessageError) -> Self {
+        e.to_string()
+    }
+}
+
+/// [`MessageError::Invalid`] from a format string.
+macro_rules! invalid {
+    ($($t:tt)*) => {
+        MessageError::Invalid(format!($($t)*))
+    };
+}
 
 /// What a channel carries, from its schema name and encodings.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, serde::Serialize)]
@@ -198,7 +262,7 @@ fn stamp(sec: i64, nsec: u64) -> u64 {
         .saturating_add(nsec)
 }
 
-fn ros_header(c: &mut Cdr<'_>) -> Result<(u64, String), String> {
+fn ros_header(c: &mut Cdr<'_>) -> Result<(u64, String), MessageError> {
     let sec = c.i32("header.stamp.sec")?;
     let nsec = c.u32("header.stamp.nanosec")?;
     let frame_id = c.string("header.frame_id")?;
@@ -206,7 +270,7 @@ fn ros_header(c: &mut Cdr<'_>) -> Result<(u64, String), String> {
 }
 
 /// Reads just the declared size and encoding of an image message.
-pub fn image_header(kind: MessageKind, data: &[u8]) -> Result<ImageHeader, String> {
+pub fn image_header(kind: MessageKind, data: &[u8]) -> Result<ImageHeader, MessageError> {
     match kind {
         MessageKind::RosImage => {
             let mut c = Cdr::new(data)?;
@@ -261,16 +325,19 @@ pub fn image_header(kind: MessageKind, data: &[u8]) -> Result<ImageHeader, Strin
                 encoding: json_str(&v, if raw { "encoding" } else { "format" })?,
             })
         }
-        _ => Err(format!("{kind:?} is not an image message")),
+        _ => Err(MessageError::WrongKind {
+            kind,
+            want: "an image message",
+        }),
     }
 }
 
-fn pb_err(e: prost::DecodeError) -> String {
-    format!("protobuf decoding failed: {e}")
+fn pb_err(e: prost::DecodeError) -> MessageError {
+    MessageError::Protobuf(e.to_string())
 }
 
 /// Decodes an image message (raw or compressed) into color or depth.
-pub fn decode_image(kind: MessageKind, data: &Bytes) -> Result<ImageMsg, String> {
+pub fn decode_image(kind: MessageKind, data: &Bytes) -> Result<ImageMsg, MessageError> {
     match kind {
         MessageKind::RosImage => {
             let mut c = Cdr::new(data)?;
@@ -342,7 +409,10 @@ pub fn decode_image(kind: MessageKind, data: &Bytes) -> Result<ImageMsg, String>
                 image: compressed_image(&json_str(&v, "format").unwrap_or_default(), &bytes)?,
             })
         }
-        _ => Err(format!("{kind:?} is not an image message")),
+        _ => Err(MessageError::WrongKind {
+            kind,
+            want: "an image message",
+        }),
     }
 }
 
@@ -389,7 +459,7 @@ const TRAILER_SEARCH: usize = 1024;
 /// (no end-of-image marker: JPEG's EOI, PNG's IEND, near its end), the usual damage of a
 /// partly written frame. Damage inside the coded data shows only when it is decoded (and in
 /// `inspect --check`, which decodes every message).
-pub fn compressed_dimensions(image: &EncodedImage) -> Result<(u32, u32), String> {
+pub fn compressed_dimensions(image: &EncodedImage) -> Result<(u32, u32), MessageError> {
     let data = &image.bytes[..];
     let tail = &data[data.len().saturating_sub(TRAILER_SEARCH)..];
     let (fmt, end, name): (_, &[u8], _) = match image.format {
@@ -401,16 +471,16 @@ pub fn compressed_dimensions(image: &EncodedImage) -> Result<(u32, u32), String>
         ImageFormat::Png => (image::ImageFormat::Png, b"IEND", "PNG's IEND chunk"),
     };
     if !tail.windows(end.len()).any(|w| w == end) {
-        return Err(format!(
+        return Err(invalid!(
             "the image is cut short: the {} bytes do not end with {name}",
             data.len()
         ));
     }
     let (w, h) = image::ImageReader::with_format(std::io::Cursor::new(data), fmt)
         .into_dimensions()
-        .map_err(|e| format!("cannot read the header of the {} bytes: {e}", data.len()))?;
+        .map_err(|e| invalid!("cannot read the header of the {} bytes: {e}", data.len()))?;
     if w == 0 || h == 0 || w > MAX_IMAGE_SIDE || h > MAX_IMAGE_SIDE {
-        return Err(format!(
+        return Err(invalid!(
             "its header says {w}x{h} (at most {MAX_IMAGE_SIDE} a side, at least 1)"
         ));
     }
@@ -434,12 +504,12 @@ pub fn raw_image(
     step: u32,
     big_endian: bool,
     data: &[u8],
-) -> Result<ImageData, String> {
+) -> Result<ImageData, MessageError> {
     if width == 0 || height == 0 {
-        return Err(format!("the image is {width}x{height}: no pixels"));
+        return Err(invalid!("the image is {width}x{height}: no pixels"));
     }
     if width > MAX_IMAGE_SIDE || height > MAX_IMAGE_SIDE {
-        return Err(format!(
+        return Err(invalid!(
             "the image declares {width}x{height}, beyond the {MAX_IMAGE_SIDE}-pixel limit"
         ));
     }
@@ -451,7 +521,7 @@ pub fn raw_image(
         "16uc1" | "mono16" => 2,
         "32fc1" => 4,
         _ => {
-            return Err(format!(
+            return Err(invalid!(
                 "unsupported image encoding {encoding:?} (supported: rgb8, bgr8, rgba8, bgra8, \
                  mono8, 16UC1, mono16, 32FC1)"
             ))
@@ -461,13 +531,13 @@ pub fn raw_image(
     let row = w * bpp;
     let step = step as usize;
     if step < row {
-        return Err(format!(
+        return Err(invalid!(
             "{width}x{height} {encoding} needs rows of {row} bytes but `step` is {step}"
         ));
     }
     let needed = step * (h - 1) + row;
     if data.len() < needed {
-        return Err(format!(
+        return Err(invalid!(
             "{width}x{height} {encoding} with step {step} needs {needed} bytes of pixel data, \
              the message has {}",
             data.len()
@@ -494,7 +564,7 @@ pub fn raw_image(
             }
             RgbImage::from_raw(width, height, out)
                 .map(ImageData::Color)
-                .ok_or_else(|| "internal: pixel buffer size".to_owned())
+                .ok_or_else(|| "internal: pixel buffer size".into())
         }
         "16uc1" | "mono16" => {
             let mut out = Vec::with_capacity(w * h);
@@ -557,7 +627,7 @@ enum DepthPng {
 /// compressed_depth_image_transport's `"32FC1; compressedDepth"` form, quantised inverse
 /// depth with its two parameters in the 12-byte header (int32 format, float32 depthQuantA,
 /// float32 depthQuantB).
-pub fn compressed_image(format: &str, data: &[u8]) -> Result<ImageData, String> {
+pub fn compressed_image(format: &str, data: &[u8]) -> Result<ImageData, MessageError> {
     let (data, depth_png) = if format.contains("compressedDepth") {
         // image_transport's compressedDepth: a 12-byte configuration header, then a 16-bit PNG.
         if data.len() > 12 && data[12..].starts_with(b"\x89PNG") {
@@ -567,7 +637,7 @@ pub fn compressed_image(format: &str, data: &[u8]) -> Result<ImageData, String> 
                     |i: usize| f32::from_le_bytes([data[i], data[i + 1], data[i + 2], data[i + 3]]);
                 let (a, b) = (f(4), f(8));
                 if !(a.is_finite() && b.is_finite() && a > 0.0) {
-                    return Err(format!(
+                    return Err(invalid!(
                         "compressedDepth format {format:?}: the header's quantisation parameters \
                          are not usable (depthQuantA {a}, depthQuantB {b})"
                     ));
@@ -578,7 +648,7 @@ pub fn compressed_image(format: &str, data: &[u8]) -> Result<ImageData, String> 
             };
             (&data[12..], kind)
         } else {
-            return Err(format!(
+            return Err(invalid!(
                 "compressedDepth format {format:?} without a 16-bit PNG payload is not supported"
             ));
         }
@@ -590,7 +660,7 @@ pub fn compressed_image(format: &str, data: &[u8]) -> Result<ImageData, String> 
     } else if data.starts_with(b"\x89PNG\r\n\x1a\n") {
         image::ImageFormat::Png
     } else {
-        return Err(format!(
+        return Err(invalid!(
             "the {} bytes of this {format:?} image are neither JPEG nor PNG",
             data.len()
         ));
@@ -633,7 +703,7 @@ pub fn compressed_image(format: &str, data: &[u8]) -> Result<ImageData, String> 
 }
 
 /// Decodes a camera model message.
-pub fn decode_camera(kind: MessageKind, data: &Bytes) -> Result<CameraModel, String> {
+pub fn decode_camera(kind: MessageKind, data: &Bytes) -> Result<CameraModel, MessageError> {
     let (stamp_ns, frame_id, width, height, distortion_model, distortion, k) = match kind {
         MessageKind::RosCameraInfo => {
             let mut c = Cdr::new(data)?;
@@ -671,14 +741,19 @@ pub fn decode_camera(kind: MessageKind, data: &Bytes) -> Result<CameraModel, Str
                 json_f64s(&v, "K").or_else(|_| json_f64s(&v, "k"))?,
             )
         }
-        _ => return Err(format!("{kind:?} is not a camera model message")),
+        _ => {
+            return Err(MessageError::WrongKind {
+                kind,
+                want: "a camera model message",
+            })
+        }
     };
     if k.len() != 9 {
-        return Err(format!("K has {} values, not 9", k.len()));
+        return Err(invalid!("K has {} values, not 9", k.len()));
     }
     let (fx, fy, cx, cy) = (k[0], k[4], k[2], k[5]);
     if !(fx.is_finite() && fy.is_finite() && fx > 0.0 && fy > 0.0) {
-        return Err(format!(
+        return Err(invalid!(
             "K has fx={fx}, fy={fy}: the camera is not calibrated (focal lengths must be positive)"
         ));
     }
@@ -706,7 +781,10 @@ fn ros_transform(c: &mut Cdr<'_>) -> Result<([f64; 3], [f64; 4]), String> {
 }
 
 /// Decodes a transform or pose message into `parent_from_child` transforms.
-pub fn decode_transforms(kind: MessageKind, data: &Bytes) -> Result<Vec<TransformMsg>, String> {
+pub fn decode_transforms(
+    kind: MessageKind,
+    data: &Bytes,
+) -> Result<Vec<TransformMsg>, MessageError> {
     let out = match kind {
         MessageKind::RosTfMessage => {
             let mut c = Cdr::new(data)?;
@@ -773,12 +851,14 @@ pub fn decode_transforms(kind: MessageKind, data: &Bytes) -> Result<Vec<Transfor
             let list = v
                 .get("transforms")
                 .and_then(Value::as_array)
-                .ok_or("field `transforms` is missing or not an array")?;
+                .ok_or_else(|| MessageError::json_field("transforms", "an array"))?;
             list.iter().map(json_transform).collect::<Result<_, _>>()?
         }
         MessageKind::FoxglovePoseInFrame { json: true } => {
             let v = json_value(data)?;
-            let pose = v.get("pose").ok_or("field `pose` is missing")?;
+            let pose = v.get("pose").ok_or_else(|| MessageError::Missing {
+                field: "pose".into(),
+            })?;
             vec![TransformMsg {
                 stamp_ns: json_stamp(&v),
                 parent: json_str(&v, "frame_id").unwrap_or_default(),
@@ -787,16 +867,22 @@ pub fn decode_transforms(kind: MessageKind, data: &Bytes) -> Result<Vec<Transfor
                 rotation_xyzw: json_quat(pose, "orientation")?,
             }]
         }
-        _ => return Err(format!("{kind:?} is not a transform message")),
+        _ => {
+            return Err(MessageError::WrongKind {
+                kind,
+                want: "a transform message",
+            })
+        }
     };
     for t in &out {
         let [x, y, z, w] = t.rotation_xyzw;
         let n = (x * x + y * y + z * z + w * w).sqrt();
         if !n.is_finite() || (n - 1.0).abs() > 1e-2 || t.translation.iter().any(|v| !v.is_finite())
         {
-            return Err(format!(
+            return Err(invalid!(
                 "transform {}→{} has a non-unit rotation (norm {n:.4}) or a non-finite translation",
-                t.parent, t.child
+                t.parent,
+                t.child
             ));
         }
     }
@@ -816,7 +902,7 @@ fn fg_transform(m: foxglove::schemas::FrameTransform) -> TransformMsg {
 }
 
 /// Joint names and positions of a `sensor_msgs/msg/JointState`.
-pub fn decode_joint_state(data: &[u8]) -> Result<(u64, Vec<(String, f64)>), String> {
+pub fn decode_joint_state(data: &[u8]) -> Result<(u64, Vec<(String, f64)>), MessageError> {
     let mut c = Cdr::new(data)?;
     let (stamp_ns, _) = ros_header(&mut c)?;
     let names = c.string_seq("name")?;
@@ -826,51 +912,51 @@ pub fn decode_joint_state(data: &[u8]) -> Result<(u64, Vec<(String, f64)>), Stri
 
 // JSON encoding of Foxglove messages: the protobuf field names; `bytes` as base64.
 
-fn json_value(data: &[u8]) -> Result<Value, String> {
-    serde_json::from_slice(data).map_err(|e| format!("invalid JSON: {e}"))
+fn json_value(data: &[u8]) -> Result<Value, MessageError> {
+    serde_json::from_slice(data).map_err(|e| MessageError::Json(e.to_string()))
 }
 
-fn json_str(v: &Value, field: &str) -> Result<String, String> {
+fn json_str(v: &Value, field: &str) -> Result<String, MessageError> {
     v.get(field)
         .and_then(Value::as_str)
         .map(str::to_owned)
-        .ok_or_else(|| format!("field `{field}` is missing or not a string"))
+        .ok_or_else(|| MessageError::json_field(field, "a string"))
 }
 
-fn json_u32(v: &Value, field: &str) -> Result<u32, String> {
+fn json_u32(v: &Value, field: &str) -> Result<u32, MessageError> {
     v.get(field)
         .and_then(Value::as_u64)
         .and_then(|n| u32::try_from(n).ok())
-        .ok_or_else(|| format!("field `{field}` is missing or not a 32-bit unsigned integer"))
+        .ok_or_else(|| MessageError::json_field(field, "a 32-bit unsigned integer"))
 }
 
-fn json_f64(v: &Value, field: &str) -> Result<f64, String> {
+fn json_f64(v: &Value, field: &str) -> Result<f64, MessageError> {
     v.get(field)
         .and_then(Value::as_f64)
-        .ok_or_else(|| format!("field `{field}` is missing or not a number"))
+        .ok_or_else(|| MessageError::json_field(field, "a number"))
 }
 
-fn json_f64s(v: &Value, field: &str) -> Result<Vec<f64>, String> {
+fn json_f64s(v: &Value, field: &str) -> Result<Vec<f64>, MessageError> {
     let arr = v
         .get(field)
         .and_then(Value::as_array)
-        .ok_or_else(|| format!("field `{field}` is missing or not an array"))?;
+        .ok_or_else(|| MessageError::json_field(field, "an array"))?;
     arr.iter()
         .map(|x| {
             x.as_f64()
-                .ok_or_else(|| format!("field `{field}` holds a non-number"))
+                .ok_or_else(|| invalid!("field `{field}` holds a non-number"))
         })
         .collect()
 }
 
-fn json_b64(v: &Value, field: &str) -> Result<Vec<u8>, String> {
+fn json_b64(v: &Value, field: &str) -> Result<Vec<u8>, MessageError> {
     let s = v
         .get(field)
         .and_then(Value::as_str)
-        .ok_or_else(|| format!("field `{field}` is missing or not a base64 string"))?;
+        .ok_or_else(|| MessageError::json_field(field, "a base64 string"))?;
     base64::engine::general_purpose::STANDARD
         .decode(s)
-        .map_err(|e| format!("field `{field}` is not valid base64: {e}"))
+        .map_err(|e| invalid!("field `{field}` is not valid base64: {e}"))
 }
 
 fn json_stamp(v: &Value) -> u64 {
@@ -883,16 +969,16 @@ fn json_stamp(v: &Value) -> u64 {
 }
 
 fn json_vec3(v: &Value, field: &str) -> Result<[f64; 3], String> {
-    let o = v
-        .get(field)
-        .ok_or_else(|| format!("field `{field}` is missing"))?;
+    let o = v.get(field).ok_or_else(|| MessageError::Missing {
+        field: field.into(),
+    })?;
     Ok([json_f64(o, "x")?, json_f64(o, "y")?, json_f64(o, "z")?])
 }
 
 fn json_quat(v: &Value, field: &str) -> Result<[f64; 4], String> {
-    let o = v
-        .get(field)
-        .ok_or_else(|| format!("field `{field}` is missing"))?;
+    let o = v.get(field).ok_or_else(|| MessageError::Missing {
+        field: field.into(),
+    })?;
     Ok([
         json_f64(o, "x")?,
         json_f64(o, "y")?,
@@ -901,7 +987,7 @@ fn json_quat(v: &Value, field: &str) -> Result<[f64; 4], String> {
     ])
 }
 
-fn json_transform(v: &Value) -> Result<TransformMsg, String> {
+fn json_transform(v: &Value) -> Result<TransformMsg, MessageError> {
     Ok(TransformMsg {
         stamp_ns: json_stamp(v),
         parent: json_str(v, "parent_frame_id")?,
@@ -917,8 +1003,34 @@ mod tests {
 
     #[test]
     fn raw_rgb_too_short_names_sizes() {
-        let err = raw_image(640, 480, "rgb8", 1920, false, &[0; 30]).unwrap_err();
+        let err = raw_image(640, 480, "rgb8", 1920, false, &[0; 30])
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("921600") && err.contains("30"), "{err}");
+    }
+
+    #[test]
+    fn a_message_of_another_kind_says_which_it_is() {
+        let err =
+            decode_camera(MessageKind::RosImage, &Bytes::from_static(&[0, 1, 0, 0])).unwrap_err();
+        assert_eq!(
+            err,
+            MessageError::WrongKind {
+                kind: MessageKind::RosImage,
+                want: "a camera model message"
+            }
+        );
+        assert_eq!(err.to_string(), "RosImage is not a camera model message");
+        // A CDR message cut short names its field.
+        let err = decode_camera(
+            MessageKind::RosCameraInfo,
+            &Bytes::from_static(&[0, 1, 0, 0]),
+        )
+        .unwrap_err();
+        assert!(
+            matches!(&err, MessageError::Field(FieldError::Short { field, .. }) if field == "header.stamp.sec"),
+            "{err:?}"
+        );
     }
 
     #[test]
@@ -957,8 +1069,9 @@ mod tests {
 
     #[test]
     fn stub_jpeg_is_a_clear_error() {
-        let err =
-            compressed_image("jpeg", &[255, 216, 255, 224, 0, 16, 74, 70, 73, 70]).unwrap_err();
+        let err = compressed_image("jpeg", &[255, 216, 255, 224, 0, 16, 74, 70, 73, 70])
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("cannot decode the 10 bytes"), "{err}");
     }
 
@@ -969,7 +1082,7 @@ mod tests {
         let data = vec![0u8; 300_000 * 2];
         let err = |w, h, step| match raw_image(w, h, "rgb8", step, false, &data) {
             Ok(_) => panic!("{w}x{h} decoded"),
-            Err(e) => e,
+            Err(e) => e.to_string(),
         };
         let e = err(100_000, 2, 300_000);
         assert!(e.contains("beyond the 16384-pixel limit"), "{e}");

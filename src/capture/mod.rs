@@ -437,7 +437,7 @@ impl Capture {
             .source
             .read(loc)
             .map_err(|e| e.to_string())
-            .and_then(|m| decode::decode_camera(ch.kind, &m.data));
+            .and_then(|m| decode::decode_camera(ch.kind, &m.data).map_err(String::from));
         self.camera_cache
             .lock()
             .unwrap_or_else(|e| e.into_inner())

@@ -122,7 +122,7 @@ pub fn describe_topics(src: &McapSource) -> Vec<TopicInfo> {
                             depth,
                         })
                     }
-                    Err(e) => info.peek_error = Some(e),
+                    Err(e) => info.peek_error = Some(e.to_string()),
                 },
                 Ok(msg) => match decode::decode_camera(kind, &msg.data) {
                     Ok(c) => {
@@ -136,7 +136,7 @@ pub fn describe_topics(src: &McapSource) -> Vec<TopicInfo> {
                             cy: c.cy,
                         })
                     }
-                    Err(e) => info.peek_error = Some(e),
+                    Err(e) => info.peek_error = Some(e.to_string()),
                 },
             }
         }
