@@ -1,6 +1,7 @@
 //! Ctrl-C (SIGINT) and SIGTERM while a model call is in flight: `replay` finishes its `.rrd`
 //! and run file so that both reopen with the real readers, and `eval` keeps every finished
-//! line so that `--resume` does only the rest.
+//! line so that `--resume` does only the rest. A second signal while stopping ends the process
+//! at once.
 
 use std::path::Path;
 use std::process::{Child, Command, Stdio};
@@ -354,4 +355,51 @@ fn a_saved_recording_is_served_and_taken_ports_are_named() {
         .unwrap();
     assert_eq!(out.status.code(), Some(2));
     assert!(String::from_utf8_lossy(&out.stderr).contains("(.rrd) or a run file (.mcap)"));
+}
+
+/// The child process of [`a_second_signal_while_stopping_ends_the_process_at_once`]: it
+/// installs physquant's handlers, takes a first SIGINT (a stop is requested, the process goes
+/// on to finish its files), then a second one, which must end it at once with 130.
+#[test]
+#[ignore = "run in a child process by a_second_signal_while_stopping_ends_the_process_at_once"]
+fn second_signal_child() {
+    if std::env::var_os("PHYSQUANT_SIGNAL_CHILD").is_none() {
+        return;
+    }
+    use signal_hook::consts::SIGINT;
+    physquant::interrupt::install().unwrap();
+    signal_hook::low_level::raise(SIGINT).unwrap();
+    assert_eq!(
+        physquant::interrupt::requested().map(|i| i.signal),
+        Some(SIGINT)
+    );
+    println!("stopping after the first signal");
+    signal_hook::low_level::raise(SIGINT).unwrap();
+    std::thread::sleep(Duration::from_secs(5));
+    println!("still running after the second signal");
+}
+
+#[test]
+fn a_second_signal_while_stopping_ends_the_process_at_once() {
+    let started = Instant::now();
+    let out = Command::new(std::env::current_exe().unwrap())
+        .args([
+            "--exact",
+            "signals::second_signal_child",
+            "--ignored",
+            "--nocapture",
+            "--test-threads=1",
+        ])
+        .env("PHYSQUANT_SIGNAL_CHILD", "1")
+        .output()
+        .unwrap();
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        stdout.contains("stopping after the first signal"),
+        "the first signal ended the process: {stdout}"
+    );
+    assert!(!stdout.contains("still running"), "{stdout}");
+    assert_eq!(out.status.code(), Some(130), "{stdout}");
+    // At once: well before the child's 5 s sleep would have ended.
+    assert!(started.elapsed() < Duration::from_secs(4));
 }
