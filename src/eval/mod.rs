@@ -197,8 +197,34 @@ struct ManifestRow {
     size_m: Option<serde_json::Value>,
 }
 
+/// Why a manifest (or a folder of captures) gives no samples. `at` is the place of the line
+/// or row (`FILE:LINE`).
+#[derive(Debug, thiserror::Error)]
+pub enum ManifestError {
+    #[error("cannot read the {what} {}: {error}", path.display())]
+    Unreadable {
+        what: &'static str,
+        path: PathBuf,
+        error: std::io::Error,
+    },
+    /// A line or row that is not a sample.
+    #[error("{at}: {problem}")]
+    Row { at: String, problem: String },
+    #[error("{name} lists no captures")]
+    Empty { name: String },
+    #[error("{} holds no capture with a mass_kg in its metadata", dir.display())]
+    NoMasses { dir: PathBuf },
+}
+
+fn bad_row(at: &str, problem: impl Into<String>) -> ManifestError {
+    ManifestError::Row {
+        at: at.to_owned(),
+        problem: problem.into(),
+    }
+}
+
 /// Numbers from a JSON list or a "a,b,c" string.
-fn numbers(v: &serde_json::Value, field: &str, at: &str) -> Result<Vec<f64>, String> {
+fn numbers(v: &serde_json::Value, field: &str, at: &str) -> Result<Vec<f64>, ManifestError> {
     let parsed: Option<Vec<f64>> = match v {
         serde_json::Value::Array(a) => a.iter().map(serde_json::Value::as_f64).collect(),
         serde_json::Value::String(s) if s.trim().is_empty() => Some(Vec::new()),
@@ -206,18 +232,23 @@ fn numbers(v: &serde_json::Value, field: &str, at: &str) -> Result<Vec<f64>, Str
         serde_json::Value::Null => Some(Vec::new()),
         _ => None,
     };
-    parsed.ok_or_else(|| format!("{at}: `{field}` must be a list of numbers or \"a,b,...\""))
+    parsed.ok_or_else(|| {
+        bad_row(
+            at,
+            format!("`{field}` must be a list of numbers or \"a,b,...\""),
+        )
+    })
 }
 
-fn sample_of(row: ManifestRow, base: &Path, at: &str) -> Result<Sample, String> {
+fn sample_of(row: ManifestRow, base: &Path, at: &str) -> Result<Sample, ManifestError> {
     if !row.mass_kg.is_finite() || row.mass_kg <= 0.0 {
-        return Err(format!("{at}: `mass_kg` must be a positive number"));
+        return Err(bad_row(at, "`mass_kg` must be a positive number"));
     }
     let roi = match &row.roi {
         Some(v) => match numbers(v, "roi", at)?.as_slice() {
             [] => None,
             [a, b, c, d] => Some([*a, *b, *c, *d]),
-            _ => return Err(format!("{at}: `roi` needs four numbers x0,y0,x1,y1")),
+            _ => return Err(bad_row(at, "`roi` needs four numbers x0,y0,x1,y1")),
         },
         None => None,
     };
@@ -225,7 +256,7 @@ fn sample_of(row: ManifestRow, base: &Path, at: &str) -> Result<Sample, String> 
         Some(v) => match numbers(v, "point", at)?.as_slice() {
             [] => None,
             [u, v] => Some([*u, *v]),
-            _ => return Err(format!("{at}: `point` needs two numbers u,v")),
+            _ => return Err(bad_row(at, "`point` needs two numbers u,v")),
         },
         None => None,
     };
@@ -236,7 +267,7 @@ fn sample_of(row: ManifestRow, base: &Path, at: &str) -> Result<Sample, String> 
                 None
             } else {
                 Some(sorted_size(&n).ok_or_else(|| {
-                    format!("{at}: `size_m` needs 1 to 3 positive lengths in metres")
+                    bad_row(at, "`size_m` needs 1 to 3 positive lengths in metres")
                 })?)
             }
         }
@@ -257,7 +288,7 @@ fn sample_of(row: ManifestRow, base: &Path, at: &str) -> Result<Sample, String> 
 /// The rows of a CSV manifest (header row first; a spreadsheet's byte-order mark, CRLF line
 /// ends, quoted fields with commas, quotes and newlines, `#` comment lines and empty rows are
 /// all read), each with its place for messages (`FILE:LINE`).
-fn csv_rows(text: &str, name: &str) -> Result<Vec<(String, ManifestRow)>, String> {
+fn csv_rows(text: &str, name: &str) -> Result<Vec<(String, ManifestRow)>, ManifestError> {
     let mut rdr = csv::ReaderBuilder::new()
         .comment(Some(b'#'))
         .trim(csv::Trim::All)
@@ -265,20 +296,23 @@ fn csv_rows(text: &str, name: &str) -> Result<Vec<(String, ManifestRow)>, String
         .from_reader(text.as_bytes());
     let headers = rdr
         .headers()
-        .map_err(|e| format!("{name}: cannot read the header row: {e}"))?
+        .map_err(|e| bad_row(name, format!("cannot read the header row: {e}")))?
         .clone();
     let column = |k: &str| headers.iter().position(|h| h.eq_ignore_ascii_case(k));
     let path_col = column("path")
         .or_else(|| column("capture"))
         .ok_or_else(|| {
-            format!(
-                "{name}: the header row has no `path` column (it names: {})",
-                headers.iter().collect::<Vec<_>>().join(", ")
+            bad_row(
+                name,
+                format!(
+                    "the header row has no `path` column (it names: {})",
+                    headers.iter().collect::<Vec<_>>().join(", ")
+                ),
             )
         })?;
     let mut out = Vec::new();
     for rec in rdr.records() {
-        let rec = rec.map_err(|e| format!("{name}: {e}"))?;
+        let rec = rec.map_err(|e| bad_row(name, e.to_string()))?;
         if rec.iter().all(str::is_empty) {
             continue;
         }
@@ -287,19 +321,25 @@ fn csv_rows(text: &str, name: &str) -> Result<Vec<(String, ManifestRow)>, String
         let get = |i: Option<usize>| i.and_then(|i| rec.get(i)).filter(|v| !v.is_empty());
         let text_of = |k: &str| get(column(k)).map(|v| serde_json::Value::String(v.to_owned()));
         let path = get(Some(path_col))
-            .ok_or_else(|| format!("{at}: column {} (`path`) is empty", path_col + 1))?;
+            .ok_or_else(|| bad_row(&at, format!("column {} (`path`) is empty", path_col + 1)))?;
         let mass_col = column("mass_kg");
         let mass_kg = match get(mass_col) {
             None => {
-                return Err(format!(
-                    "{at}: column {} (`mass_kg`) is empty",
-                    mass_col.map_or("missing".to_owned(), |c| (c + 1).to_string())
+                return Err(bad_row(
+                    &at,
+                    format!(
+                        "column {} (`mass_kg`) is empty",
+                        mass_col.map_or("missing".to_owned(), |c| (c + 1).to_string())
+                    ),
                 ))
             }
             Some(v) => v.parse::<f64>().map_err(|_| {
-                format!(
-                    "{at}: column {} (`mass_kg`): {v:?} is not a number",
-                    mass_col.map_or(0, |c| c + 1)
+                bad_row(
+                    &at,
+                    format!(
+                        "column {} (`mass_kg`): {v:?} is not a number",
+                        mass_col.map_or(0, |c| c + 1)
+                    ),
                 )
             })?,
         };
@@ -318,9 +358,12 @@ fn csv_rows(text: &str, name: &str) -> Result<Vec<(String, ManifestRow)>, String
 }
 
 /// Reads a manifest: JSONL (one object per line) or CSV with a header row.
-pub fn read_manifest(path: &Path) -> Result<Vec<Sample>, String> {
-    let text = std::fs::read_to_string(path)
-        .map_err(|e| format!("cannot read the manifest {}: {e}", path.display()))?;
+pub fn read_manifest(path: &Path) -> Result<Vec<Sample>, ManifestError> {
+    let text = std::fs::read_to_string(path).map_err(|error| ManifestError::Unreadable {
+        what: "manifest",
+        path: path.to_owned(),
+        error,
+    })?;
     // Spreadsheets' "CSV UTF-8" (and some editors) start the file with a byte-order mark.
     let text = text.strip_prefix('\u{feff}').unwrap_or(&text);
     let base = path.parent().unwrap_or(Path::new("."));
@@ -339,7 +382,7 @@ pub fn read_manifest(path: &Path) -> Result<Vec<Sample>, String> {
             }
             rows.push((
                 at.clone(),
-                serde_json::from_str(line).map_err(|e| format!("{at}: {e}"))?,
+                serde_json::from_str(line).map_err(|e| bad_row(&at, e.to_string()))?,
             ));
         }
         rows
@@ -349,16 +392,19 @@ pub fn read_manifest(path: &Path) -> Result<Vec<Sample>, String> {
         .map(|(at, row)| sample_of(row, base, &at))
         .collect::<Result<Vec<_>, _>>()?;
     if out.is_empty() {
-        return Err(format!("{name} lists no captures"));
+        return Err(ManifestError::Empty { name });
     }
     Ok(out)
 }
 
 /// The captures of a folder whose `physquant.capture` metadata holds `mass_kg`; the others
 /// are returned by name, to be reported.
-pub fn read_dir(dir: &Path) -> Result<(Vec<Sample>, Vec<String>), String> {
-    let paths = crate::mcapio::files_in(dir)
-        .map_err(|e| format!("cannot read the folder {}: {e}", dir.display()))?;
+pub fn read_dir(dir: &Path) -> Result<(Vec<Sample>, Vec<String>), ManifestError> {
+    let paths = crate::mcapio::files_in(dir).map_err(|error| ManifestError::Unreadable {
+        what: "folder",
+        path: dir.to_owned(),
+        error,
+    })?;
     let (mut out, mut skipped) = (Vec::new(), Vec::new());
     for p in paths {
         let name = p
@@ -387,10 +433,9 @@ pub fn read_dir(dir: &Path) -> Result<(Vec<Sample>, Vec<String>), String> {
         }
     }
     if out.is_empty() {
-        return Err(format!(
-            "{} holds no capture with a mass_kg in its metadata",
-            dir.display()
-        ));
+        return Err(ManifestError::NoMasses {
+            dir: dir.to_owned(),
+        });
     }
     Ok((out, skipped))
 }
@@ -439,7 +484,10 @@ mod tests {
         assert_eq!(s[0].capture, "b.mcap");
         std::fs::write(&jl, "{\"path\": \"b.mcap\", \"mass_kg\": -1}\n").unwrap();
         let e = read_manifest(&jl).unwrap_err();
-        assert!(e.contains("m.jsonl:1") && e.contains("mass_kg"), "{e}");
+        assert!(
+            matches!(&e, ManifestError::Row { at, problem } if at.ends_with("m.jsonl:1") && problem.contains("`mass_kg`")),
+            "{e:?}"
+        );
         // A spreadsheet's CSV: byte-order mark, CRLF, a comment, an empty row, a quoted field
         // with a comma, a quote and a newline.
         std::fs::write(
@@ -457,7 +505,7 @@ mod tests {
             "path,object,mass_kg\nb.mcap,box,0.2\nc.mcap,cup,heavy\n",
         )
         .unwrap();
-        let e = read_manifest(&csv).unwrap_err();
+        let e = read_manifest(&csv).unwrap_err().to_string();
         assert!(
             e.ends_with("m.csv:3: column 3 (`mass_kg`): \"heavy\" is not a number"),
             "{e}"
@@ -465,7 +513,7 @@ mod tests {
         std::fs::write(&csv, "capture,mass_kg\nd.mcap,0.1\n").unwrap();
         assert_eq!(read_manifest(&csv).unwrap()[0].capture, "d.mcap");
         std::fs::write(&csv, "file,mass_kg\nd.mcap,0.1\n").unwrap();
-        let e = read_manifest(&csv).unwrap_err();
+        let e = read_manifest(&csv).unwrap_err().to_string();
         assert!(
             e.contains("no `path` column (it names: file, mass_kg)"),
             "{e}"
