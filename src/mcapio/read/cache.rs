@@ -1,0 +1,144 @@
+//! The chunk cache: decompressed chunks kept for the next reads, and the decompression of a
+//! chunk's records with its size and CRC checked.
+
+use super::*;
+
+#[derive(Default)]
+pub(super) struct ChunkCache {
+    /// Most recently used last.
+    entries: Vec<(u32, Bytes)>,
+}
+
+/// Decompressed chunks kept: at least the last two read, up to eight while they fit in
+/// [`CHUNK_CACHE_BYTES`]. A frame's color, depth, camera models and poses often sit in two or
+/// three neighbouring chunks, and frames are decoded on several threads at once.
+const CHUNK_CACHE_MIN_ENTRIES: usize = 2;
+const CHUNK_CACHE_MAX_ENTRIES: usize = 8;
+const CHUNK_CACHE_BYTES: usize = 16 << 20;
+
+impl McapSource {
+    /// The decompressed records of a chunk, from the cache or the file.
+    pub(super) fn chunk_data(&self, chunk: u32) -> Result<Bytes, ReadError> {
+        {
+            let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+            if let Some(i) = cache.entries.iter().position(|(id, _)| *id == chunk) {
+                let entry = cache.entries.remove(i);
+                let data = entry.1.clone();
+                cache.entries.push(entry);
+                return Ok(data);
+            }
+        }
+        let loc = &self.chunks[chunk as usize];
+        if self
+            .failed_chunks
+            .lock()
+            .unwrap_or_else(|e| e.into_inner())
+            .contains(&chunk)
+        {
+            return Err(self.damaged(format!(
+                "the chunk at byte {} is damaged and was skipped",
+                loc.record_offset
+            )));
+        }
+        self.decompressions
+            .fetch_add(1, std::sync::atomic::Ordering::Relaxed);
+        let data = match self.decompress(loc) {
+            Ok(d) => d,
+            Err(detail) => {
+                self.failed_chunks
+                    .lock()
+                    .unwrap_or_else(|e| e.into_inner())
+                    .insert(chunk);
+                return Err(self.damaged(format!(
+                    "the chunk at byte {} is damaged ({detail}); its messages are skipped",
+                    loc.record_offset
+                )));
+            }
+        };
+        let mut cache = self.cache.lock().unwrap_or_else(|e| e.into_inner());
+        cache.entries.push((chunk, data.clone()));
+        while cache.entries.len() > CHUNK_CACHE_MAX_ENTRIES
+            || (cache.entries.len() > CHUNK_CACHE_MIN_ENTRIES
+                && cache.entries.iter().map(|e| e.1.len()).sum::<usize>() > CHUNK_CACHE_BYTES)
+        {
+            cache.entries.remove(0);
+        }
+        Ok(data)
+    }
+
+    pub(super) fn decompress(&self, loc: &ChunkLoc) -> Result<Bytes, String> {
+        let len = usize::try_from(loc.records_len).map_err(|_| "chunk too large".to_owned())?;
+        let raw = self
+            .backing
+            .read_bytes(loc.records_offset, len)
+            .map_err(|e| e.to_string())?;
+        decompress_chunk(&loc.header, raw, loc.complete)
+    }
+}
+
+/// The most a chunk's output buffer is given up front.
+const PREALLOCATE_MAX_BYTES: u64 = 32 << 20;
+
+/// Decompresses a chunk's records, checking size and CRC. For a chunk cut off by the end of the
+/// file (`complete == false`) it returns whatever prefix decompresses.
+pub(super) fn decompress_chunk(
+    header: &ChunkHeader,
+    raw: Bytes,
+    complete: bool,
+) -> Result<Bytes, String> {
+    let limit = if complete {
+        header.uncompressed_size.min(MAX_CHUNK_BYTES)
+    } else {
+        MAX_CHUNK_BYTES
+    };
+    // The output's room, reserved once from the declared size (growing a buffer through a
+    // megabyte-sized chunk costs more than decompressing it), but never from a size the raw
+    // bytes could not plausibly hold: a damaged header must not make a large allocation.
+    let room = limit
+        .min(raw.len() as u64 * 16 + (1 << 16))
+        .min(PREALLOCATE_MAX_BYTES) as usize;
+    let out = match header.compression.as_str() {
+        "" => raw,
+        "zstd" => {
+            let mut out = Vec::with_capacity(room);
+            let res = zstd::stream::read::Decoder::new(&raw[..])
+                .and_then(|d| d.take(limit + 1).read_to_end(&mut out));
+            match res {
+                Ok(_) => Bytes::from(out),
+                Err(_) if !complete => Bytes::from(out),
+                Err(e) => return Err(format!("zstd: {e}")),
+            }
+        }
+        "lz4" => {
+            let mut out = Vec::with_capacity(room);
+            let res = lz4_flex::frame::FrameDecoder::new(&raw[..])
+                .take(limit + 1)
+                .read_to_end(&mut out);
+            match res {
+                Ok(_) => Bytes::from(out),
+                Err(_) if !complete => Bytes::from(out),
+                Err(e) => return Err(format!("lz4: {e}")),
+            }
+        }
+        other => return Err(format!("unsupported compression {other:?}")),
+    };
+    if complete {
+        if out.len() as u64 != header.uncompressed_size {
+            return Err(format!(
+                "it decompresses to {} bytes, not the {} its header declares",
+                out.len(),
+                header.uncompressed_size
+            ));
+        }
+        if header.uncompressed_crc != 0 {
+            let crc = crc32fast::hash(&out);
+            if crc != header.uncompressed_crc {
+                return Err(format!(
+                    "CRC mismatch: {crc:#010x} computed, {:#010x} recorded",
+                    header.uncompressed_crc
+                ));
+            }
+        }
+    }
+    Ok(out)
+}
