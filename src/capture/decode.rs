@@ -57,18 +57,6 @@ impl MessageError {
     }
 }
 
-impl From<&str> for MessageError {
-    fn from(s: &str) -> Self {
-        Self::Invalid(s.to_owned())
-    }
-}
-
-impl From<String> for MessageError {
-    fn from(s: String) -> Self {
-        Self::Invalid(s)
-    }
-}
-
 /// The capture layer reports a message's failure inside its own text.
 impl From<MessageError> for String {
     fn from(e: MessageError) -> Self {
@@ -564,7 +552,7 @@ pub fn raw_image(
             }
             RgbImage::from_raw(width, height, out)
                 .map(ImageData::Color)
-                .ok_or_else(|| "internal: pixel buffer size".into())
+                .ok_or_else(|| invalid!("internal: pixel buffer size"))
         }
         "16uc1" | "mono16" => {
             let mut out = Vec::with_capacity(w * h);
@@ -668,7 +656,7 @@ pub fn compressed_image(format: &str, data: &[u8]) -> Result<ImageData, MessageE
     let mut reader = image::ImageReader::with_format(std::io::Cursor::new(data), fmt);
     reader.limits(limits());
     let img = reader.decode().map_err(|e| {
-        format!(
+        invalid!(
             "cannot decode the {} bytes of {format:?} data: {e}",
             data.len()
         )
@@ -758,7 +746,7 @@ pub fn decode_camera(kind: MessageKind, data: &Bytes) -> Result<CameraModel, Mes
         ));
     }
     if !(cx.is_finite() && cy.is_finite()) {
-        return Err("K has a non-finite principal point".into());
+        return Err(invalid!("K has a non-finite principal point"));
     }
     Ok(CameraModel {
         stamp_ns,
@@ -774,7 +762,7 @@ pub fn decode_camera(kind: MessageKind, data: &Bytes) -> Result<CameraModel, Mes
     })
 }
 
-fn ros_transform(c: &mut Cdr<'_>) -> Result<([f64; 3], [f64; 4]), String> {
+fn ros_transform(c: &mut Cdr<'_>) -> Result<([f64; 3], [f64; 4]), MessageError> {
     let t: [f64; 3] = c.f64_array("translation")?;
     let r: [f64; 4] = c.f64_array("rotation")?;
     Ok((t, r))
@@ -968,14 +956,14 @@ fn json_stamp(v: &Value) -> u64 {
     stamp(sec, nsec)
 }
 
-fn json_vec3(v: &Value, field: &str) -> Result<[f64; 3], String> {
+fn json_vec3(v: &Value, field: &str) -> Result<[f64; 3], MessageError> {
     let o = v.get(field).ok_or_else(|| MessageError::Missing {
         field: field.into(),
     })?;
     Ok([json_f64(o, "x")?, json_f64(o, "y")?, json_f64(o, "z")?])
 }
 
-fn json_quat(v: &Value, field: &str) -> Result<[f64; 4], String> {
+fn json_quat(v: &Value, field: &str) -> Result<[f64; 4], MessageError> {
     let o = v.get(field).ok_or_else(|| MessageError::Missing {
         field: field.into(),
     })?;
