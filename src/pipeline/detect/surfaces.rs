@@ -442,8 +442,17 @@ fn split_at_bridges(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4])
         let (x, y) = (i % g.w, i / g.w);
         [(x + 1 < g.w).then(|| i + 1), (y + 1 < g.h).then(|| i + g.w)]
     };
-    for id in 1..=s.count() as u32 {
-        let cells: Vec<usize> = (0..n).filter(|&i| s.patch[i] == id).collect();
+    // Each patch's cells, in one pass over the grid.
+    let mut cells_of: Vec<Vec<usize>> = vec![Vec::new(); s.count()];
+    for (i, &p) in s.patch.iter().enumerate() {
+        if p != 0 {
+            cells_of[p as usize - 1].push(i);
+        }
+    }
+    // A cell's index within its patch's graph (u32::MAX outside the patch being cut); reset
+    // after each patch.
+    let mut local = vec![u32::MAX; n];
+    for (patch, cells) in cells_of.iter().enumerate() {
         let (sources, sinks) = (
             cells.iter().filter(|&&i| core(i)).count(),
             cells.iter().filter(|&&i| !at.domain[i]).count(),
@@ -451,7 +460,6 @@ fn split_at_bridges(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4])
         if sources < 4 || sinks < 4 {
             continue;
         }
-        let mut local = vec![u32::MAX; n];
         for (k, &i) in cells.iter().enumerate() {
             local[i] = k as u32;
         }
@@ -473,6 +481,9 @@ fn split_at_bridges(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4])
                 }
             }
         }
+        for &i in cells {
+            local[i] = u32::MAX;
+        }
         let bridge = graph.maxflow();
         if bridge > BRIDGE_SHARE * crossing as f64 {
             continue;
@@ -485,7 +496,7 @@ fn split_at_bridges(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4])
                 moved += 1;
             }
         }
-        out.sizes[id as usize - 1] -= moved;
+        out.sizes[patch] -= moved;
         out.sizes.push(moved);
     }
     out
