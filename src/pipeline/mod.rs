@@ -217,16 +217,17 @@ pub fn run(
         scale::measure_frames(&frames, &detections, &mut warnings)
     });
     let mut outputs = record::frame_outputs(&frames, detections, scales);
+    let reference = prompt::reference_frame(&outputs);
     let (fused, estimate, singles) = record_while_fusing(
         recorders,
         &frames,
         &outputs,
         label,
+        reference,
         &mut clock,
         &mut warnings,
     )?;
     record::single_view_masses(&mut outputs, singles);
-    let reference = prompt::reference_frame(&outputs);
     let scale_doubt = scale::check_plausible(&outputs, reference, fused.as_ref(), &mut warnings);
     let inputs = prompt::Inputs {
         frames: &frames,
@@ -268,12 +269,13 @@ type FusedAndWeighed = (Option<Fused>, Option<MassEstimate>, Vec<(usize, f64)>);
 
 /// The frames go to the recorders while the other cores fuse them and estimate the mass
 /// (the recorders' work, mostly copying and compressing, is serial). Each is timed as its own
-/// stage.
+/// stage. `reference` is the frame the prompt images are drawn from.
 fn record_while_fusing(
     recorders: &mut [Box<dyn Recorder>],
     frames: &[RgbdFrame],
     outputs: &[FrameOutput],
     label: &Option<String>,
+    reference: Option<usize>,
     clock: &mut Clock,
     warnings: &mut Warnings,
 ) -> anyhow::Result<FusedAndWeighed> {
@@ -286,7 +288,7 @@ fn record_while_fusing(
             });
             // Recording takes less time than fusing: meanwhile the prompt images' frame is
             // decoded (once; a failure is kept for the prompt stage to report).
-            if let Some(r) = prompt::reference_frame(outputs) {
+            if let Some(r) = reference {
                 clock.time(Stage::Decode, || frames[r].color.pixels().map(|_| ()).ok());
             }
             recorded
