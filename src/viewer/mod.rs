@@ -423,6 +423,11 @@ impl Viewer {
             Some(m) => format!("{a} {}", length_text(m)),
             None => format!("{a} ?"),
         };
+        // X green, Y blue: the lines and the labelled points at their ends.
+        let colors = [
+            rerun::Color::from_rgb(40, 220, 60),
+            rerun::Color::from_rgb(40, 110, 255),
+        ];
         self.rec
             .log(
                 paths::SCALE_AXES,
@@ -430,24 +435,18 @@ impl Viewer {
                     vec![p(&s.min_x), p(&s.max_x)],
                     vec![p(&s.min_y), p(&s.max_y)],
                 ])
-                .with_colors([
-                    rerun::Color::from_rgb(40, 220, 60),
-                    rerun::Color::from_rgb(40, 110, 255),
-                ])
+                .with_colors(colors)
                 .with_radii([rerun::Radius::new_ui_points(2.5)]),
             )
             .map_err(err)?;
-        // Each length at an end of its axis (the right end of X, the upper end of Y, clear of the
-        // detection box's label below the box): a
-        // strip's label sits at its middle, where the two axes cross and the labels overlap.
+        // Each length at an end of its axis (the right end of X, the upper end of Y, clear of
+        // the detection box's label below the box): a strip's label sits at its middle, where
+        // the two axes cross and the labels overlap.
         self.rec
             .log(
                 paths::SCALE_AXES,
                 &rerun::Points2D::new([p(&s.max_x), p(&s.min_y)])
-                    .with_colors([
-                        rerun::Color::from_rgb(40, 220, 60),
-                        rerun::Color::from_rgb(40, 110, 255),
-                    ])
+                    .with_colors(colors)
                     .with_labels([fmt(s.extent_x_m, "X"), fmt(s.extent_y_m, "Y")])
                     .with_radii([rerun::Radius::new_ui_points(4.0)]),
             )
