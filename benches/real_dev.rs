@@ -56,13 +56,12 @@ fn mask_iou(dir: &Path, file: &str, replay: &pipeline::Replay) -> Option<f64> {
         );
         return None;
     }
-    let (mut inter, mut union) = (0usize, 0usize);
-    for (i, px) in reference.as_raw().iter().enumerate() {
-        let (a, b) = (mask.data[i], *px >= 128);
-        inter += usize::from(a && b);
-        union += usize::from(a || b);
-    }
-    (union > 0).then(|| inter as f64 / union as f64)
+    let reference = physquant::geometry::Mask {
+        width: reference.width(),
+        height: reference.height(),
+        data: reference.as_raw().iter().map(|px| *px >= 128).collect(),
+    };
+    physquant::diff::iou(&mask, &reference)
 }
 
 fn main() {
