@@ -46,6 +46,27 @@ fn replay(path: &Path, label: &str, roi: [f64; 4]) -> Replay {
     pipeline::run(&cap, &settings, None, &mut []).unwrap()
 }
 
+/// Scene `seed` of the synthetic clutter suite, written to `dir`: its path, its truth and
+/// the first frame's truth id image.
+fn synthetic_scene(
+    dir: &Path,
+    seed: u64,
+) -> (
+    PathBuf,
+    physquant::synth::clutter::SceneTruth,
+    image::GrayImage,
+) {
+    use physquant::synth::clutter::{self, ClutterSpec};
+    let path = dir.join("scene.mcap");
+    let spec = ClutterSpec {
+        seed,
+        ..ClutterSpec::default()
+    };
+    let truth = clutter::write_clutter(&spec, &path, &mut |_, _| {}).unwrap();
+    let (_, ids) = clutter::read_truth(&path, 0).unwrap();
+    (path, truth, ids)
+}
+
 fn sorted_size(r: &Replay) -> [f64; 3] {
     let s = r.summary.size_m.expect("a size");
     let mut v = [s.length, s.width, s.height];
@@ -191,18 +212,11 @@ fn a_box_the_cut_finds_nothing_in_is_bounded_by_the_box() {
 
 #[test]
 fn in_the_synthetic_clutter_scene_each_target_is_itself() {
-    use physquant::synth::clutter::{self, ClutterSpec};
     let tmp = crate::common::TempDir::new("clutter-synth");
-    let path = tmp.join("scene.mcap");
     // Scene 2. `cargo bench --bench clutter` measures all five; in scenes 1 and 4 the bowl
     // touching the face-on box lends it a piece of its rim (a known limit, in the bench's
     // table).
-    let spec = ClutterSpec {
-        seed: 2,
-        ..ClutterSpec::default()
-    };
-    let truth = clutter::write_clutter(&spec, &path, &mut |_, _| {}).unwrap();
-    let (_, ids) = clutter::read_truth(&path, 0).unwrap();
+    let (path, truth, ids) = synthetic_scene(tmp.path(), 2);
     let mut failures = Vec::new();
     for o in &truth.objects {
         let Some(roi) = o.roi else { continue };
@@ -237,15 +251,8 @@ fn a_bowl_keeps_its_inside_floor_around_the_ball_it_holds() {
     // and the mask kept only the wall and the rim (IoU 0.83). The floor is enclosed by the
     // bowl and its inner wall runs on into it without a step in depth: it is the bowl's.
     // The ball stays out.
-    use physquant::synth::clutter::{self, ClutterSpec};
     let tmp = crate::common::TempDir::new("clutter-bowl");
-    let path = tmp.join("scene.mcap");
-    let spec = ClutterSpec {
-        seed: 1,
-        ..ClutterSpec::default()
-    };
-    let truth = clutter::write_clutter(&spec, &path, &mut |_, _| {}).unwrap();
-    let (_, ids) = clutter::read_truth(&path, 0).unwrap();
+    let (path, truth, ids) = synthetic_scene(tmp.path(), 1);
     let ball = truth.objects.iter().find(|o| o.name == "ball").unwrap().id;
     let ball_px = ids.as_raw().iter().filter(|t| **t == ball).count();
     let iou_of = |name: &str| {
@@ -274,15 +281,8 @@ fn touching_cans_of_one_colour_are_cut_apart_at_the_valley_between_them() {
     // it (IoU 0.825, 9% of the mask on the left can). The patch is now split at the bridge
     // (the box is a hard bound and the left can reaches out of it), and each cell of the
     // band goes to the side its surface rises toward.
-    use physquant::synth::clutter::{self, ClutterSpec};
     let tmp = crate::common::TempDir::new("clutter-cans");
-    let path = tmp.join("scene.mcap");
-    let spec = ClutterSpec {
-        seed: 3,
-        ..ClutterSpec::default()
-    };
-    let truth = clutter::write_clutter(&spec, &path, &mut |_, _| {}).unwrap();
-    let (_, ids) = clutter::read_truth(&path, 0).unwrap();
+    let (path, truth, ids) = synthetic_scene(tmp.path(), 3);
     let left = truth.objects.iter().find(|o| o.name == "can_left").unwrap();
     let right = truth
         .objects
