@@ -300,3 +300,36 @@ fn touching_cans_of_one_colour_are_cut_apart_at_the_valley_between_them() {
         "{on_left} of the mask's {px} pixels lie on the left can"
     );
 }
+
+#[test]
+fn on_the_shelf_the_pack_the_depth_sees_through_is_fused_within_its_box() {
+    // The real shelf capture: a pack of chenille stems (36.7 x 10.8 x 4.5 cm, the model's
+    // box) lying on the shiny bin floor, its plastic seen through by the depth. It gave no
+    // volume ("carving removed every voxel": the first view's mask was a sliver of the book
+    // beside it, and the boxes carried from it missed the pack). Measured now: 15.0 x 9.4 x
+    // 4.3 cm. The length is short: the boxes carried to the other views hold what the first
+    // view's mask shows, and there the pack's far end lies behind the red book (the later
+    // views show it beyond their boxes). The width and height are seen.
+    let path = crate::common::fixtures().join("real_dev/apc_shelf.mcap");
+    let r = replay(&path, "chenille stems", [320.0, 370.0, 516.0, 480.0]);
+    let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
+    assert!(!codes.contains(&WarningCode::FusionFailed), "{codes:?}");
+    let sep = r.frames[0]
+        .detection
+        .as_ref()
+        .unwrap()
+        .separation
+        .as_ref()
+        .unwrap();
+    assert!(
+        sep.describe().starts_with("colour alone"),
+        "{}",
+        sep.describe()
+    );
+    let s = r.summary.size_m.expect("a size");
+    let mut e = [s.length, s.width, s.height];
+    e.sort_by(|a, b| b.total_cmp(a));
+    assert!(e[0] > 0.12 && e[0] < 0.367 * 1.1, "{e:?}");
+    assert!((e[1] / 0.108 - 1.0).abs() < 0.2, "{e:?}");
+    assert!((e[2] / 0.045 - 1.0).abs() < 0.2, "{e:?}");
+}

@@ -454,6 +454,69 @@ fn a_prompt_on_the_first_frame_follows_the_object_through_the_poses() {
 }
 
 #[test]
+fn on_the_shelf_the_first_view_alone_rests_the_pack_on_the_bin_floor_and_cuts_it_by_colour() {
+    // The prompt is carried to the other views from the first view's target, found there
+    // alone (no other view to share a floor with). The camera is level with the bin: its
+    // shiny floor, seen at a grazing angle, gives 4 level normals, so a wall was taken as
+    // the support; and the plastic pack's depth passes through it to the floor, so nothing
+    // stood on the plane in the box and the cut kept a 10 x 28 px sliver of the book beside
+    // it, from which every other view's box was carried. Now the support is the level plane
+    // among the points no higher than the box's middle (the bin floor at 1.04 m), and a box
+    // whose depth stands nowhere above the plane is cut by colour alone.
+    let path = crate::common::fixtures().join("real_dev/apc_shelf.mcap");
+    let cap = Capture::open(&path, &CaptureOptions::default())
+        .unwrap_or_else(|e| panic!("{}: {e}", path.display()));
+    let frame = cap.load_frame(0).unwrap();
+    let roi = [320.0, 370.0, 516.0, 480.0];
+    let hint = TargetHint {
+        roi: Some(roi),
+        point: None,
+    };
+    let view = detect::DepthView::of(&frame);
+    let seg = detect::segment::segment(&view, &hint, 5).expect("a support plane");
+    let pose = frame.world_from_camera.unwrap();
+    let up = pose.rotation.inverse() * nalgebra::Vector3::z();
+    let tilt = seg.plane.n().dot(&up).clamp(-1.0, 1.0).acos().to_degrees();
+    let on = pose * nalgebra::Point3::from(seg.plane.project(&nalgebra::Vector3::zeros()));
+    assert!(tilt < 15.0, "support tilted {tilt:.1}° from level");
+    assert!(
+        (on.z - 1.04).abs() < 0.02,
+        "support at world height {:.3} m",
+        on.z
+    );
+
+    let hints = [detect::FrameHint {
+        hint,
+        box_from: None,
+        model_box: None,
+    }];
+    let mut warnings = physquant::contracts::Warnings::new();
+    let found = detect::detect(
+        std::slice::from_ref(&frame),
+        &hints,
+        5,
+        "shelf",
+        &mut warnings,
+    )
+    .unwrap();
+    let d = found[0].as_ref().expect("a detection");
+    // Measured: the mask's box [338, 383, 520, 480], 9,836 pixels; the pack fills the
+    // lower three quarters of the prompt box (looked at).
+    let b = d.bbox_px;
+    let box_area = (roi[2] - roi[0]) * (roi[3] - roi[1]);
+    let (bw, bh) = (b[2] - b[0], b[3] - b[1]);
+    assert!(
+        bw > 0.8 * (roi[2] - roi[0]) && bh > 0.7 * (roi[3] - roi[1]),
+        "{b:?}"
+    );
+    let pixels = d.mask_color.full().count() as f64;
+    assert!(
+        pixels > 0.4 * box_area && pixels < box_area,
+        "{pixels} of {box_area}"
+    );
+}
+
+#[test]
 fn on_the_posed_shelf_every_view_rests_the_pack_on_the_level_bin_floor() {
     // The real shelf capture of the development set, all 15 views, each with the box the
     // first view's prompt carries there. Without gravity, four views (the camera level with

@@ -290,7 +290,9 @@ impl Separation {
     /// One line for people.
     pub fn describe(&self) -> String {
         let base = match (self.target_patches, self.neighbour_patches) {
-            (0, _) => "colour alone (no depth surface of its own in the box)".to_owned(),
+            (0, _) => "colour alone: the depth in the box shows no surface of its own (it sees \
+                       through the target, or the target is too flat to stand out)"
+                .to_owned(),
             (t, 0) => format!("{t} surface patch(es) of its own; no neighbour touches it"),
             (t, n) => format!(
                 "{t} surface patch(es) of its own; {n} of neighbouring objects set apart at \

@@ -18,6 +18,11 @@
 //! - the box: everything outside the box (grown by a few pixels for tight boxes) is
 //!   background, fixed; seed points are object, fixed.
 //!
+//! Where the depth does not see the target (most of the box's middle has depth and almost
+//! none of it stands above the plane: clear or shiny plastic, glass, a flat sheet), the depth
+//! and plane terms are dropped and the box starts as object: colour alone decides, as in the
+//! published GrabCut.
+//!
 //! Colour models and labels are re-estimated five times (or until the labels settle), then
 //! the connected part holding the seeds (or most of the box) is kept and its small enclosed
 //! holes are filled.
@@ -143,7 +148,12 @@ pub fn cut(frame: &RgbdFrame, support: &Support, prompt: &Prompt) -> Option<CutO
         .filter(|&i| cells.domain[i])
         .collect();
     let (surf, choice) = target_patches(&cells, frame, support, &r, &seeds);
-    let geo = geometry_costs(&cells, frame, support, r, &choice);
+    let blind = depth_blind(&cells, support, &r);
+    let geo = if blind {
+        vec![(0.0, 0.0); cells.colour.len()]
+    } else {
+        geometry_costs(&cells, frame, support, r, &choice)
+    };
     // Start: the target's patches, and the box except where depth says plane, below it or
     // far away (or there is no depth where most of the box has it), or another object's
     // patch.
@@ -156,7 +166,7 @@ pub fn cut(frame: &RgbdFrame, support: &Support, prompt: &Prompt) -> Option<CutO
     for &s in &seeds {
         label[s] = true;
     }
-    if label.iter().filter(|l| **l).count() < 8 {
+    if blind || label.iter().filter(|l| **l).count() < 8 {
         label = cells.in_box.clone();
     }
     let beta = contrast_beta(&cells);
@@ -188,12 +198,44 @@ pub fn cut(frame: &RgbdFrame, support: &Support, prompt: &Prompt) -> Option<CutO
     Some(CutOut {
         rests_on_m,
         mask: cells.to_mask(&keep, frame.color_k.width, frame.color_k.height),
-        target_patches: choice.target_patches,
-        other_patches: choice.other_patches,
+        // A depth-blind box is cut without its patches: by colour alone.
+        target_patches: if blind { 0 } else { choice.target_patches },
+        other_patches: if blind { 0 } else { choice.other_patches },
         crease_share: surf.crease.iter().filter(|c| **c).count() as f64
             / (surf.crease.iter().filter(|c| **c).count() + surf.sizes.iter().sum::<usize>()).max(1)
                 as f64,
     })
+}
+
+/// Share of the depth in the box's middle that must stand above the plane for the depth to
+/// see the object at all.
+const SEEN_SHARE: f64 = 0.2;
+
+/// The depth does not see the object in the box: most of the box's middle has depth, and
+/// almost none of it (under [`SEEN_SHARE`]) stands above the support plane, so the sensor
+/// looks through the object (clear or shiny plastic, glass) or the object is too flat to
+/// stand out of the plane's noise. Then the depth and plane terms would call the object the
+/// floor it lies on, and the cut is by colour alone within the box (GrabCut as published).
+fn depth_blind(cells: &Cells, support: &Support, roi: &[f64; 4]) -> bool {
+    let inner = crate::geometry::inner_half(roi);
+    let (mut cells_in, mut with_depth, mut standing) = (0usize, 0usize, 0usize);
+    for cy in 0..cells.h {
+        for cx in 0..cells.w {
+            let (u, v) = cells.centre(cx, cy);
+            if u < inner[0] || u >= inner[2] || v < inner[1] || v >= inner[3] {
+                continue;
+            }
+            cells_in += 1;
+            if let Some(p) = cells.point[cy * cells.w + cx] {
+                with_depth += 1;
+                let h = support.plane.distance(&p);
+                standing += usize::from(h > support.min_height_m && h < MAX_HEIGHT_M);
+            }
+        }
+    }
+    with_depth >= 16
+        && with_depth as f64 >= MOSTLY_DEPTH * cells_in as f64
+        && (standing as f64) < SEEN_SHARE * with_depth as f64
 }
 
 /// The height of the contact when the object stands on another one: below its lowest cells

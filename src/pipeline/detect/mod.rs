@@ -64,10 +64,11 @@ pub fn carry_prompt(frames: &[RgbdFrame], hints: &[FrameHint], seed: u64) -> Vec
     let mut world = Vec::new();
     for v in 0..det.mask.height {
         for u in 0..det.mask.width {
-            if det.mask.get(u, v) {
-                if let Some((p, _)) = view.point(u, v) {
-                    world.push(pose * nalgebra::Point3::from(p));
-                }
+            if !det.mask.get(u, v) {
+                continue;
+            }
+            if let Some(p) = view.point_resting_on(u, v, &det.plane) {
+                world.push(pose * nalgebra::Point3::from(p));
             }
         }
     }

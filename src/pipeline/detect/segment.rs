@@ -55,6 +55,37 @@ impl<'a> DepthView<'a> {
     }
 }
 
+impl DepthView<'_> {
+    /// The 3D point of depth pixel (u, v) of an object that rests on `plane`: the depth's,
+    /// unless that lies on or below the plane (no more than [`STANDING_M`] above it), where
+    /// the pixel's ray meets the plane. The object is not under what it rests on: such depth
+    /// passes through it (clear or shiny plastic, glass) or sees the floor mirrored in it.
+    /// None where the pixel has no depth.
+    pub fn point_resting_on(&self, u: u32, v: u32, plane: &Plane) -> Option<Vector3<f64>> {
+        let (p, _) = self.point(u, v)?;
+        if plane.distance(&p) > STANDING_M {
+            return Some(p);
+        }
+        self.ray_on_plane(u, v, plane).or(Some(p))
+    }
+
+    /// Where the ray of depth pixel (u, v) meets `plane` (color camera frame), in front of
+    /// the depth camera: the point seen there when the depth is missing or looks through the
+    /// object to what is behind it.
+    pub fn ray_on_plane(&self, u: u32, v: u32, plane: &Plane) -> Option<Vector3<f64>> {
+        let k = self.depth_k;
+        let dir = self.color_from_depth.rotation
+            * Vector3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
+        let origin = self.color_from_depth.translation.vector;
+        let denom = plane.n().dot(&dir);
+        if denom.abs() < 1e-9 {
+            return None;
+        }
+        let t = -plane.distance(&origin) / denom;
+        (t > 0.0).then(|| origin + dir * t)
+    }
+}
+
 /// One connected thing standing on the support plane.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct Component {
@@ -86,8 +117,11 @@ pub struct Segmentation {
 
 /// Smallest height above the plane that counts as "standing on it".
 pub fn min_height(threshold_m: f64) -> f64 {
-    (2.0 * threshold_m).max(0.008)
+    (2.0 * threshold_m).max(STANDING_M)
 }
+
+/// Smallest height above the plane that counts as standing on it, whatever the plane's noise.
+pub const STANDING_M: f64 = 0.008;
 
 /// Highest point above the plane that still belongs to something standing on it.
 const MAX_HEIGHT_M: f64 = 0.6;
@@ -205,12 +239,46 @@ fn support_plane(view: &DepthView<'_>, hint: &TargetHint, seed: u64) -> Option<(
     };
     if let Some(up) = view.up {
         let level = level_points(view, step, &up, |px| ring_pts.len() < 200 || in_ring(px));
-        if let Some(plane) = level_support(&level, &pts, &up, hint, view, threshold, seed) {
+        let plane = level_support(&level, &pts, &up, hint, view, threshold, seed).or_else(|| {
+            let below = under_the_prompt(fit_on, &pts, &up, hint, view, threshold);
+            level_support(&below, &pts, &up, hint, view, threshold, seed)
+        });
+        if let Some(plane) = plane {
             return Some((plane, threshold, true));
         }
     }
     let plane = choose_support(fit_on, &pts, hint, view, threshold, seed)?;
     Some((plane, threshold, false))
+}
+
+/// The points of `fit_on` no higher (along `up`) than the prompt's middle: what the target
+/// can rest on lies under it. Where a floor is seen at too grazing an angle (or mirrored in
+/// shiny metal) to give level normals, the level plane among these is the floor; walls and
+/// the sides of boxes cut through at one height are no plane. All of `fit_on` without a
+/// prompt or without depth in its middle.
+fn under_the_prompt(
+    fit_on: &[Vector3<f64>],
+    all: &[Vector3<f64>],
+    up: &Vector3<f64>,
+    hint: &TargetHint,
+    view: &DepthView<'_>,
+    threshold: f64,
+) -> Vec<Vector3<f64>> {
+    let Some(roi) = hint.roi else {
+        return fit_on.to_vec();
+    };
+    let mut core: Vec<f64> = core_points(all, &roi, view)
+        .iter()
+        .map(|p| p.dot(up))
+        .collect();
+    let Some(middle) = median(&mut core) else {
+        return fit_on.to_vec();
+    };
+    fit_on
+        .iter()
+        .filter(|p| p.dot(up) <= middle + threshold)
+        .copied()
+        .collect()
 }
 
 /// Largest angle between a surface's normal and up for it to count as level (a floor, a
@@ -340,6 +408,21 @@ fn level_support(
         }
         outside >= 30 && 2 * outside >= inside
     };
+    if std::env::var("PQ_DBG").is_ok() {
+        eprintln!("level pts {} cands {}", level.len(), candidates.len());
+        for (pl, c) in &candidates {
+            let mut h: Vec<f64> = core.iter().map(|p| pl.distance(p)).collect();
+            eprintln!(
+                "  n {:?} d {:.3} count {} holds {} beyond {} core_med {:?}",
+                pl.normal,
+                pl.d,
+                c,
+                holds(pl, &core, threshold),
+                reaches_beyond(pl),
+                median(&mut h)
+            );
+        }
+    }
     candidates
         .iter()
         .filter(|(plane, _)| holds(plane, &core, threshold) && reaches_beyond(plane))

@@ -108,13 +108,7 @@ fn object_points(frames: &[&FuseFrame<'_>]) -> (Vec<Vector3<f64>>, Vec<Vector3<f
                 match (f.through_object, f.view.point(u, v)) {
                     (false, Some((p, _))) => solid.push((wc * Point3::from(p)).coords),
                     _ => {
-                        let dir = f.view.color_from_depth.rotation
-                            * Vector3::new(
-                                (u as f64 - f.view.depth_k.cx) / f.view.depth_k.fx,
-                                (v as f64 - f.view.depth_k.cy) / f.view.depth_k.fy,
-                                1.0,
-                            );
-                        if let Some(p) = f.plane.intersect_ray(&dir) {
+                        if let Some(p) = f.view.ray_on_plane(u, v, &f.plane) {
                             floor.push((wc * Point3::from(p)).coords);
                         }
                     }

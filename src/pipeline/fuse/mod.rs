@@ -145,17 +145,20 @@ pub fn fuse_stage(
     }
 }
 
-/// The largest extent a prompt box allows: the box's diagonal back-projected at the object's
-/// far depth (98th percentile of its mask's depths), plus 10% and a centimetre. Every point
-/// of an object projects into its silhouette, which lies in the box, so no extent of the
-/// object can be longer.
+/// The largest extent a prompt box allows: the longest segment inside the box's frustum
+/// between the object's near and far depths (2nd and 98th percentiles of its mask's depths),
+/// plus 10% and a centimetre. Every point of the object projects into its silhouette, which
+/// lies in the box, and lies between those depths, so no extent can be longer; an object
+/// that recedes from the camera (a pack lying along the line of sight) may be longer than the
+/// box is wide. The mask's points are taken as resting on the plane
+/// ([`DepthView::point_resting_on`]).
 pub fn prompt_bound(frame: &FuseFrame<'_>) -> Option<f64> {
     let r = frame.prompt_box?;
     let mut zs = Vec::new();
     for v in 0..frame.mask.height {
         for u in 0..frame.mask.width {
             if frame.mask.get(u, v) {
-                if let Some((p, _)) = frame.view.point(u, v) {
+                if let Some(p) = frame.view.point_resting_on(u, v, &frame.plane) {
                     zs.push(p.z);
                 }
             }
@@ -164,10 +167,24 @@ pub fn prompt_bound(frame: &FuseFrame<'_>) -> Option<f64> {
     if zs.is_empty() {
         return None;
     }
-    let far = crate::geometry::quantile(&mut zs, 0.98);
+    let near = crate::geometry::quantile(&mut zs, 0.02).max(1e-3);
+    let far = crate::geometry::quantile(&mut zs, 0.98).max(near);
     let k = frame.view.color_k;
-    let diag = ((r[2] - r[0]) / k.fx).hypot((r[3] - r[1]) / k.fy);
-    Some(diag * far * 1.1 + 0.01)
+    let corners = [(r[0], r[1]), (r[2], r[1]), (r[0], r[3]), (r[2], r[3])]
+        .map(|(u, v)| ((u - k.cx) / k.fx, (v - k.cy) / k.fy));
+    let mut vertices = Vec::with_capacity(8);
+    for z in [near, far] {
+        vertices.extend(
+            corners
+                .iter()
+                .map(|(a, b)| nalgebra::Vector3::new(a * z, b * z, z)),
+        );
+    }
+    let longest = vertices
+        .iter()
+        .flat_map(|a| vertices.iter().map(move |b| (a - b).norm()))
+        .fold(0.0, f64::max);
+    Some(longest * 1.1 + 0.01)
 }
 
 /// Holds the fused size to what the prompt boxes allow ([`prompt_bound`]), scaling the volume
@@ -268,5 +285,55 @@ mod tests {
         assert_eq!(g.count(), 4 * 25);
         let (l, w, h) = size::grid_size(&g);
         assert!((l - 0.05).abs() < 1e-9 && (w - 0.05).abs() < 1e-9 && (h - 0.04).abs() < 1e-9);
+    }
+
+    /// A 30 cm stick lying on the floor along the line of sight, 10 cm under a level camera,
+    /// in a 10 x 15 pixel box (f = 100 px): its silhouette is small, but it recedes from 0.4 to
+    /// 0.7 m. The bound once was the box's diagonal at the far depth (15 cm), which would have
+    /// held the stick to half its length.
+    #[test]
+    fn the_prompt_bound_allows_an_object_that_recedes_along_the_line_of_sight() {
+        use crate::geometry::{DepthMap, Intrinsics};
+        use nalgebra::Vector3;
+        let k = Intrinsics {
+            width: 100,
+            height: 100,
+            fx: 100.0,
+            fy: 100.0,
+            cx: 50.0,
+            cy: 50.0,
+        };
+        let mut depth = DepthMap::new(100, 100);
+        let mut mask = Mask::new(100, 100);
+        // The stick's top, 9 cm under the camera: row v sees it at z = 100 * 0.09 / (v - 50).
+        for v in 63..73u32 {
+            let z = 100.0 * 0.09 / (v as f64 - 50.0);
+            for u in 48..53u32 {
+                depth.set(u, v, z as f32);
+                mask.data[(v * 100 + u) as usize] = true;
+            }
+        }
+        let floor = Plane::from_normal_point(-Vector3::y(), Vector3::new(0.0, 0.1, 0.5)).unwrap();
+        let frame = FuseFrame {
+            frame: 0,
+            view: DepthView {
+                depth: &depth,
+                depth_k: &k,
+                color_k: &k,
+                color_from_depth: Isometry3::identity(),
+                up: None,
+            },
+            mask: &mask,
+            plane: floor,
+            world_from_camera: None,
+            through_object: false,
+            prompt_box: Some([45.0, 60.0, 55.0, 75.0]),
+            rests_on: None,
+            user_prompt: true,
+        };
+        let bound = prompt_bound(&frame).unwrap();
+        // The stick's points span z 0.41-0.69 m here: the frustum between them is 30 cm deep.
+        assert!(bound >= 0.29, "{bound}");
+        assert!(bound < 0.45, "{bound}");
     }
 }
