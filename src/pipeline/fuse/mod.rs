@@ -249,7 +249,9 @@ pub fn single_view_shapes(
                 world_from_camera: None,
                 ..*fr
             };
-            let single = fuse(std::slice::from_ref(&one), label).ok()?;
+            // Only the size and volume are used: no voxel grid.
+            let single =
+                single::measure(std::slice::from_ref(&one), label, single::Grid::None).ok()?;
             Some((fr.frame, single))
         })
         .collect()

@@ -177,6 +177,23 @@ const JUMP_DEG: f64 = 12.0;
 /// Single view: the fitted primitive's extents and volume, its hidden extent bounded by what
 /// the camera sees.
 pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fused, FuseError> {
+    measure(frames, label, Grid::Voxels)
+}
+
+/// Whether a single-view shape carries the voxel grid of its primitive (for the
+/// cross-section images and the viewer), or only its size and volume.
+#[derive(Clone, Copy, PartialEq, Eq)]
+pub enum Grid {
+    Voxels,
+    None,
+}
+
+/// The single-view shape ([`single_view`]), with the primitive's voxel grid or without it.
+pub fn measure(
+    frames: &[FuseFrame<'_>],
+    label: Option<&str>,
+    grid: Grid,
+) -> Result<Fused, FuseError> {
     // The frame the user's prompt was drawn on (the first) when there is one: in other
     // frames of an unposed capture the same box may hold something else. Else the frame that
     // sees most of the object.
@@ -279,7 +296,7 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
     };
     let [a, b, height] = fit.extents;
     let (a, b) = (a.max(seen(&e1)), b.max(seen(&e2)));
-    let grid = primitive_grid(&fit, &frame);
+    let grid = (grid == Grid::Voxels).then(|| primitive_grid(&fit, &frame));
     Ok(Fused {
         method: FuseMethod::SingleView,
         primitive: Some(Primitive {
@@ -307,8 +324,8 @@ pub fn single_view(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fuse
             .iter()
             .map(|p| [p.x as f32, p.y as f32, p.z as f32])
             .collect(),
-        carved: Some(grid.clone()),
-        grid: Some(grid),
+        carved: grid.clone(),
+        grid,
     })
 }
 
