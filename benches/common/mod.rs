@@ -100,42 +100,56 @@ pub fn replay_measured(capture: &Path, rrd: &Path, run: &Path) -> (serde_json::V
 }
 
 /// Runs a command and returns its output, wall time and peak resident memory (MB): the
-/// child's own VmHWM (reset at exec, never decreasing), read until it exits.
+/// child's maximum resident set size as the kernel reports it when the child is reaped
+/// (`wait4`'s resource usage), so nothing samples the child while it runs. (Polling its
+/// `/proc` status every 25 ms, as this did before, took the child's memory-map lock each time
+/// and added some 0.04 s to a 0.4 s replay on this 2-core machine.)
 pub fn run_measured(cmd: &mut std::process::Command) -> (std::process::Output, f64, f64) {
+    use std::io::Read;
+    use std::os::unix::process::ExitStatusExt;
     use std::process::Stdio;
     let start = std::time::Instant::now();
-    let child = cmd
+    // Reaped by wait4 below, which std's Child does not know about.
+    #[allow(clippy::zombie_processes)]
+    let mut child = cmd
         .stdout(Stdio::piped())
         .stderr(Stdio::piped())
         .spawn()
         .expect("spawn");
-    let status_path = format!("/proc/{}/status", child.id());
-    let done = std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false));
-    let watcher = {
-        let done = done.clone();
+    let drain = |pipe: Option<Box<dyn Read + Send>>| {
         std::thread::spawn(move || {
-            let mut peak_kb = 0.0f64;
-            while !done.load(std::sync::atomic::Ordering::Relaxed) {
-                if let Ok(s) = std::fs::read_to_string(&status_path) {
-                    if let Some(kb) = s
-                        .lines()
-                        .find_map(|l| l.strip_prefix("VmHWM:"))
-                        .and_then(|v| v.trim().trim_end_matches("kB").trim().parse::<f64>().ok())
-                    {
-                        peak_kb = peak_kb.max(kb);
-                    }
-                }
-                // Not more often: each read of the status file takes the child's memory-map lock,
-                // and polling every 5 ms added about 0.1 s to a 0.5 s replay here. VmHWM is a
-                // high-water mark, so a read after the peak still sees it.
-                std::thread::sleep(std::time::Duration::from_millis(25));
+            let mut buf = Vec::new();
+            if let Some(mut p) = pipe {
+                let _ = p.read_to_end(&mut buf);
             }
-            peak_kb
+            buf
         })
     };
-    let out = child.wait_with_output().expect("wait");
+    let stdout = drain(
+        child
+            .stdout
+            .take()
+            .map(|p| Box::new(p) as Box<dyn Read + Send>),
+    );
+    let stderr = drain(
+        child
+            .stderr
+            .take()
+            .map(|p| Box::new(p) as Box<dyn Read + Send>),
+    );
+    let pid = child.id() as libc::pid_t;
+    let mut status = 0;
+    // SAFETY: an all-zero rusage is a valid value of the plain C struct that wait4 fills.
+    let mut usage: libc::rusage = unsafe { std::mem::zeroed() };
+    // SAFETY: pid is our own unreaped child; status and usage are valid for writes.
+    let reaped = unsafe { libc::wait4(pid, &mut status, 0, &mut usage) };
+    assert_eq!(reaped, pid, "wait4: {}", std::io::Error::last_os_error());
     let wall = start.elapsed().as_secs_f64();
-    done.store(true, std::sync::atomic::Ordering::Relaxed);
-    let peak = watcher.join().unwrap_or(f64::NAN) / 1024.0;
-    (out, wall, peak)
+    let out = std::process::Output {
+        status: std::process::ExitStatus::from_raw(status),
+        stdout: stdout.join().unwrap_or_default(),
+        stderr: stderr.join().unwrap_or_default(),
+    };
+    // ru_maxrss is in kilobytes on Linux.
+    (out, wall, usage.ru_maxrss as f64 / 1024.0)
 }
