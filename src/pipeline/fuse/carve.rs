@@ -228,9 +228,19 @@ fn lenient_pass<'f, 'a>(
     keep_largest(&mut hull);
     let grid = refit(&hull).unwrap_or(grid);
     let projectors = if nviews >= 6 {
-        let (kept, out): (Vec<_>, Vec<_>) = projectors
-            .into_iter()
-            .partition(|(p, mask, _)| agreement(&hull, p, mask) >= 0.6);
+        // Each view's agreement on all cores (each paints the hull into a mask of its own).
+        let agrees: Vec<bool> = projectors
+            .par_iter()
+            .map(|(p, mask, _)| agreement(&hull, p, mask) >= 0.6)
+            .collect();
+        let (mut kept, mut out) = (Vec::new(), Vec::new());
+        for (view, agrees) in projectors.into_iter().zip(agrees) {
+            if agrees {
+                kept.push(view);
+            } else {
+                out.push(view);
+            }
+        }
         if kept.len() >= 4 {
             dropped = out.iter().map(|(_, _, f)| f.frame).collect();
             kept
