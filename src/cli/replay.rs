@@ -439,16 +439,12 @@ pub fn run(args: ReplayArgs) -> anyhow::Result<Outcome> {
         Ok(replay) => replay,
         // Ctrl-C or SIGTERM: the open files are finished with what was done, so both reopen.
         Err(e) if crate::interrupt::of(&e).is_some() => {
-            for r in recorders {
-                r.finish()?;
-            }
+            pipeline::finish_all(recorders)?;
             return Err(e.context(stopped(&args, &sink)));
         }
         Err(e) => return Err(e),
     };
-    for r in recorders {
-        r.finish()?;
-    }
+    pipeline::finish_all(recorders)?;
     tracing::debug!(
         "{} chunks of {} decompressed to read {} frames",
         capture.source.chunk_decompressions(),

@@ -180,9 +180,7 @@ pub fn one(
             let mut recorders: Vec<Box<dyn Recorder>> = vec![Box::new(Exchanges(kept.clone()))];
             recorders.extend(extra);
             let replay = pipeline::run(&cap, &s, agent.as_ref(), &mut recorders);
-            for r in recorders {
-                r.finish()?;
-            }
+            pipeline::finish_all(recorders)?;
             replay
         });
     match result {

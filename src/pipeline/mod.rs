@@ -91,6 +91,26 @@ pub trait Recorder: Send {
     }
 }
 
+/// Finishes every recorder, all at once (each on a thread of its own: the viewer's flush
+/// encodes while the run file is forced to disk), and every one of them even when another
+/// fails; the first error in the recorders' order.
+pub fn finish_all(recorders: Vec<Box<dyn Recorder>>) -> anyhow::Result<()> {
+    let results: Vec<anyhow::Result<()>> = std::thread::scope(|s| {
+        let running: Vec<_> = recorders
+            .into_iter()
+            .map(|r| s.spawn(move || r.finish()))
+            .collect();
+        running
+            .into_iter()
+            .map(|h| {
+                h.join()
+                    .unwrap_or_else(|_| Err(anyhow::anyhow!("a recorder panicked while finishing")))
+            })
+            .collect()
+    });
+    results.into_iter().collect()
+}
+
 #[derive(Debug, Clone)]
 pub struct ReplaySettings {
     /// Object label (`--object`; else the capture's metadata).
