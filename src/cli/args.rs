@@ -45,7 +45,7 @@ pub fn size(s: &str) -> Result<(u32, u32), String> {
 }
 
 /// `--tools auto|none|LIST`.
-pub fn tools(s: &str) -> Result<ToolsSetting, String> {
+pub fn tools(s: &str) -> Result<ToolsSetting, crate::contracts::NotATool> {
     ToolsSetting::parse(s)
 }
 

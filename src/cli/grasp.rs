@@ -55,7 +55,10 @@ impl GripArgs {
                         path.display()
                     ))
                 })?;
-                Some(grasp::parse_calibration(&path.display().to_string(), &text).map_err(usage)?)
+                Some(
+                    grasp::parse_calibration(&path.display().to_string(), &text)
+                        .map_err(|e| usage(e.to_string()))?,
+                )
             }
             None => None,
         };

@@ -63,22 +63,22 @@ pub enum ToolsSetting {
     List(Vec<Tool>),
 }
 
+/// A part of a tools setting that names no tool.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+#[error("{0:?} is not a tool (object_detection, scale_estimation, cross_section; or auto, none)")]
+pub struct NotATool(pub String);
+
 impl ToolsSetting {
     /// Parses `auto`, `none` or a comma list of tools (duplicates dropped); the error names
     /// the part that is not a tool.
-    pub fn parse(s: &str) -> Result<Self, String> {
+    pub fn parse(s: &str) -> Result<Self, NotATool> {
         match s.trim() {
             "auto" => Ok(Self::Auto),
             "none" => Ok(Self::None),
             list => {
                 let mut tools = Vec::new();
                 for name in list.split(',') {
-                    let t = Tool::parse(name).ok_or_else(|| {
-                        format!(
-                            "{name:?} is not a tool (object_detection, scale_estimation, \
-                             cross_section; or auto, none)"
-                        )
-                    })?;
+                    let t = Tool::parse(name).ok_or_else(|| NotATool(name.to_owned()))?;
                     if !tools.contains(&t) {
                         tools.push(t);
                     }
@@ -261,9 +261,9 @@ mod tests {
             t,
             ToolsSetting::List(vec![Tool::ScaleEstimation, Tool::ObjectDetection])
         );
-        assert!(ToolsSetting::parse("scale,magic")
-            .unwrap_err()
-            .contains("\"magic\""));
+        let e = ToolsSetting::parse("scale,magic").unwrap_err();
+        assert_eq!(e, NotATool("magic".into()));
+        assert!(e.to_string().starts_with("\"magic\" is not a tool"), "{e}");
     }
 
     #[test]

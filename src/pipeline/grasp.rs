@@ -140,14 +140,43 @@ pub fn friction_for(material: &str) -> Option<f64> {
         .map(|(_, mu)| *mu)
 }
 
+/// Why a calibration file cannot be used; each names the file.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum CalibrationError {
+    #[error("{file}: not a JSON list of [setting, newtons] pairs: {detail}")]
+    NotJson { file: String, detail: String },
+    #[error("{file}: line {line}: expected `setting,newtons`, found {text:?}")]
+    BadLine {
+        file: String,
+        line: usize,
+        text: String,
+    },
+    #[error("{file}: a calibration needs at least two points, found {found}")]
+    TooFewPoints { file: String, found: usize },
+    #[error("{file}: the point {point:?} is not a finite number")]
+    NotFinite { file: String, point: [f64; 2] },
+    #[error(
+        "{file}: not monotone: {before:?} is followed by {after:?} (settings and newtons must \
+         both increase)"
+    )]
+    NotMonotone {
+        file: String,
+        before: [f64; 2],
+        after: [f64; 2],
+    },
+}
+
 /// Reads a calibration curve: lines of `setting,newtons` (a header line and `#` comments
 /// are allowed), or a JSON list of `[setting, newtons]` pairs. Both columns must increase
 /// strictly, or the curve cannot be inverted: such a file is refused with the offending row.
-pub fn parse_calibration(source: &str, text: &str) -> Result<Calibration, String> {
+pub fn parse_calibration(source: &str, text: &str) -> Result<Calibration, CalibrationError> {
+    let file = || source.to_owned();
     let trimmed = text.trim_start();
     let points: Vec<[f64; 2]> = if trimmed.starts_with('[') {
-        serde_json::from_str(trimmed)
-            .map_err(|e| format!("{source}: not a JSON list of [setting, newtons] pairs: {e}"))?
+        serde_json::from_str(trimmed).map_err(|e| CalibrationError::NotJson {
+            file: file(),
+            detail: e.to_string(),
+        })?
     } else {
         let mut points = Vec::new();
         for (i, line) in text.lines().enumerate() {
@@ -161,34 +190,38 @@ pub fn parse_calibration(source: &str, text: &str) -> Result<Calibration, String
                 Some(v) if v.len() == 2 => points.push([v[0], v[1]]),
                 _ if points.is_empty() && i == 0 => continue, // a header
                 _ => {
-                    return Err(format!(
-                        "{source}: line {}: expected `setting,newtons`, found {line:?}",
-                        i + 1
-                    ))
+                    return Err(CalibrationError::BadLine {
+                        file: file(),
+                        line: i + 1,
+                        text: line.to_owned(),
+                    })
                 }
             }
         }
         points
     };
     if points.len() < 2 {
-        return Err(format!(
-            "{source}: a calibration needs at least two points, found {}",
-            points.len()
-        ));
+        return Err(CalibrationError::TooFewPoints {
+            file: file(),
+            found: points.len(),
+        });
     }
     if let Some(p) = points
         .iter()
         .find(|p| !p[0].is_finite() || !p[1].is_finite())
     {
-        return Err(format!("{source}: the point {p:?} is not a finite number"));
+        return Err(CalibrationError::NotFinite {
+            file: file(),
+            point: *p,
+        });
     }
     for w in points.windows(2) {
         if w[1][0] <= w[0][0] || w[1][1] <= w[0][1] {
-            return Err(format!(
-                "{source}: not monotone: {:?} is followed by {:?} (settings and newtons must \
-                 both increase)",
-                w[0], w[1]
-            ));
+            return Err(CalibrationError::NotMonotone {
+                file: file(),
+                before: w[0],
+                after: w[1],
+            });
         }
     }
     Ok(Calibration {
@@ -662,11 +695,22 @@ mod tests {
         assert!(p.force_setting.is_none());
         let e = parse_calibration("bad.csv", "1,2\n50,20\n60,19\n").unwrap_err();
         assert!(
-            e.contains("not monotone") && e.contains("[50.0, 20.0]"),
+            matches!(
+                e,
+                CalibrationError::NotMonotone {
+                    before: [50.0, 20.0],
+                    ..
+                }
+            ),
             "{e}"
         );
+        let text = e.to_string();
+        assert!(
+            text.starts_with("bad.csv: not monotone") && text.contains("[50.0, 20.0]"),
+            "{text}"
+        );
         let e = parse_calibration("bad.json", "[[1, 2], [1, 3]]").unwrap_err();
-        assert!(e.contains("not monotone"), "{e}");
+        assert!(matches!(e, CalibrationError::NotMonotone { .. }), "{e}");
         assert!(parse_calibration("one.csv", "1,2\n").is_err());
         assert!(parse_calibration("text.csv", "1,2\nfoo,bar\n").is_err());
     }

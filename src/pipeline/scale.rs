@@ -86,6 +86,13 @@ fn read_window(mask: &PlacedMask) -> Option<[u32; 4]> {
     ])
 }
 
+/// Why a frame cannot be measured.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ScaleError {
+    #[error("the mask is empty")]
+    EmptyMask,
+}
+
 /// Measures one frame. `mask` and `depth` are on the color pixel grid.
 pub fn measure(
     frame: usize,
@@ -94,10 +101,10 @@ pub fn measure(
     k: &Intrinsics,
     plane: &Plane,
     plane_threshold_m: f64,
-) -> Result<ScaleResult, String> {
+) -> Result<ScaleResult, ScaleError> {
     // Work on the mask's bounding box (plus the patch margin): a small part of a large frame.
     let Some([x0, y0, x1, y1]) = read_window(mask) else {
-        return Err("the mask is empty".into());
+        return Err(ScaleError::EmptyMask);
     };
     let crop = mask.window(x0, y0, x1, y1);
     let total = crop.count();
@@ -132,7 +139,7 @@ pub fn measure(
         crop.clone()
     };
     let ex = extremes(&eroded)
-        .ok_or("the mask is empty")?
+        .ok_or(ScaleError::EmptyMask)?
         .map(|p| [p[0] + x0 as f64, p[1] + y0 as f64]);
     let erosion = if eroded.count() == crop.count() {
         0.0

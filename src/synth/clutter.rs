@@ -334,7 +334,6 @@ fn build(placements: &[Placement]) -> anyhow::Result<(Vec<Item>, Masses)> {
     let mut masses = Vec::new();
     for p in placements {
         let mut object = Object::new(p.shape, &p.size_m, p.material.wall_m)
-            .map_err(anyhow::Error::msg)
             .with_context(|| format!("clutter object {}", p.name))?;
         if let Some(t) = p.shell_m.or(p.material.shell.then_some(p.material.wall_m)) {
             object.make_shell(t);

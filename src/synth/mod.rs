@@ -106,8 +106,7 @@ pub fn build_object(spec: &SynthSpec) -> anyhow::Result<(Object, &'static Materi
             materials::names().join(", ")
         )
     })?;
-    let mut object =
-        Object::new(spec.shape, &spec.size_m, mat.wall_m).map_err(anyhow::Error::msg)?;
+    let mut object = Object::new(spec.shape, &spec.size_m, mat.wall_m)?;
     if mat.shell {
         object.make_shell(mat.wall_m);
     }

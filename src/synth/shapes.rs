@@ -140,29 +140,40 @@ fn frustum_volume(h: f64, r0: f64, r1: f64) -> f64 {
     PI * h * (r0 * r0 + r0 * r1 + r1 * r1) / 3.0
 }
 
+/// Why a shape cannot be built from the sizes given (`--size-m`).
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum SizeError {
+    #[error("--size-m for a {shape} takes {arity} numbers ({names}), got {got}")]
+    Count {
+        shape: &'static str,
+        arity: usize,
+        names: &'static str,
+        got: usize,
+    },
+    #[error("--size-m values must be between 0.005 and 1 m, got {0:?}")]
+    OutOfRange(Vec<f64>),
+}
+
 impl Object {
     /// Builds the object; `wall_m` is the shell thickness of hollow shapes.
-    pub fn new(kind: ShapeKind, size_m: &[f64], wall_m: f64) -> Result<Object, String> {
+    pub fn new(kind: ShapeKind, size_m: &[f64], wall_m: f64) -> Result<Object, SizeError> {
         if size_m.len() != kind.size_arity() {
-            return Err(format!(
-                "--size-m for a {} takes {} numbers ({}), got {}",
-                kind.name(),
-                kind.size_arity(),
-                match kind.size_arity() {
+            return Err(SizeError::Count {
+                shape: kind.name(),
+                arity: kind.size_arity(),
+                names: match kind.size_arity() {
                     3 => "W,D,H",
                     2 => "D,H",
                     _ => "D",
                 },
-                size_m.len()
-            ));
+                got: size_m.len(),
+            });
         }
         if size_m
             .iter()
             .any(|s| !(s.is_finite() && *s >= 0.005 && *s <= 1.0))
         {
-            return Err(format!(
-                "--size-m values must be between 0.005 and 1 m, got {size_m:?}"
-            ));
+            return Err(SizeError::OutOfRange(size_m.to_vec()));
         }
         let mut o = Object {
             kind,

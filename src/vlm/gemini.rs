@@ -5,7 +5,7 @@
 
 use serde_json::{json, Value};
 
-use super::{post_json, ApiKey, HttpSettings, VlmError};
+use super::{post_json, ApiKey, HttpSettings, ReplyError, VlmError};
 use crate::contracts::model::{Image, Part, Reply, Request, Stop, StopKind, Turn, Usage};
 
 pub const DEFAULT_BASE_URL: &str = "https://generativelanguage.googleapis.com";
@@ -115,8 +115,7 @@ impl Gemini {
             }
             other => other?,
         };
-        let reply =
-            parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail }.after(attempts))?;
+        let reply = parse_reply(&v).map_err(|e| e.at(url, attempts))?;
         Ok((reply, attempts))
     }
 }
@@ -130,7 +129,7 @@ fn is_no_thinking(e: &VlmError) -> bool {
 }
 
 /// Reads a generateContent reply.
-pub fn parse_reply(v: &Value) -> Result<Reply, String> {
+pub fn parse_reply(v: &Value) -> Result<Reply, ReplyError> {
     let finish = v
         .pointer("/candidates/0/finishReason")
         .and_then(Value::as_str);
@@ -174,7 +173,7 @@ pub fn parse_reply(v: &Value) -> Result<Reply, String> {
         if let Some(s) = stop {
             return Ok(empty(s));
         }
-        return Err("no candidates[0].content in the reply".into());
+        return Err(ReplyError::Missing("candidates[0].content"));
     };
     let parts = content
         .get("parts")
@@ -200,7 +199,7 @@ pub fn parse_reply(v: &Value) -> Result<Reply, String> {
                 .unwrap_or("image/png");
             let data = d.get("data").and_then(Value::as_str).unwrap_or("");
             let bytes = base64::Engine::decode(&base64::engine::general_purpose::STANDARD, data)
-                .map_err(|e| format!("an inlineData image is not base64: {e}"))?;
+                .map_err(|e| ReplyError::ImageNotBase64(e.to_string()))?;
             images.push((
                 thought,
                 Image {
@@ -218,10 +217,7 @@ pub fn parse_reply(v: &Value) -> Result<Reply, String> {
         None => images.pop().map(|(_, im)| vec![im]).unwrap_or_default(),
     };
     if text.trim().is_empty() && images.is_empty() && stop.is_none() {
-        return Err(format!(
-            "the reply has neither text nor image (finishReason {})",
-            finish.unwrap_or("?")
-        ));
+        return Err(ReplyError::NoTextNorImage(finish.unwrap_or("?").to_owned()));
     }
     let u = v.get("usageMetadata");
     let n = |k: &str| u.and_then(|u| u.get(k)).and_then(Value::as_u64);

@@ -6,7 +6,7 @@ use std::time::Instant;
 
 use serde_json::{json, Value};
 
-use super::{post_json, record, seed_of, ApiKey, HttpSettings, VlmError};
+use super::{post_json, record, seed_of, ApiKey, HttpSettings, ReplyError, VlmError};
 use crate::contracts::model::{Exchange, Image, Reply, Request};
 
 pub const BOX_THRESHOLD: f64 = 0.35;
@@ -64,13 +64,7 @@ impl GroundingDino {
             seed,
         )
         .await?;
-        let best = best_prediction(&v).map_err(|detail| {
-            VlmError::Protocol {
-                url: url.clone(),
-                detail,
-            }
-            .after(attempts)
-        })?;
+        let best = best_prediction(&v).map_err(|e| e.at(url.clone(), attempts))?;
         Ok((best, attempts))
     }
 
@@ -121,11 +115,11 @@ impl GroundingDino {
 /// The most confident box of a Roboflow Inference reply (`predictions`: centre `x`, `y`,
 /// `width`, `height`, `confidence`) above the threshold, in corner form; predictions that
 /// lack a field or have no area are passed over.
-pub fn best_prediction(v: &Value) -> Result<Option<DinoBox>, String> {
+pub fn best_prediction(v: &Value) -> Result<Option<DinoBox>, ReplyError> {
     let preds = v
         .get("predictions")
         .and_then(Value::as_array)
-        .ok_or_else(|| "no `predictions` array".to_owned())?;
+        .ok_or(ReplyError::Missing("`predictions` array"))?;
     let mut best: Option<DinoBox> = None;
     for p in preds {
         let f = |k: &str| p.get(k).and_then(Value::as_f64).filter(|x| x.is_finite());

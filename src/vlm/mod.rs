@@ -18,6 +18,37 @@ use crate::contracts::model::{Exchange, Image, RecordedImage, Reply, Request};
 use crate::contracts::units::truncate;
 pub use connection::{Connection, ModelConfig, OpenError};
 
+/// Why a server's reply, valid JSON, is not an answer this backend can read.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum ReplyError {
+    /// A field that the protocol puts in every answer is missing.
+    #[error("no {0} in the reply")]
+    Missing(&'static str),
+    /// The answer has no text, no reasoning and no reason for stopping.
+    #[error("the reply has no content")]
+    Empty,
+    /// The same, with the server's finish reason.
+    #[error("the reply has no content (finish_reason {0})")]
+    EmptyFinished(String),
+    /// A generateContent answer with neither text nor an image, and its finishReason.
+    #[error("the reply has neither text nor image (finishReason {0})")]
+    NoTextNorImage(String),
+    /// An image in the answer whose bytes do not decode.
+    #[error("an inlineData image is not base64: {0}")]
+    ImageNotBase64(String),
+}
+
+impl ReplyError {
+    /// As the error of a call to `url` that took `attempts`.
+    pub fn at(self, url: String, attempts: u32) -> VlmError {
+        VlmError::Protocol {
+            url,
+            detail: self.to_string(),
+        }
+        .after(attempts)
+    }
+}
+
 #[derive(Debug, thiserror::Error)]
 pub enum VlmError {
     #[error("{0}")]
@@ -593,5 +624,37 @@ mod tests {
         let k = ApiKey::new("sk-secret-1234".into());
         assert_eq!(format!("{k:?}"), "ApiKey([redacted])");
         assert_eq!(k.redact("bad key sk-secret-1234!"), "bad key [redacted]!");
+    }
+
+    #[test]
+    fn unreadable_replies_say_what_is_missing_in_a_cause_a_caller_can_match() {
+        use serde_json::json;
+        let missing = openai::parse_reply(&json!({"choices": []})).unwrap_err();
+        assert_eq!(missing, ReplyError::Missing("choices[0].message"));
+        assert_eq!(missing.to_string(), "no choices[0].message in the reply");
+        let empty = json!({"choices": [{"message": {"content": ""}, "finish_reason": "stop"}]});
+        assert_eq!(
+            openai::parse_reply(&empty).unwrap_err(),
+            ReplyError::EmptyFinished("stop".into())
+        );
+        assert_eq!(
+            ollama::parse_reply(&json!({"message": {"content": " "}})).unwrap_err(),
+            ReplyError::Empty
+        );
+        assert_eq!(
+            gemini::parse_reply(&json!({"candidates": []})).unwrap_err(),
+            ReplyError::Missing("candidates[0].content")
+        );
+        assert_eq!(
+            grounding_dino::best_prediction(&json!({})).unwrap_err(),
+            ReplyError::Missing("`predictions` array")
+        );
+        // In a call's error, the server and the attempts are named.
+        let e = missing.at("http://127.0.0.1:1/v1/chat/completions".into(), 2);
+        assert_eq!(
+            e.to_string(),
+            "http://127.0.0.1:1/v1/chat/completions sent a reply this backend cannot read: no \
+             choices[0].message in the reply (after 2 attempts)"
+        );
     }
 }

@@ -8,7 +8,7 @@
 
 use serde_json::{json, Value};
 
-use super::{post_json, ApiKey, HttpSettings, VlmError};
+use super::{post_json, ApiKey, HttpSettings, ReplyError, VlmError};
 use crate::contracts::model::{Part, Reply, Request, Stop, StopKind, Turn, Usage};
 
 pub const DEFAULT_BASE_URL: &str = "http://localhost:11434";
@@ -101,14 +101,13 @@ impl Ollama {
             seed,
         )
         .await?;
-        let reply =
-            parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail }.after(attempts))?;
+        let reply = parse_reply(&v).map_err(|e| e.at(url, attempts))?;
         Ok((reply, attempts))
     }
 }
 
-pub fn parse_reply(v: &Value) -> Result<Reply, String> {
-    let msg = v.get("message").ok_or("no `message` in the reply")?;
+pub fn parse_reply(v: &Value) -> Result<Reply, ReplyError> {
+    let msg = v.get("message").ok_or(ReplyError::Missing("`message`"))?;
     let text = msg
         .get("content")
         .and_then(Value::as_str)
@@ -122,7 +121,7 @@ pub fn parse_reply(v: &Value) -> Result<Reply, String> {
     let stop = (v.get("done_reason").and_then(Value::as_str) == Some("length"))
         .then(|| Stop::new(StopKind::Truncated, "done_reason length"));
     if text.trim().is_empty() && reasoning.is_none() && stop.is_none() {
-        return Err("the reply's message has no content".into());
+        return Err(ReplyError::Empty);
     }
     let n = |k: &str| v.get(k).and_then(Value::as_u64);
     let (p, c) = (n("prompt_eval_count"), n("eval_count"));

@@ -6,7 +6,7 @@
 
 use serde_json::{json, Value};
 
-use super::{post_json, ApiKey, HttpSettings, VlmError};
+use super::{post_json, ApiKey, HttpSettings, ReplyError, VlmError};
 use crate::contracts::model::{Part, Reply, Request, Stop, StopKind, Turn, Usage};
 
 pub const DEFAULT_BASE_URL: &str = "https://api.openai.com/v1";
@@ -138,18 +138,15 @@ impl OpenAi {
             seed,
         )
         .await?;
-        Ok((
-            parse_reply(&v).map_err(|detail| VlmError::Protocol { url, detail }.after(attempts))?,
-            attempts,
-        ))
+        Ok((parse_reply(&v).map_err(|e| e.at(url, attempts))?, attempts))
     }
 }
 
 /// Reads a chat-completions reply.
-pub fn parse_reply(v: &Value) -> Result<Reply, String> {
+pub fn parse_reply(v: &Value) -> Result<Reply, ReplyError> {
     let msg = v
         .pointer("/choices/0/message")
-        .ok_or("no choices[0].message in the reply")?;
+        .ok_or(ReplyError::Missing("choices[0].message"))?;
     let text = match msg.get("content") {
         Some(Value::String(s)) => s.clone(),
         Some(Value::Array(parts)) => parts
@@ -180,10 +177,7 @@ pub fn parse_reply(v: &Value) -> Result<Reply, String> {
         _ => None,
     };
     if text.trim().is_empty() && reasoning.is_none() && stop.is_none() {
-        return Err(format!(
-            "the reply has no content (finish_reason {})",
-            finish.unwrap_or("?")
-        ));
+        return Err(ReplyError::EmptyFinished(finish.unwrap_or("?").to_owned()));
     }
     let u = v.get("usage");
     let n = |k: &str| u.and_then(|u| u.get(k)).and_then(Value::as_u64);
