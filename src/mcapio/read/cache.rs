@@ -66,14 +66,35 @@ impl McapSource {
         Ok(data)
     }
 
-    pub(super) fn decompress(&self, loc: &ChunkLoc) -> Result<Bytes, String> {
-        let len = usize::try_from(loc.records_len).map_err(|_| "chunk too large".to_owned())?;
+    pub(super) fn decompress(&self, loc: &ChunkLoc) -> Result<Bytes, ChunkError> {
+        let len = usize::try_from(loc.records_len).map_err(|_| ChunkError::TooLarge)?;
         let raw = self
             .backing
             .read_bytes(loc.records_offset, len)
-            .map_err(|e| e.to_string())?;
+            .map_err(|e| ChunkError::Read(e.to_string()))?;
         decompress_chunk(&loc.header, raw, loc.complete)
     }
+}
+
+/// Why a chunk's records cannot be had (the text goes inside "the chunk at byte N is damaged
+/// (...)").
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub(super) enum ChunkError {
+    #[error("chunk too large")]
+    TooLarge,
+    #[error("{0}")]
+    Read(String),
+    #[error("{compression}: {detail}")]
+    Decompress {
+        compression: &'static str,
+        detail: String,
+    },
+    #[error("unsupported compression {0:?}")]
+    UnsupportedCompression(String),
+    #[error("it decompresses to {got} bytes, not the {declared} its header declares")]
+    Size { got: usize, declared: u64 },
+    #[error("CRC mismatch: {computed:#010x} computed, {recorded:#010x} recorded")]
+    Crc { computed: u32, recorded: u32 },
 }
 
 /// The most a chunk's output buffer is given up front.
@@ -85,7 +106,7 @@ pub(super) fn decompress_chunk(
     header: &ChunkHeader,
     raw: Bytes,
     complete: bool,
-) -> Result<Bytes, String> {
+) -> Result<Bytes, ChunkError> {
     let limit = if complete {
         header.uncompressed_size.min(MAX_CHUNK_BYTES)
     } else {
@@ -106,7 +127,12 @@ pub(super) fn decompress_chunk(
             match res {
                 Ok(_) => Bytes::from(out),
                 Err(_) if !complete => Bytes::from(out),
-                Err(e) => return Err(format!("zstd: {e}")),
+                Err(e) => {
+                    return Err(ChunkError::Decompress {
+                        compression: "zstd",
+                        detail: e.to_string(),
+                    })
+                }
             }
         }
         "lz4" => {
@@ -117,28 +143,93 @@ pub(super) fn decompress_chunk(
             match res {
                 Ok(_) => Bytes::from(out),
                 Err(_) if !complete => Bytes::from(out),
-                Err(e) => return Err(format!("lz4: {e}")),
+                Err(e) => {
+                    return Err(ChunkError::Decompress {
+                        compression: "lz4",
+                        detail: e.to_string(),
+                    })
+                }
             }
         }
-        other => return Err(format!("unsupported compression {other:?}")),
+        other => return Err(ChunkError::UnsupportedCompression(other.to_owned())),
     };
     if complete {
         if out.len() as u64 != header.uncompressed_size {
-            return Err(format!(
-                "it decompresses to {} bytes, not the {} its header declares",
-                out.len(),
-                header.uncompressed_size
-            ));
+            return Err(ChunkError::Size {
+                got: out.len(),
+                declared: header.uncompressed_size,
+            });
         }
         if header.uncompressed_crc != 0 {
             let crc = crc32fast::hash(&out);
             if crc != header.uncompressed_crc {
-                return Err(format!(
-                    "CRC mismatch: {crc:#010x} computed, {:#010x} recorded",
-                    header.uncompressed_crc
-                ));
+                return Err(ChunkError::Crc {
+                    computed: crc,
+                    recorded: header.uncompressed_crc,
+                });
             }
         }
     }
     Ok(out)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn header(records: &[u8], compression: &str, crc: u32) -> ChunkHeader {
+        ChunkHeader {
+            message_start_time: 0,
+            message_end_time: 0,
+            uncompressed_size: records.len() as u64,
+            uncompressed_crc: crc,
+            compression: compression.to_owned(),
+            records_len: records.len() as u64,
+            records_offset: 0,
+        }
+    }
+
+    #[test]
+    fn a_damaged_chunk_says_which_check_failed() {
+        let records = b"some records".to_vec();
+        let good = crc32fast::hash(&records);
+        let raw = || Bytes::from(records.clone());
+        assert_eq!(
+            decompress_chunk(&header(&records, "", good), raw(), true).unwrap(),
+            raw()
+        );
+        let e = decompress_chunk(&header(&records, "", good ^ 1), raw(), true).unwrap_err();
+        assert_eq!(
+            e,
+            ChunkError::Crc {
+                computed: good,
+                recorded: good ^ 1
+            }
+        );
+        assert!(e.to_string().starts_with("CRC mismatch: 0x"), "{e}");
+        let mut long = header(&records, "", 0);
+        long.uncompressed_size += 1;
+        assert_eq!(
+            decompress_chunk(&long, raw(), true).unwrap_err(),
+            ChunkError::Size {
+                got: records.len(),
+                declared: records.len() as u64 + 1
+            }
+        );
+        assert_eq!(
+            decompress_chunk(&header(&records, "brotli", 0), raw(), true).unwrap_err(),
+            ChunkError::UnsupportedCompression("brotli".into())
+        );
+        let e = decompress_chunk(&header(&records, "zstd", 0), raw(), true).unwrap_err();
+        assert!(
+            matches!(
+                e,
+                ChunkError::Decompress {
+                    compression: "zstd",
+                    ..
+                }
+            ),
+            "{e}"
+        );
+    }
 }

@@ -419,7 +419,7 @@ impl McapSource {
         );
     }
 
-    fn small_record(&mut self, opcode: u8, body: &[u8]) -> Result<(), String> {
+    fn small_record(&mut self, opcode: u8, body: &[u8]) -> Result<(), crate::wire::FieldError> {
         match opcode {
             op::HEADER => {
                 let mut c = records::Cur::new(body);
