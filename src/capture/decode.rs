@@ -477,10 +477,10 @@ pub fn compressed_dimensions(image: &EncodedImage) -> Result<(u32, u32), Message
 
 /// A JPEG or PNG color image to RGB pixels: the decoder a frame's color uses when a stage
 /// first asks for its pixels (the same decoding as [`compressed_image`]).
-pub fn color_pixels(data: &[u8]) -> Result<image::RgbImage, String> {
+pub fn color_pixels(data: &[u8]) -> Result<image::RgbImage, MessageError> {
     match compressed_image("", data)? {
         ImageData::Color(c) => Ok(c),
-        ImageData::Depth(_) => Err("a 16-bit image, not color".into()),
+        ImageData::Depth(_) => Err(invalid!("a 16-bit image, not color")),
     }
 }
 

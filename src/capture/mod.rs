@@ -22,12 +22,22 @@ use crate::contracts::capture::CAPTURE_METADATA;
 use crate::contracts::frame::SourceChannel;
 use crate::contracts::run::{RunRecord, RUN_METADATA};
 use crate::contracts::{
-    CaptureMeta, FrameColor, RgbdFrame, SourceMessage, Warning, WarningCode, WarningStage,
+    CaptureMeta, FrameColor, FrameError, RgbdFrame, SourceMessage, Warning, WarningCode,
+    WarningStage,
 };
 use crate::geometry::Intrinsics;
 use crate::mcapio::read::{McapSource, MsgLoc, ReadError};
 use decode::{CameraModel, ImageData, MessageKind, TransformMsg};
 pub use roles::{Roles, TopicInfo, TopicOverrides};
+
+/// Why the camera model in force at a time cannot be had.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+enum CameraError {
+    #[error("the camera model topic has no messages")]
+    NoMessages,
+    #[error("{0}")]
+    Unreadable(String),
+}
 pub use tf::transform_isometry;
 use tf::TfTree;
 
@@ -89,7 +99,7 @@ pub struct Capture {
     poses: Vec<RoleChannel>,
     /// Every channel as a frame's source messages name it.
     source_channels: BTreeMap<u16, Arc<SourceChannel>>,
-    camera_cache: Mutex<BTreeMap<(u16, u64), Result<CameraModel, String>>>,
+    camera_cache: Mutex<BTreeMap<(u16, u64), Result<CameraModel, CameraError>>>,
 }
 
 impl std::fmt::Debug for Capture {
@@ -223,27 +233,28 @@ impl Capture {
     }
 
     /// Decodes one frame pair.
-    pub fn load_frame(&self, index: usize) -> Result<RgbdFrame, String> {
+    pub fn load_frame(&self, index: usize) -> Result<RgbdFrame, FrameError> {
         let pair = self
             .pairs
             .get(index)
-            .ok_or_else(|| format!("frame {index} does not exist"))?;
-        let depth_loc = pair.depth.ok_or_else(|| {
-            format!("frame {index} has no depth frame within the pairing tolerance")
-        })?;
+            .ok_or(FrameError::NoSuchFrame(index))?;
+        let depth_loc = pair.depth.ok_or(FrameError::NoDepth(index))?;
         let topic = |id: u16| {
             self.source
                 .channel(id)
                 .map(|c| c.topic.clone())
                 .unwrap_or_default()
         };
-        let where_ =
-            |loc: &MsgLoc| format!("{} at log time {}", topic(loc.channel_id), loc.log_time);
+        let at = |loc: &MsgLoc, detail: &dyn std::fmt::Display| FrameError::Message {
+            topic: topic(loc.channel_id),
+            log_time: loc.log_time,
+            detail: detail.to_string(),
+        };
         let read = |loc: &MsgLoc| {
             self.source
                 .read(loc)
                 .map(|m| m.data)
-                .map_err(|e| format!("{}: {e}", where_(loc)))
+                .map_err(|e| at(loc, &e))
         };
         let cdata = read(&pair.color)?;
         // A JPEG or PNG is decoded when a stage first asks for its pixels; its header is read
@@ -251,44 +262,54 @@ impl Capture {
         let (color_img, color_frame_id) = match decode::compressed_payload(self.color.kind, &cdata)
         {
             Some((frame_id, image)) => {
-                let size = decode::compressed_dimensions(&image)
-                    .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
-                let origin = where_(&pair.color);
-                let color = FrameColor::encoded(image, size, decode::color_pixels, origin);
+                let size =
+                    decode::compressed_dimensions(&image).map_err(|e| at(&pair.color, &e))?;
+                let origin = format!(
+                    "{} at log time {}",
+                    topic(pair.color.channel_id),
+                    pair.color.log_time
+                );
+                let color = FrameColor::encoded(
+                    image,
+                    size,
+                    |data| decode::color_pixels(data).map_err(Into::into),
+                    origin,
+                );
                 (color, frame_id)
             }
             None => {
                 let color = decode::decode_image(self.color.kind, &cdata)
-                    .map_err(|e| format!("{}: {e}", where_(&pair.color)))?;
+                    .map_err(|e| at(&pair.color, &e))?;
                 let ImageData::Color(img) = color.image else {
-                    return Err(format!(
-                        "{}: the color topic carries depth",
-                        where_(&pair.color)
-                    ));
+                    return Err(at(&pair.color, &"the color topic carries depth"));
                 };
                 (FrameColor::decoded(img), color.frame_id)
             }
         };
         let ddata = read(&depth_loc)?;
-        let depth = decode::decode_image(self.depth.kind, &ddata)
-            .map_err(|e| format!("{}: {e}", where_(&depth_loc)))?;
+        let depth =
+            decode::decode_image(self.depth.kind, &ddata).map_err(|e| at(&depth_loc, &e))?;
         let ImageData::Depth(depth_map) = depth.image else {
-            return Err(format!(
-                "{}: the depth topic carries a color image, not depth",
-                where_(&depth_loc)
+            return Err(at(
+                &depth_loc,
+                &"the depth topic carries a color image, not depth",
             ));
         };
         let t = pair.color.log_time;
         let (cw, ch) = color_img.dimensions();
+        let camera = |e: CameraError, id: u16| FrameError::Camera {
+            topic: topic(id),
+            detail: e.to_string(),
+        };
         let color_cam = self
-            .camera_at(self.color_info.ok_or("no color camera model")?, t)
-            .map_err(|e| format!("camera model for {}: {e}", topic(self.color.id)))?;
+            .camera_at(self.color_info.ok_or(FrameError::NoColorCamera)?, t)
+            .map_err(|e| camera(e, self.color.id))?;
         let color_k = intrinsics_for(&color_cam, cw, ch);
         let depth_k = match self.depth_info {
             Some(di) if Some(di.id) != self.color_info.map(|c| c.id) => {
                 let cam = self
                     .camera_at(di, depth_loc.log_time)
-                    .map_err(|e| format!("camera model for {}: {e}", topic(self.depth.id)))?;
+                    .map_err(|e| camera(e, self.depth.id))?;
                 intrinsics_for(&cam, depth_map.width, depth_map.height)
             }
             // One camera model for both: depth is registered to color (possibly at a lower
@@ -326,8 +347,8 @@ impl Capture {
     fn source_messages(
         &self,
         index: usize,
-        read: &dyn Fn(&MsgLoc) -> Result<bytes::Bytes, String>,
-    ) -> Result<Vec<SourceMessage>, String> {
+        read: &dyn Fn(&MsgLoc) -> Result<bytes::Bytes, FrameError>,
+    ) -> Result<Vec<SourceMessage>, FrameError> {
         self.frame_messages(index)
             .iter()
             .filter_map(|loc| {
@@ -343,7 +364,7 @@ impl Capture {
     }
 
     /// Decodes several frames on all cores; results in the order asked.
-    pub fn load_frames(&self, indices: &[usize]) -> Vec<Result<RgbdFrame, String>> {
+    pub fn load_frames(&self, indices: &[usize]) -> Vec<Result<RgbdFrame, FrameError>> {
         indices.par_iter().map(|&i| self.load_frame(i)).collect()
     }
 
@@ -352,7 +373,7 @@ impl Capture {
     pub fn for_each_frame(
         &self,
         indices: &[usize],
-        mut f: impl FnMut(usize, Result<RgbdFrame, String>),
+        mut f: impl FnMut(usize, Result<RgbdFrame, FrameError>),
     ) {
         let batch = 2 * rayon::current_num_threads();
         for chunk in indices.chunks(batch) {
@@ -406,16 +427,27 @@ impl Capture {
     }
 
     /// Raw bytes of a frame's color message, as recorded.
-    pub fn color_bytes(&self, index: usize) -> Result<bytes::Bytes, String> {
-        let pair = self.pairs.get(index).ok_or("frame index out of range")?;
+    pub fn color_bytes(&self, index: usize) -> Result<bytes::Bytes, FrameError> {
+        let pair = self
+            .pairs
+            .get(index)
+            .ok_or(FrameError::NoSuchFrame(index))?;
         self.source
             .read(&pair.color)
             .map(|m| m.data)
-            .map_err(|e| e.to_string())
+            .map_err(|e| FrameError::Message {
+                topic: self
+                    .source
+                    .channel(pair.color.channel_id)
+                    .map(|c| c.topic.clone())
+                    .unwrap_or_default(),
+                log_time: pair.color.log_time,
+                detail: e.to_string(),
+            })
     }
 
     /// The camera model nearest in time on a camera-model channel.
-    fn camera_at(&self, ch: RoleChannel, t: u64) -> Result<CameraModel, String> {
+    fn camera_at(&self, ch: RoleChannel, t: u64) -> Result<CameraModel, CameraError> {
         let msgs = self.source.channel_messages(ch.id);
         let i = msgs.partition_point(|m| m.log_time <= t);
         // The latest model at or before t, else the first one after it.
@@ -423,7 +455,7 @@ impl Capture {
             .checked_sub(1)
             .and_then(|j| msgs.get(j))
             .or_else(|| msgs.get(i))
-            .ok_or("the camera model topic has no messages")?;
+            .ok_or(CameraError::NoMessages)?;
         let key = (ch.id, loc.log_time);
         if let Some(c) = self
             .camera_cache
@@ -436,8 +468,11 @@ impl Capture {
         let res = self
             .source
             .read(loc)
-            .map_err(|e| e.to_string())
-            .and_then(|m| decode::decode_camera(ch.kind, &m.data).map_err(String::from));
+            .map_err(|e| CameraError::Unreadable(e.to_string()))
+            .and_then(|m| {
+                decode::decode_camera(ch.kind, &m.data)
+                    .map_err(|e| CameraError::Unreadable(e.to_string()))
+            });
         self.camera_cache
             .lock()
             .unwrap_or_else(|e| e.into_inner())
@@ -733,7 +768,7 @@ impl crate::pipeline::FrameSource for Capture {
         Capture::sharpness(self, pair)
     }
 
-    fn load(&self, pair: usize) -> Result<RgbdFrame, String> {
+    fn load(&self, pair: usize) -> Result<RgbdFrame, FrameError> {
         self.load_frame(pair)
     }
 

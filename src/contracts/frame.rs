@@ -47,7 +47,31 @@ pub struct EncodedImage {
 }
 
 /// A JPEG or PNG color image to pixels (the capture adapter's decoder), or why not.
-pub type ColorDecoder = fn(&[u8]) -> Result<RgbImage, String>;
+pub type ColorDecoder = fn(&[u8]) -> Result<RgbImage, Box<dyn std::error::Error + Send + Sync>>;
+
+/// Why a frame of a capture cannot be loaded; each names the frame, or the topic and log time
+/// of the message at fault.
+#[derive(Debug, Clone, PartialEq, thiserror::Error)]
+pub enum FrameError {
+    #[error("frame {0} does not exist")]
+    NoSuchFrame(usize),
+    #[error("frame {0} has no depth frame within the pairing tolerance")]
+    NoDepth(usize),
+    /// One of the frame's messages cannot be read or decoded.
+    #[error("{topic} at log time {log_time}: {detail}")]
+    Message {
+        topic: String,
+        log_time: u64,
+        detail: String,
+    },
+    #[error("no color camera model")]
+    NoColorCamera,
+    /// The camera model in force for an image topic cannot be had.
+    #[error("camera model for {topic}: {detail}")]
+    Camera { topic: String, detail: String },
+    #[error(transparent)]
+    Pixels(#[from] ColorError),
+}
 
 /// The color image of a frame cannot be decoded.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
@@ -135,7 +159,7 @@ impl FrameColor {
                     origin: e.origin.clone(),
                     reason,
                 };
-                let img = (e.decoder)(&e.image.bytes).map_err(fail)?;
+                let img = (e.decoder)(&e.image.bytes).map_err(|why| fail(why.to_string()))?;
                 if img.dimensions() != (self.width, self.height) {
                     return Err(fail(format!(
                         "decoded to {}x{}, its header says {}x{}",
@@ -215,11 +239,11 @@ impl RgbdFrame {
 mod tests {
     use super::*;
 
-    fn gray_4x3(_: &[u8]) -> Result<RgbImage, String> {
+    fn gray_4x3(_: &[u8]) -> Result<RgbImage, Box<dyn std::error::Error + Send + Sync>> {
         Ok(RgbImage::from_pixel(4, 3, image::Rgb([9, 9, 9])))
     }
 
-    fn broken(_: &[u8]) -> Result<RgbImage, String> {
+    fn broken(_: &[u8]) -> Result<RgbImage, Box<dyn std::error::Error + Send + Sync>> {
         Err("bad Huffman code".into())
     }
 

@@ -15,7 +15,9 @@ pub mod warning;
 use serde::{Deserialize, Serialize};
 
 pub use capture::CaptureMeta;
-pub use frame::{ColorError, EncodedImage, FrameColor, ImageFormat, RgbdFrame, SourceMessage};
+pub use frame::{
+    ColorError, EncodedImage, FrameColor, FrameError, ImageFormat, RgbdFrame, SourceMessage,
+};
 pub use stages::{
     DepthSource, Detection, DetectionSource, Extent, ExtremePoint, FrameOutput, FuseMethod, Fused,
     MassEstimate, Primitive, PrimitiveKind, ScaleMethod, ScaleResult, Size, Summary,

@@ -38,7 +38,7 @@ pub trait FrameSource: Sync {
     /// Higher is sharper; None when it cannot be measured.
     fn sharpness(&self, pair: usize) -> Option<f64>;
     /// Decodes one color frame and its depth partner.
-    fn load(&self, pair: usize) -> Result<RgbdFrame, String>;
+    fn load(&self, pair: usize) -> Result<RgbdFrame, crate::contracts::FrameError>;
     /// The `physquant.capture` record.
     fn meta(&self) -> &CaptureMeta;
     /// Problems found while opening (damage, unpaired frames, bad metadata).
@@ -345,12 +345,12 @@ fn decode(
     file: &str,
     warnings: &mut Warnings,
 ) -> anyhow::Result<Vec<RgbdFrame>> {
-    let loaded: Vec<(usize, Result<RgbdFrame, String>)> = picks
+    let loaded: Vec<(usize, Result<RgbdFrame, crate::contracts::FrameError>)> = picks
         .par_iter()
         .map(|c| {
             let f = source.load(c.chosen).and_then(|f| {
                 if pixels {
-                    f.color.pixels().map_err(|e| e.to_string())?;
+                    f.color.pixels()?;
                 }
                 Ok(f)
             });
