@@ -51,12 +51,6 @@ fn at_offset(offset: Option<usize>) -> String {
 }
 
 /// The layers above report a field's failure inside their own messages.
-impl From<FieldError> for String {
-    fn from(e: FieldError) -> Self {
-        e.to_string()
-    }
-}
-
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -82,7 +76,7 @@ mod tests {
             left: 3,
         };
         assert_eq!(
-            String::from(e),
+            e.to_string(),
             "field `schema.name` needs 9 bytes but the record has 3 left"
         );
         assert_eq!(

@@ -58,12 +58,6 @@ impl MessageError {
 }
 
 /// The capture layer reports a message's failure inside its own text.
-impl From<MessageError> for String {
-    fn from(e: MessageError) -> Self {
-        e.to_string()
-    }
-}
-
 /// [`MessageError::Invalid`] from a format string.
 macro_rules! invalid {
     ($($t:tt)*) => {

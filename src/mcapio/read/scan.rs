@@ -490,7 +490,7 @@ impl McapSource {
         let header = match win
             .get(&self.backing, self.len, body_at, n)
             .map_err(|e| e.to_string())
-            .and_then(|b| parse_chunk_header(b).map_err(String::from))
+            .and_then(|b| parse_chunk_header(b).map_err(|e| e.to_string()))
         {
             Ok(h) => h,
             Err(e) => {
