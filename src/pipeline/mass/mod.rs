@@ -1,0 +1,486 @@
+//! Stage 5 (`geometry` backend): the mass from the fused envelope and what the label says
+//! the object is.
+//!
+//! A label is read as container + contents + material ([`read_label`]): "sugar box" is a
+//! paperboard box full of sugar, "soup can" a steel can of soup, "bleach cleanser bottle" a
+//! plastic bottle of liquid, "plastic bowl" a thin plastic shell. Words such as empty, full,
+//! plastic, glass, ceramic, wooden and metal override the defaults; food and household
+//! products are filled by default. Then:
+//! - a container: its walls (outer surface × wall thickness × wall density) plus its contents
+//!   (the inner volume × fill × the contents' bulk density);
+//! - a vessel (bowl, cup, mug, plate, vase) or an empty container: its walls alone, open at
+//!   the top where it is open;
+//! - anything else: the envelope × a density prior of the table below ([`PRIORS`]): the
+//!   material's density times a fill factor, the best match the longest key whose words all
+//!   appear in order in the label.
+//!
+//! An unknown label gets a generic prior, a wide interval and a warning. No value here is
+//! derived from the masses of a benchmark object set.
+//!
+//! Sources: material densities are handbook values (Engineering ToolBox, "Densities of
+//! Solids" and "Density of Selected Solids"; wood from the USDA Wood Handbook, FPL-GTR-282,
+//! table 5-3a; produce from published measurements that apples float and potatoes sink in
+//! water). Fill factors of the table are computed in each entry's comment from a typical
+//! product's mass and envelope dimensions (manufacturer specifications or regulation sizes
+//! where they exist: ITTF ball 2.7 g/40 mm, ITF tennis ball 57 g/6.7 cm, USGA golf ball
+//! 45.9 g/42.7 mm, LEGO 2x4 brick 2.3 g). Wall thicknesses and contents' bulk densities are
+//! cited at [`CONTAINERS`], [`WALLS`] and [`CONTENTS`].
+
+use super::fuse::{single_view_shapes, FuseFrame};
+use crate::contracts::{Fused, MassEstimate, Warning, WarningCode, WarningStage, Warnings};
+
+mod priors;
+pub use priors::*;
+
+/// What a label says the object is.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub struct Reading {
+    pub container: Option<Container>,
+    pub contents: Option<Contents>,
+    /// A wall material the label names ("plastic", "glass").
+    pub material: Option<Wall>,
+    /// An open vessel ("bowl", "mug").
+    pub vessel: Option<&'static str>,
+    pub empty: bool,
+    pub full: bool,
+}
+
+/// Reads a label as container + contents + material.
+pub fn read_label(label: &str) -> Reading {
+    let ws = words(label);
+    let has = |list: &[&str]| {
+        ws.iter()
+            .any(|w| list.iter().any(|k| words(k).first() == Some(w)))
+    };
+    let mut r = Reading {
+        empty: has(&["empty"]),
+        full: has(&["full", "filled"]),
+        ..Reading::default()
+    };
+    // The last container word is the head noun ("sugar box", "box of sugar" both name a box).
+    for w in &ws {
+        if let Some(c) = CONTAINERS
+            .iter()
+            .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
+        {
+            r.container = Some(*c);
+        }
+        if let Some(c) = CONTENTS
+            .iter()
+            .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
+        {
+            r.contents.get_or_insert(*c);
+        }
+        if let Some(m) = WALLS
+            .iter()
+            .find(|m| m.words.iter().any(|k| words(k)[0] == *w))
+        {
+            // "tin" names a can; its material is steel either way.
+            r.material.get_or_insert(*m);
+        }
+        if let Some(v) = VESSELS.iter().find(|v| **v == w) {
+            r.vessel = Some(v);
+        }
+    }
+    // "glass" alone is a drinking glass, a vessel.
+    if r.vessel.is_none()
+        && r.container.is_none()
+        && r.contents.is_none()
+        && ws.iter().any(|w| w == "glass" || w == "tumbler")
+    {
+        r.vessel = Some("glass");
+    }
+    if r.container.is_none() && !r.empty {
+        if let Some(c) = r.contents {
+            r.container = CONTAINERS
+                .iter()
+                .find(|k| k.name == c.usual || k.words.contains(&c.usual))
+                .copied();
+        }
+    }
+    r
+}
+
+/// The outer surface's material a label implies ("sugar box" → paperboard, "mug" →
+/// ceramic), the same choice the mass model makes; None when the label names none.
+pub fn surface_material(label: &str) -> Option<&'static str> {
+    let r = read_label(label);
+    if let Some(m) = r.material {
+        return Some(m.name);
+    }
+    match (r.vessel, r.container) {
+        (Some("glass"), _) => Some("glass"),
+        (Some(_), _) => Some("ceramic"),
+        (None, Some(c)) => Some(c.wall),
+        (None, None) => None,
+    }
+}
+
+/// An envelope to estimate from: its volume, outer surface and height.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Envelope {
+    pub volume_m3: f64,
+    pub surface_m2: f64,
+    pub height_m: f64,
+}
+
+/// The mass of a container or vessel the label describes, or None when the label names
+/// neither (the table's priors apply).
+fn walls_and_contents(label: &str, env: &Envelope) -> Option<MassEstimate> {
+    let r = read_label(label);
+    let vessel = r.vessel.filter(|_| r.contents.is_none() || r.empty);
+    if vessel.is_none() && (r.container.is_none() || (r.contents.is_none() && !r.empty)) {
+        // Neither a vessel nor a container whose contents are known: the table's priors
+        // ("box", "bottle", "can" of unknown contents) apply.
+        return None;
+    }
+    let default_wall = match (vessel, r.container) {
+        (Some("glass"), _) => wall("glass"),
+        (Some(_), _) => wall("ceramic"),
+        (None, Some(c)) => wall(c.wall),
+        (None, None) => return None,
+    };
+    let material = r.material.unwrap_or(default_wall);
+    let (thickness, open_top) = match vessel {
+        Some(_) => (material.vessel_m, true),
+        None => (material.container_m, false),
+    };
+    let top = if open_top {
+        env.volume_m3 / env.height_m.max(1e-6)
+    } else {
+        0.0
+    };
+    let wall_volume = ((env.surface_m2 - top).max(0.0) * thickness).min(env.volume_m3);
+    let wall_kg = wall_volume * material.density_kg_m3;
+    let filled = vessel.is_none() && !r.empty;
+    let contents = r.contents.filter(|_| filled);
+    let fill = match (contents, r.container) {
+        (Some(_), Some(c)) if !r.full => c.fill,
+        (Some(_), _) => 1.0,
+        _ => 0.0,
+    };
+    let (rho, contents_kg) = match contents {
+        Some(c) => (
+            c.density_kg_m3,
+            (env.volume_m3 - wall_volume) * fill * c.density_kg_m3,
+        ),
+        None => (0.0, 0.0),
+    };
+    let mass = wall_kg + contents_kg;
+    let spread = contents.map(|c| c.spread).unwrap_or(1.3);
+    let what = match (contents, vessel, r.container) {
+        (Some(c), _, Some(k)) => format!(
+            "{} in a {} {} ({:.1} mm walls)",
+            c.name,
+            material.name,
+            k.name,
+            thickness * 1000.0
+        ),
+        (None, Some(v), _) => format!(
+            "a {} {v} ({:.1} mm walls)",
+            material.name,
+            thickness * 1000.0
+        ),
+        (_, _, Some(k)) => format!(
+            "an empty {} {} ({:.1} mm walls)",
+            material.name,
+            k.name,
+            thickness * 1000.0
+        ),
+        _ => material.name.to_owned(),
+    };
+    let spread = (spread.ln().powi(2) + 1.2f64.ln().powi(2) + VOLUME_SPREAD.ln().powi(2))
+        .sqrt()
+        .exp();
+    Some(MassEstimate {
+        mass_kg: mass,
+        interval_kg: [mass / spread, mass * spread],
+        volume_m3: env.volume_m3,
+        material: what,
+        density_kg_m3: if contents.is_some() {
+            rho
+        } else {
+            material.density_kg_m3
+        },
+        fill: if contents.is_some() {
+            fill
+        } else {
+            wall_volume / env.volume_m3.max(1e-12)
+        },
+        effective_density_kg_m3: mass / env.volume_m3.max(1e-12),
+        // What the label was read as, in the words that matched.
+        prior_key: Some(match (contents, vessel, r.container) {
+            (Some(c), _, Some(k)) => format!("{} of {}", k.name, c.words[0]),
+            (None, Some(v), _) => format!("{} {v}", material.name),
+            (_, _, Some(k)) => format!("empty {}", k.name),
+            _ => material.name.to_owned(),
+        }),
+        label: Some(label.to_owned()),
+    })
+}
+
+fn words(s: &str) -> Vec<String> {
+    s.to_lowercase()
+        .split(|c: char| !c.is_alphanumeric())
+        .filter(|w| !w.is_empty())
+        .map(|w| {
+            // Plurals: "crackers" stays a key of its own; "mugs" → "mug".
+            if w.len() > 3
+                && w.ends_with('s')
+                && !w.ends_with("ss")
+                && w != "scissors"
+                && w != "crackers"
+            {
+                w[..w.len() - 1].to_owned()
+            } else {
+                w.to_owned()
+            }
+        })
+        .collect()
+}
+
+fn contains_seq(hay: &[String], needle: &[String]) -> bool {
+    !needle.is_empty() && hay.windows(needle.len()).any(|w| w == needle)
+}
+
+/// The prior for a label, and the key that matched (None: generic).
+pub fn prior_for(label: &str) -> (Prior, Option<&'static str>) {
+    let lw = words(label);
+    let mut best: Option<(usize, usize, &Prior, &'static str)> = None;
+    for p in PRIORS {
+        for key in p.keys {
+            let kw = words(key);
+            if contains_seq(&lw, &kw) {
+                let score = (kw.len(), key.len());
+                if best.is_none_or(|(a, b, _, _)| score > (a, b)) {
+                    best = Some((score.0, score.1, p, key));
+                }
+            }
+        }
+    }
+    match best {
+        Some((_, _, p, key)) => (*p, Some(key)),
+        None => (GENERIC, None),
+    }
+}
+
+/// The mass of an envelope: a container's walls and contents or a vessel's walls when the
+/// label describes one, else the envelope × the label's density prior.
+pub fn estimate(label: Option<&str>, env: &Envelope) -> MassEstimate {
+    if let Some(e) = label.and_then(|l| walls_and_contents(l, env)) {
+        return e;
+    }
+    let volume_m3 = env.volume_m3;
+    let (prior, key) = label.map(prior_for).unwrap_or((GENERIC, None));
+    let rho = prior.effective_density();
+    let mass = volume_m3 * rho;
+    let spread = (prior.spread.ln().powi(2) + VOLUME_SPREAD.ln().powi(2))
+        .sqrt()
+        .exp();
+    MassEstimate {
+        mass_kg: mass,
+        interval_kg: [mass / spread, mass * spread],
+        volume_m3,
+        material: prior.material.to_owned(),
+        density_kg_m3: prior.density_kg_m3,
+        fill: prior.fill,
+        effective_density_kg_m3: rho,
+        prior_key: key.map(str::to_owned),
+        label: label.map(str::to_owned),
+    }
+}
+
+/// The label's words that no table knows (neither a prior's key, a container, contents, a
+/// material nor a vessel), for the warning.
+pub fn unknown_words(label: &str) -> Vec<String> {
+    let known = |w: &String| {
+        let one = |k: &str| words(k).iter().any(|x| x == w);
+        PRIORS.iter().any(|p| p.keys.iter().any(|k| one(k)))
+            || CONTAINERS.iter().any(|c| c.words.iter().any(|k| one(k)))
+            || CONTENTS.iter().any(|c| c.words.iter().any(|k| one(k)))
+            || WALLS.iter().any(|c| c.words.iter().any(|k| one(k)))
+            || VESSELS.iter().any(|v| one(v))
+    };
+    let mut out: Vec<String> = words(label).into_iter().filter(|w| !known(w)).collect();
+    out.dedup();
+    if out.is_empty() {
+        out.push(label.to_owned());
+    }
+    out
+}
+
+/// Whether any rule understands the label.
+fn understood(label: &str) -> bool {
+    let r = read_label(label);
+    r.container.is_some() || r.vessel.is_some() || prior_for(label).1.is_some()
+}
+
+/// The warning for a label no prior understands (or no label at all).
+pub fn label_warning(label: Option<&str>) -> Option<Warning> {
+    match label {
+        None => Some(Warning::new(
+            WarningStage::Mass,
+            WarningCode::NoObjectLabel,
+            "no object label (--object, or `object` in the capture's metadata): the generic \
+             density prior is used",
+        )),
+        Some(l) if !understood(l) => Some(Warning::new(
+            WarningStage::Mass,
+            WarningCode::UnknownObjectLabel,
+            format!(
+                "no density prior matches {l:?} (not understood: {}): the generic prior is used, \
+                 with a wide interval",
+                unknown_words(l).join(", ")
+            ),
+        )),
+        _ => None,
+    }
+}
+
+/// The estimate's interval widened by the range of volumes the views allow (a single view's
+/// unseen depth): the prior's spread around each end of the range.
+pub fn widened(mut e: MassEstimate, f: &Fused) -> MassEstimate {
+    if let Some([lo, hi]) = f.volume_range_m3 {
+        let v = f.volume_m3.max(1e-12);
+        e.interval_kg = [
+            e.interval_kg[0] * (lo / v).min(1.0),
+            e.interval_kg[1] * (hi / v).max(1.0),
+        ];
+    }
+    e
+}
+
+impl Envelope {
+    pub fn of(f: &Fused) -> Self {
+        Self {
+            volume_m3: f.volume_m3,
+            surface_m2: f.surface_m2,
+            height_m: f.height_m,
+        }
+    }
+}
+
+/// The stage: the geometry backend's estimate from the fused volume, and each frame's
+/// single-view mass (frame number, kg); a warning when the label matches no prior.
+pub fn stage(
+    label: Option<&str>,
+    fused: Option<&Fused>,
+    contributions: &[FuseFrame<'_>],
+    warnings: &mut Warnings,
+) -> (Option<MassEstimate>, Vec<(usize, f64)>) {
+    warnings.extend(label_warning(label));
+    let estimate = fused.map(|f| widened(estimate(label, &Envelope::of(f)), f));
+    let singles = single_view_shapes(contributions, label)
+        .into_iter()
+        .map(|(frame, f)| (frame, self::estimate(label, &Envelope::of(&f)).mass_kg))
+        .collect();
+    (estimate, singles)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn at_least_forty_categories() {
+        assert!(PRIORS.len() >= 40, "{}", PRIORS.len());
+        for p in PRIORS {
+            assert!(p.density_kg_m3 > 0.0 && p.fill > 0.0 && p.fill <= 1.0 && p.spread >= 1.0);
+        }
+    }
+
+    #[test]
+    fn longest_matching_key_wins() {
+        assert_eq!(prior_for("box of crackers").1, Some("box of crackers"));
+        assert_eq!(prior_for("Cardboard Box").1, Some("cardboard box"));
+        assert_eq!(prior_for("ceramic mug").1, Some("ceramic mug"));
+        assert_eq!(prior_for("espresso cup").1, Some("espresso cup"));
+        assert_eq!(prior_for("two mugs").1, Some("mug"));
+        assert_eq!(prior_for("steel ball").0.material, "steel");
+        assert_eq!(prior_for("a wooden cylinder").0.material, "wood");
+        assert_eq!(prior_for("glass bottle").1, Some("glass bottle"));
+        assert_eq!(
+            prior_for("Clorox disinfecting wipes").1,
+            Some("disinfecting wipes")
+        );
+        assert_eq!(prior_for("spaceship").1, None);
+    }
+
+    fn cube(volume: f64) -> Envelope {
+        let side = volume.cbrt();
+        Envelope {
+            volume_m3: volume,
+            surface_m2: 6.0 * side * side,
+            height_m: side,
+        }
+    }
+
+    fn boxed(l: f64, w: f64, h: f64) -> Envelope {
+        Envelope {
+            volume_m3: l * w * h,
+            surface_m2: 2.0 * (l * w + l * h + w * h),
+            height_m: h,
+        }
+    }
+
+    #[test]
+    fn labels_read_as_container_contents_and_material() {
+        let r = read_label("sugar box");
+        assert_eq!(r.container.unwrap().name, "box");
+        assert_eq!(r.contents.unwrap().name, "granulated sugar");
+        let r = read_label("bleach cleanser bottle");
+        assert_eq!(
+            (r.container.unwrap().name, r.contents.unwrap().name),
+            ("bottle", "household liquid")
+        );
+        let r = read_label("soup can");
+        assert_eq!(
+            (r.container.unwrap().wall, r.contents.unwrap().name),
+            ("steel", "canned food")
+        );
+        let r = read_label("plastic bowl");
+        assert_eq!(
+            (r.vessel, r.material.unwrap().name),
+            (Some("bowl"), "plastic")
+        );
+        // Contents alone bring their usual container.
+        assert_eq!(read_label("mustard").container.unwrap().name, "bottle");
+        assert!(read_label("empty sugar box").empty);
+        assert_eq!(read_label("box of crackers").container.unwrap().name, "box");
+    }
+
+    #[test]
+    fn a_sugar_box_weighs_as_a_box_of_sugar_and_an_empty_one_as_cardboard() {
+        let env = boxed(0.09, 0.045, 0.175);
+        let full = estimate(Some("sugar box"), &env).mass_kg;
+        // 0.71 L × 0.88 × 850 kg/m³ ≈ 0.53 kg of sugar, plus about 25 g of board.
+        assert!((0.5..0.6).contains(&full), "{full}");
+        let empty = estimate(Some("empty sugar box"), &env).mass_kg;
+        assert!((0.015..0.04).contains(&empty), "{empty}");
+    }
+
+    #[test]
+    fn materials_override_the_vessels_default() {
+        let bowl = Envelope {
+            volume_m3: std::f64::consts::PI / 4.0 * 0.15 * 0.15 * 0.07,
+            surface_m2: std::f64::consts::PI * (0.075 * 0.075 * 2.0 + 0.15 * 0.07),
+            height_m: 0.07,
+        };
+        let ceramic = estimate(Some("bowl"), &bowl).mass_kg;
+        let plastic = estimate(Some("plastic bowl"), &bowl).mass_kg;
+        assert!((0.35..0.8).contains(&ceramic), "{ceramic}");
+        assert!((0.05..0.15).contains(&plastic), "{plastic}");
+        let steel = estimate(Some("soup can"), &boxed(0.066, 0.066, 0.1)).mass_kg;
+        assert!((0.35..0.5).contains(&steel), "{steel}");
+    }
+
+    #[test]
+    fn mass_and_interval() {
+        let e = estimate(Some("apple"), &cube(1e-4));
+        assert!((e.mass_kg - 0.084).abs() < 1e-9);
+        assert!(e.interval_kg[0] < 0.084 && e.interval_kg[1] > 0.084);
+        let g = estimate(Some("gizmo"), &cube(1e-4));
+        assert!(g.prior_key.is_none());
+        assert!(g.interval_kg[1] / g.interval_kg[0] > 8.0);
+    }
+}
