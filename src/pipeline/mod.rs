@@ -288,8 +288,8 @@ pub fn run(
 type FusedAndWeighed = (Option<Fused>, Option<MassEstimate>, Vec<(usize, f64)>);
 
 /// The frames go to the recorders while the other cores fuse them and estimate the mass
-/// (the recorders' work, mostly copying and compressing, is serial). Each is timed as its own
-/// stage. `reference` is the frame the prompt images are drawn from.
+/// (the recorders' work, mostly copying and compressing, is serial); the recording side then
+/// weighs each frame alone, which needs no fused shape. Each is timed as its own stage. `reference` is the frame the prompt images are drawn from.
 fn record_while_fusing(
     recorders: &mut [Box<dyn Recorder>],
     frames: &[RgbdFrame],
@@ -301,27 +301,30 @@ fn record_while_fusing(
 ) -> anyhow::Result<FusedAndWeighed> {
     let label = label.as_deref();
     let mut fusing = Clock::default();
-    let (recorded, (fused, (estimate, singles))) = rayon::join(
+    let contributions = fuse::contributions(frames, outputs);
+    let ((recorded, singles), (fused, estimate)) = rayon::join(
         || {
             let recorded = clock.time(Stage::Record, || {
                 record::frames(recorders, frames, outputs, label)
             });
             // Recording takes less time than fusing: meanwhile the prompt images' frame is
-            // decoded (once; a failure is kept for the prompt stage to report).
+            // decoded (once; a failure is kept for the prompt stage to report), and each
+            // frame's single-view mass is weighed (it needs no fused shape).
             if let Some(r) = reference {
                 clock.time(Stage::Decode, || frames[r].color.pixels().map(|_| ()).ok());
             }
-            recorded
+            let singles = clock.time(Stage::Mass, || {
+                mass::single_view_masses(&contributions, label)
+            });
+            (recorded, singles)
         },
         || {
-            let contributions = fuse::contributions(frames, outputs);
             let fused = fusing.time(Stage::Fuse, || {
                 fuse::fuse_stage(&contributions, label, warnings)
             });
-            let mass = fusing.time(Stage::Mass, || {
-                mass::stage(label, fused.as_ref(), &contributions, warnings)
-            });
-            (fused, mass)
+            let estimate =
+                fusing.time(Stage::Mass, || mass::stage(label, fused.as_ref(), warnings));
+            (fused, estimate)
         },
     );
     recorded?;

@@ -360,21 +360,26 @@ impl Envelope {
     }
 }
 
-/// The stage: the geometry backend's estimate from the fused volume, and each frame's
-/// single-view mass (frame number, kg); a warning when the label matches no prior.
+/// The stage: the geometry backend's estimate from the fused volume; a warning when the
+/// label matches no prior.
 pub fn stage(
     label: Option<&str>,
     fused: Option<&Fused>,
-    contributions: &[FuseFrame<'_>],
     warnings: &mut Warnings,
-) -> (Option<MassEstimate>, Vec<(usize, f64)>) {
+) -> Option<MassEstimate> {
     warnings.extend(label_warning(label));
-    let estimate = fused.map(|f| widened(estimate(label, &Envelope::of(f)), f));
-    let singles = single_view_shapes(contributions, label)
+    fused.map(|f| widened(estimate(label, &Envelope::of(f)), f))
+}
+
+/// Each frame's single-view mass (frame number, kg), from that frame alone.
+pub fn single_view_masses(
+    contributions: &[FuseFrame<'_>],
+    label: Option<&str>,
+) -> Vec<(usize, f64)> {
+    single_view_shapes(contributions, label)
         .into_iter()
-        .map(|(frame, f)| (frame, self::estimate(label, &Envelope::of(&f)).mass_kg))
-        .collect();
-    (estimate, singles)
+        .map(|(frame, f)| (frame, estimate(label, &Envelope::of(&f)).mass_kg))
+        .collect()
 }
 
 #[cfg(test)]
