@@ -1,6 +1,7 @@
-//! What reading a field of binary data can fail on, for both readers of it: MCAP records
-//! (`mcapio::records::Cur`) and ROS 2 CDR messages (`capture::cdr::Cdr`). One error type that
-//! names the field, so that a caller can match on the cause and the texts are written once.
+//! Reading fields of binary data, for both readers of it: MCAP records
+//! (`mcapio::records::Cur`) and ROS 2 CDR messages (`capture::cdr::Cdr`). One bounds-checked
+//! cursor ([`Cursor`]) and one error type that names the field, so that a caller can match on
+//! the cause and the texts are written once.
 
 /// A field of a record or message that cannot be read.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -50,7 +51,82 @@ fn at_offset(offset: Option<usize>) -> String {
         .unwrap_or_default()
 }
 
-/// The layers above report a field's failure inside their own messages.
+/// A bounds-checked cursor over bytes, the part that the MCAP record reader
+/// (`mcapio::records::Cur`) and the CDR reader (`capture::cdr::Cdr`) share: every read names
+/// the field it was reading when it fails.
+#[derive(Debug, Clone)]
+pub struct Cursor<'a> {
+    buf: &'a [u8],
+    pos: usize,
+    /// Where `buf` starts in what holds it, when errors give the field's offset there.
+    origin: Option<usize>,
+    /// What holds the bytes, for errors: "record" or "message".
+    container: &'static str,
+}
+
+impl<'a> Cursor<'a> {
+    /// A cursor over `buf`, held by a `container` ("record" or "message") in which `buf`
+    /// starts at `origin` (when errors should say where a field starts).
+    pub fn new(buf: &'a [u8], container: &'static str, origin: Option<usize>) -> Self {
+        Self {
+            buf,
+            pos: 0,
+            origin,
+            container,
+        }
+    }
+
+    /// Bytes left (none once the position has been aligned past the end).
+    pub fn remaining(&self) -> usize {
+        self.buf.len().saturating_sub(self.pos)
+    }
+
+    pub fn position(&self) -> usize {
+        self.pos
+    }
+
+    /// Moves the position forward to a multiple of `n` (CDR's alignment); it may pass the
+    /// end, and the next read then fails.
+    pub fn align(&mut self, n: usize) {
+        let rem = self.pos % n;
+        if rem != 0 {
+            self.pos += n - rem;
+        }
+    }
+
+    /// The next `n` bytes.
+    pub fn take(&mut self, n: usize, field: &str) -> Result<&'a [u8], FieldError> {
+        match self.pos.checked_add(n) {
+            Some(end) if end <= self.buf.len() => {
+                let out = &self.buf[self.pos..end];
+                self.pos = end;
+                Ok(out)
+            }
+            _ => Err(FieldError::Short {
+                field: field.to_owned(),
+                need: n,
+                offset: self.origin.map(|o| o + self.pos),
+                container: self.container,
+                left: self.remaining(),
+            }),
+        }
+    }
+
+    /// The next `N` bytes as an array.
+    pub fn array<const N: usize>(&mut self, field: &str) -> Result<[u8; N], FieldError> {
+        let mut out = [0u8; N];
+        out.copy_from_slice(self.take(N, field)?);
+        Ok(out)
+    }
+
+    /// Everything left.
+    pub fn rest(&mut self) -> &'a [u8] {
+        let out = self.buf.get(self.pos..).unwrap_or(&[]);
+        self.pos = self.pos.max(self.buf.len());
+        out
+    }
+}
+
 #[cfg(test)]
 mod tests {
     use super::*;
@@ -82,6 +158,35 @@ mod tests {
         assert_eq!(
             FieldError::Encapsulation(1, 2).to_string(),
             "unsupported CDR encapsulation 0x01 0x02 (expected plain CDR or XCDR2)"
+        );
+    }
+
+    #[test]
+    fn the_cursor_says_where_a_field_runs_out_in_what_holds_it() {
+        let mut c = Cursor::new(&[1, 2, 3, 4, 5], "message", Some(4));
+        assert_eq!(c.array::<2>("a").unwrap(), [1, 2]);
+        c.align(4);
+        assert_eq!(c.position(), 4);
+        assert_eq!(
+            c.take(2, "b").unwrap_err(),
+            FieldError::Short {
+                field: "b".into(),
+                need: 2,
+                offset: Some(8),
+                container: "message",
+                left: 1,
+            }
+        );
+        c.align(8);
+        assert_eq!(c.remaining(), 0);
+        assert!(c.rest().is_empty());
+        let mut r = Cursor::new(&[9, 8, 7], "record", None);
+        r.take(1, "x").unwrap();
+        assert_eq!(r.rest(), &[8, 7]);
+        let e = r.take(1, "y").unwrap_err();
+        assert_eq!(
+            e.to_string(),
+            "field `y` needs 1 bytes but the record has 0 left"
         );
     }
 }

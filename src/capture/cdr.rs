@@ -4,11 +4,12 @@
 
 pub type CdrResult<T> = Result<T, FieldError>;
 
-use crate::wire::FieldError;
+use crate::wire::{Cursor, FieldError};
 
+/// The message's body after its 4-byte encapsulation header; offsets in errors count from the
+/// message's start.
 pub struct Cdr<'a> {
-    body: &'a [u8],
-    pos: usize,
+    body: Cursor<'a>,
     little_endian: bool,
     /// XCDR2 aligns 8-byte values to 4.
     max_align: usize,
@@ -28,44 +29,23 @@ impl<'a> Cdr<'a> {
             (a, b) => return Err(FieldError::Encapsulation(a, b)),
         };
         Ok(Self {
-            body: &data[4..],
-            pos: 0,
+            body: Cursor::new(&data[4..], "message", Some(4)),
             little_endian,
             max_align,
         })
     }
 
     fn align(&mut self, n: usize) {
-        let n = n.min(self.max_align);
-        let rem = self.pos % n;
-        if rem != 0 {
-            self.pos += n - rem;
-        }
+        self.body.align(n.min(self.max_align));
     }
 
     fn take(&mut self, n: usize, field: &str) -> CdrResult<&'a [u8]> {
-        let end = self.pos.checked_add(n);
-        match end {
-            Some(end) if end <= self.body.len() => {
-                let out = &self.body[self.pos..end];
-                self.pos = end;
-                Ok(out)
-            }
-            _ => Err(FieldError::Short {
-                field: field.to_owned(),
-                need: n,
-                offset: Some(self.pos + 4),
-                container: "message",
-                left: self.body.len().saturating_sub(self.pos),
-            }),
-        }
+        self.body.take(n, field)
     }
 
     fn fixed<const N: usize>(&mut self, field: &str) -> CdrResult<[u8; N]> {
         self.align(N);
-        let b = self.take(N, field)?;
-        let mut out = [0u8; N];
-        out.copy_from_slice(b);
+        let mut out: [u8; N] = self.body.array(field)?;
         if !self.little_endian {
             out.reverse();
         }
@@ -105,7 +85,7 @@ impl<'a> Cdr<'a> {
 
     /// Offset of the next byte within the whole message (for zero-copy slicing by the caller).
     pub fn message_offset(&self) -> usize {
-        self.pos + 4
+        self.body.position() + 4
     }
 
     pub fn f64_seq(&mut self, field: &str) -> CdrResult<Vec<f64>> {
@@ -130,7 +110,7 @@ impl<'a> Cdr<'a> {
 
     /// A sequence length of `count` elements of at least `min_size` bytes must fit.
     pub fn check_count(&self, count: usize, min_size: usize, field: &str) -> CdrResult<()> {
-        let left = self.body.len().saturating_sub(self.pos);
+        let left = self.body.remaining();
         if count.saturating_mul(min_size) > left {
             return Err(FieldError::TooManyElements {
                 field: field.to_owned(),

@@ -7,6 +7,7 @@
 
 use std::collections::BTreeMap;
 
+use crate::wire::Cursor;
 pub use crate::wire::FieldError;
 
 /// The MCAP magic, at both ends of a file.
@@ -53,47 +54,31 @@ pub mod op {
     }
 }
 
-/// A cursor over a record body; every read names the field it was reading when it fails.
-pub struct Cur<'a> {
-    buf: &'a [u8],
-    pos: usize,
-}
+/// A cursor over a record body (little-endian, packed); every read names the field it was
+/// reading when it fails.
+pub struct Cur<'a>(Cursor<'a>);
 
 pub type FieldResult<T> = Result<T, FieldError>;
 
 impl<'a> Cur<'a> {
     pub fn new(buf: &'a [u8]) -> Self {
-        Self { buf, pos: 0 }
+        Self(Cursor::new(buf, "record", None))
     }
 
     pub fn remaining(&self) -> usize {
-        self.buf.len() - self.pos
+        self.0.remaining()
     }
 
     pub fn position(&self) -> usize {
-        self.pos
+        self.0.position()
     }
 
     pub fn bytes(&mut self, n: usize, field: &str) -> FieldResult<&'a [u8]> {
-        if n > self.remaining() {
-            return Err(FieldError::Short {
-                field: field.to_owned(),
-                need: n,
-                offset: None,
-                container: "record",
-                left: self.remaining(),
-            });
-        }
-        let out = &self.buf[self.pos..self.pos + n];
-        self.pos += n;
-        Ok(out)
+        self.0.take(n, field)
     }
 
     fn array<const N: usize>(&mut self, field: &str) -> FieldResult<[u8; N]> {
-        let b = self.bytes(N, field)?;
-        let mut out = [0u8; N];
-        out.copy_from_slice(b);
-        Ok(out)
+        self.0.array(field)
     }
 
     pub fn u16(&mut self, field: &str) -> FieldResult<u16> {
@@ -151,9 +136,7 @@ impl<'a> Cur<'a> {
     }
 
     pub fn rest(&mut self) -> &'a [u8] {
-        let out = &self.buf[self.pos..];
-        self.pos = self.buf.len();
-        out
+        self.0.rest()
     }
 }
 
