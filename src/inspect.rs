@@ -352,7 +352,7 @@ fn render_topics(s: &mut String, r: &InspectReport) {
             let _ = write!(
                 extra,
                 "  {}x{} fx {:.1} fy {:.1} cx {:.1} cy {:.1}",
-                c.width, c.height, c.fx, c.fy, c.cx, c.cy
+                c.k.width, c.k.height, c.k.fx, c.k.fy, c.k.cx, c.k.cy
             );
         }
         if let Some(e) = &t.peek_error {

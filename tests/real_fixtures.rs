@@ -54,10 +54,10 @@ fn rosbags_rs_camera_info_decodes_and_bad_images_fail_one_by_one() {
         let m = src.read(loc).unwrap();
         let cam = decode::decode_camera(MessageKind::RosCameraInfo, &m.data).unwrap();
         assert_eq!(
-            (cam.fx, cam.fy, cam.cx, cam.cy),
+            (cam.k.fx, cam.k.fy, cam.k.cx, cam.k.cy),
             (525.0, 525.0, 320.0, 240.0)
         );
-        assert_eq!((cam.width, cam.height), (640, 480));
+        assert_eq!((cam.k.width, cam.k.height), (640, 480));
         assert_eq!(cam.distortion_model, "plumb_bob");
         assert_eq!(cam.distortion, vec![0.1, -0.2, 0.001, 0.002, 0.0]);
     }

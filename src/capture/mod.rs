@@ -737,12 +737,13 @@ fn pair_frames(
 /// Intrinsics at the image's size (a camera model for another resolution is rescaled).
 fn intrinsics_for(cam: &CameraModel, width: u32, height: u32) -> Intrinsics {
     let k = Intrinsics {
-        width: if cam.width == 0 { width } else { cam.width },
-        height: if cam.height == 0 { height } else { cam.height },
-        fx: cam.fx,
-        fy: cam.fy,
-        cx: cam.cx,
-        cy: cam.cy,
+        width: if cam.k.width == 0 { width } else { cam.k.width },
+        height: if cam.k.height == 0 {
+            height
+        } else {
+            cam.k.height
+        },
+        ..cam.k
     };
     if k.width == width && k.height == height {
         k

@@ -36,15 +36,12 @@ pub struct ImageSummary {
     pub depth: bool,
 }
 
+/// A camera-model topic's first model, as `inspect` shows it.
 #[derive(Debug, Clone, Serialize)]
 pub struct CameraSummary {
     pub frame_id: String,
-    pub width: u32,
-    pub height: u32,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
+    #[serde(flatten)]
+    pub k: crate::geometry::Intrinsics,
 }
 
 /// The topic of each role, or null.
@@ -128,12 +125,7 @@ pub fn describe_topics(src: &McapSource) -> Vec<TopicInfo> {
                     Ok(c) => {
                         info.camera = Some(CameraSummary {
                             frame_id: c.frame_id,
-                            width: c.width,
-                            height: c.height,
-                            fx: c.fx,
-                            fy: c.fy,
-                            cx: c.cx,
-                            cy: c.cy,
+                            k: c.k,
                         })
                     }
                     Err(e) => info.peek_error = Some(e.to_string()),

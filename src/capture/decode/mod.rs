@@ -7,7 +7,7 @@
 //! `PoseInFrame` in protobuf and in JSON encoding.
 
 use crate::contracts::{EncodedImage, ImageFormat};
-use crate::geometry::DepthMap;
+use crate::geometry::{DepthMap, Intrinsics};
 use crate::wire::FieldError;
 use bytes::Bytes;
 use image::RgbImage;
@@ -213,17 +213,14 @@ pub fn is_depth_encoding(encoding: &str) -> bool {
     ) || encoding.contains("compressedDepth")
 }
 
-/// A pinhole camera model (distortion is kept but not applied).
+/// A camera model message: the pinhole at the size the message gives (0 where it gives
+/// none), its frame and time; distortion is kept but not applied.
 #[derive(Debug, Clone, PartialEq, serde::Serialize)]
 pub struct CameraModel {
     pub stamp_ns: u64,
     pub frame_id: String,
-    pub width: u32,
-    pub height: u32,
-    pub fx: f64,
-    pub fy: f64,
-    pub cx: f64,
-    pub cy: f64,
+    #[serde(flatten)]
+    pub k: Intrinsics,
     pub distortion_model: String,
     pub distortion: Vec<f64>,
 }

@@ -70,12 +70,14 @@ pub fn decode_camera(kind: MessageKind, data: &Bytes) -> Result<CameraModel, Mes
     Ok(CameraModel {
         stamp_ns,
         frame_id,
-        width,
-        height,
-        fx,
-        fy,
-        cx,
-        cy,
+        k: crate::geometry::Intrinsics {
+            width,
+            height,
+            fx,
+            fy,
+            cx,
+            cy,
+        },
         distortion_model,
         distortion,
     })
