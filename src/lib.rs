@@ -7,7 +7,8 @@
 //!   what is written of them. [`draw`] rasterises.
 //! - [`pipeline`]: the method as an ordered list of stages; it sees frames through
 //!   [`pipeline::FrameSource`], models through [`pipeline::agent::Model`], and hands every
-//!   output to [`pipeline::Recorder`]s.
+//!   output to [`pipeline::Recorder`]s. Beside it, [`gripper`]: the grip force an estimate
+//!   asks of a robot gripper, and its commands.
 //! - Adapters at the edges: [`mcapio`] and [`capture`] (MCAP in), [`viewer`] (Rerun),
 //!   [`results`] (the run file), [`vlm`] (model HTTP), [`import`], [`synth`], [`inspect`],
 //!   [`settings`] (`physquant.toml`), [`eval`] and [`diff`] (analyses of many runs, of two).
@@ -25,6 +26,7 @@ pub mod draw;
 #[cfg(feature = "viewer")]
 pub mod eval;
 pub mod geometry;
+pub mod gripper;
 pub mod import;
 pub mod inspect;
 pub mod interrupt;

@@ -364,7 +364,7 @@ fn the_top_level_modules_keep_their_layers() {
     let layer = |m: &str| match m.split("::").next().unwrap_or("") {
         "geometry" | "interrupt" | "status" | "wire" => 0,
         "contracts" | "draw" => 1,
-        "pipeline" => 2,
+        "pipeline" | "gripper" => 2,
         "cli" => 4,
         _ => 3,
     };

@@ -7,7 +7,7 @@ use clap::{Args, Subcommand};
 
 use super::{args, print, usage, Outcome};
 use crate::contracts::grasp::{GraspObject, GraspSettings, GripperKind};
-use crate::pipeline::grasp;
+use crate::gripper as grasp;
 
 #[derive(Debug, Subcommand)]
 pub enum GraspCommand {
@@ -138,7 +138,11 @@ fn object(args: &PlanArgs) -> anyhow::Result<GraspObject> {
 
 fn from_run(path: &Path) -> anyhow::Result<GraspObject> {
     let summary = crate::results::read_summary(path)?;
-    grasp::object_of(&summary, &path.display().to_string()).ok_or_else(|| {
+    let material = summary
+        .object
+        .as_deref()
+        .and_then(crate::pipeline::mass::surface_material);
+    grasp::object_of(&summary, &path.display().to_string(), material).ok_or_else(|| {
         anyhow::anyhow!(
             "{}: the run has no mass estimate (its answer was not parsed); give --mass-kg",
             path.display()

@@ -6,7 +6,6 @@
 pub mod agent;
 pub mod detect;
 pub mod fuse;
-pub mod grasp;
 pub mod mass;
 pub mod prompt;
 pub mod record;
@@ -275,13 +274,24 @@ pub fn run(
     replay.summary.grasp = settings
         .grasp
         .as_ref()
-        .and_then(|g| grasp::for_replay(&replay, g));
+        .and_then(|g| grip_for(&replay.summary, g));
     clock.time(Stage::Record, || {
         let exchanges = &trace.exchanges;
         record::run_outputs(recorders, &frames, &replay, &prompts, exchanges, &answer)
     })?;
     replay.summary.timings_ms = clock.finish(started, trace.vlm_ms);
     Ok(replay)
+}
+
+/// `replay --gripper`: the grip for the replay's estimate (None when it has no mass), with
+/// the surface material the label implies.
+fn grip_for(
+    summary: &crate::contracts::Summary,
+    settings: &crate::contracts::grasp::GraspSettings,
+) -> Option<crate::contracts::grasp::GraspPlan> {
+    let material = summary.object.as_deref().and_then(mass::surface_material);
+    crate::gripper::object_of(summary, "this replay", material)
+        .map(|o| crate::gripper::plan(&o, settings))
 }
 
 /// The fused shape, the estimate from it, and each frame's single-view mass (frame, kg).

@@ -167,8 +167,13 @@ pub fn record(input: &RecordInput) -> anyhow::Result<TrialRecord> {
     let (summary, estimate_ns) = crate::results::read_estimate(&input.run)?;
     let plan = summary.grasp.clone().or_else(|| {
         let settings = input.grasp.as_ref()?;
-        let object = crate::pipeline::grasp::object_of(&summary, &input.run.display().to_string())?;
-        Some(crate::pipeline::grasp::plan(&object, settings))
+        let material = summary
+            .object
+            .as_deref()
+            .and_then(crate::pipeline::mass::surface_material);
+        let object =
+            crate::gripper::object_of(&summary, &input.run.display().to_string(), material)?;
+        Some(crate::gripper::plan(&object, settings))
     });
     let samples = match &input.telemetry {
         Some(p) => read_telemetry(p)?,

@@ -720,7 +720,7 @@ impl Recorder for ViewerRecorder {
         self.viewer.markdown(&path, &estimate_markdown(replay))?;
         if let Some(plan) = &replay.summary.grasp {
             self.viewer
-                .markdown(paths::GRASP, &crate::pipeline::grasp::describe(plan))?;
+                .markdown(paths::GRASP, &crate::gripper::describe(plan))?;
         }
         for (stage, doc) in std::mem::take(&mut self.stage_docs) {
             self.viewer

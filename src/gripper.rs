@@ -9,7 +9,6 @@
 //! friction. Grippers' rated grip forces are compared with the total F, the sum over the
 //! jaws as catalogues define gripping force (SCHUNK's, for one).
 
-use super::Replay;
 use crate::contracts::grasp::{
     Calibration, ForceSetting, GraspObject, GraspPlan, GraspSettings, GripperKind, Payload,
 };
@@ -350,7 +349,7 @@ pub fn plan(object: &GraspObject, settings: &GraspSettings) -> GraspPlan {
 
 /// The object a replay measured: the upper end of the estimate's interval (the grip must
 /// hold the heaviest mass the estimate allows), the footprint's width and the height.
-pub fn object_of(summary: &Summary, source: &str) -> Option<GraspObject> {
+pub fn object_of(summary: &Summary, source: &str, material: Option<&str>) -> Option<GraspObject> {
     let (mass, mass_source) = match (summary.mass_interval_kg, summary.mass_kg) {
         (Some([lo, hi]), Some(m)) => (
             hi,
@@ -366,19 +365,10 @@ pub fn object_of(summary: &Summary, source: &str) -> Option<GraspObject> {
         mass_kg: mass,
         mass_source,
         label: summary.object.clone(),
-        material: summary
-            .object
-            .as_deref()
-            .and_then(super::mass::surface_material)
-            .map(str::to_owned),
+        material: material.map(str::to_owned),
         width_m: summary.size_m.map(|s| s.width),
         height_m: summary.size_m.map(|s| s.height),
     })
-}
-
-/// `replay --gripper`: the plan for the replay's estimate (None when it has no mass).
-pub fn for_replay(replay: &Replay, settings: &GraspSettings) -> Option<GraspPlan> {
-    object_of(&replay.summary, "this replay").map(|o| plan(&o, settings))
 }
 
 /// The plan in words (markdown): what `grasp plan` prints and the viewer's grasp panel.
