@@ -7,12 +7,12 @@ pub mod agent;
 pub mod detect;
 pub mod fuse;
 pub mod mass;
+pub mod model_stages;
 pub mod prompt;
 pub mod record;
 pub mod sample;
 pub mod scale;
 pub mod summary;
-pub mod tools;
 
 use std::collections::BTreeMap;
 use std::time::Instant;
@@ -224,8 +224,10 @@ pub fn run(
     let frames = clock.time(Stage::Decode, || {
         decode(source, &picks, pixels, file, &mut warnings)
     })?;
-    let (tools, tools_reason) = tools::choose(&settings.tools, agent, &frames, label, &mut trace);
-    let hints = tools::frame_hints(agent, &tools, &frames, &settings.hint, label, &mut trace);
+    let (tools, tools_reason) =
+        model_stages::choose(&settings.tools, agent, &frames, label, &mut trace);
+    let hints =
+        model_stages::frame_hints(agent, &tools, &frames, &settings.hint, label, &mut trace);
     let hints = clock.time(Stage::Detect, || {
         detect::carry_prompt(&frames, &hints, settings.seed)
     });
@@ -261,7 +263,7 @@ pub fn run(
     let prompts = clock.time(Stage::Prompt, || {
         prompt::tool_images(&inputs, agent, &mut trace)
     })?;
-    let answer = tools::ask_mass(agent, &frames, &prompts.images, label, &mut trace)?;
+    let answer = model_stages::ask_mass(agent, &frames, &prompts.images, label, &mut trace)?;
     warnings.extend(trace.warnings.drain(..));
     let outcome = summary::Outcome {
         outputs,

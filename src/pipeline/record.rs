@@ -8,8 +8,8 @@ use crate::contracts::{
     Detection, EncodedImage, FrameOutput, ImageFormat, RgbdFrame, ScaleResult, Warning,
 };
 
+use super::model_stages::Answered;
 use super::prompt::Prompts;
-use super::tools::Answered;
 use super::{Recorder, Replay};
 
 /// The per-frame record: what detection and scale found in each frame.

@@ -13,8 +13,8 @@ use crate::contracts::{
 use crate::geometry::median;
 
 use super::agent::Agent;
+use super::model_stages::Answered;
 use super::prompt::Prompts;
-use super::tools::Answered;
 use super::{Replay, RunInfo};
 
 /// What the stages gave, for the summary and the replay.
