@@ -408,21 +408,6 @@ fn level_support(
         }
         outside >= 30 && 2 * outside >= inside
     };
-    if std::env::var("PQ_DBG").is_ok() {
-        eprintln!("level pts {} cands {}", level.len(), candidates.len());
-        for (pl, c) in &candidates {
-            let mut h: Vec<f64> = core.iter().map(|p| pl.distance(p)).collect();
-            eprintln!(
-                "  n {:?} d {:.3} count {} holds {} beyond {} core_med {:?}",
-                pl.normal,
-                pl.d,
-                c,
-                holds(pl, &core, threshold),
-                reaches_beyond(pl),
-                median(&mut h)
-            );
-        }
-    }
     candidates
         .iter()
         .filter(|(plane, _)| holds(plane, &core, threshold) && reaches_beyond(plane))
