@@ -67,12 +67,21 @@ impl Plane {
 
     /// Where a camera ray through `dir` meets the plane.
     pub fn intersect_ray(&self, dir: &Vector3<f64>) -> Option<Vector3<f64>> {
+        self.intersect_ray_from(&Vector3::zeros(), dir)
+    }
+
+    /// Where the ray from `origin` along `dir` meets the plane, in front of `origin`.
+    pub fn intersect_ray_from(
+        &self,
+        origin: &Vector3<f64>,
+        dir: &Vector3<f64>,
+    ) -> Option<Vector3<f64>> {
         let denom = self.n().dot(dir);
         if denom.abs() < 1e-9 {
             return None;
         }
-        let t = -self.d / denom;
-        (t > 0.0).then(|| dir * t)
+        let t = -self.distance(origin) / denom;
+        (t > 0.0).then(|| origin + dir * t)
     }
 
     /// A right-handed frame on the plane: (u, v) in-plane axes, n the normal.

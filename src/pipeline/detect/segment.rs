@@ -76,13 +76,7 @@ impl DepthView<'_> {
         let k = self.depth_k;
         let dir = self.color_from_depth.rotation
             * Vector3::new((u as f64 - k.cx) / k.fx, (v as f64 - k.cy) / k.fy, 1.0);
-        let origin = self.color_from_depth.translation.vector;
-        let denom = plane.n().dot(&dir);
-        if denom.abs() < 1e-9 {
-            return None;
-        }
-        let t = -plane.distance(&origin) / denom;
-        (t > 0.0).then(|| origin + dir * t)
+        plane.intersect_ray_from(&self.color_from_depth.translation.vector, &dir)
     }
 }
 
