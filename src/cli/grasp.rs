@@ -138,11 +138,7 @@ fn object(args: &PlanArgs) -> anyhow::Result<GraspObject> {
 
 fn from_run(path: &Path) -> anyhow::Result<GraspObject> {
     let summary = crate::results::read_summary(path)?;
-    let material = summary
-        .object
-        .as_deref()
-        .and_then(crate::pipeline::mass::surface_material);
-    grasp::object_of(&summary, &path.display().to_string(), material).ok_or_else(|| {
+    crate::pipeline::grasp_object(&summary, &path.display().to_string()).ok_or_else(|| {
         anyhow::anyhow!(
             "{}: the run has no mass estimate (its answer was not parsed); give --mass-kg",
             path.display()

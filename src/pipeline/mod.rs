@@ -285,15 +285,22 @@ pub fn run(
     Ok(replay)
 }
 
-/// `replay --gripper`: the grip for the replay's estimate (None when it has no mass), with
-/// the surface material the label implies.
+/// `replay --gripper`: the grip for the replay's estimate (None when it has no mass).
 fn grip_for(
     summary: &crate::contracts::Summary,
     settings: &crate::contracts::grasp::GraspSettings,
 ) -> Option<crate::contracts::grasp::GraspPlan> {
+    grasp_object(summary, "this replay").map(|o| crate::gripper::plan(&o, settings))
+}
+
+/// The object a run's summary measured, for the gripper, with the surface material its label
+/// implies (the mass model's reading); `source` names the run in the plan.
+pub fn grasp_object(
+    summary: &crate::contracts::Summary,
+    source: &str,
+) -> Option<crate::contracts::grasp::GraspObject> {
     let material = summary.object.as_deref().and_then(mass::surface_material);
-    crate::gripper::object_of(summary, "this replay", material)
-        .map(|o| crate::gripper::plan(&o, settings))
+    crate::gripper::object_of(summary, source, material)
 }
 
 /// The fused shape, the estimate from it, and each frame's single-view mass (frame, kg).

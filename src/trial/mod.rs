@@ -167,12 +167,7 @@ pub fn record(input: &RecordInput) -> anyhow::Result<TrialRecord> {
     let (summary, estimate_ns) = crate::results::read_estimate(&input.run)?;
     let plan = summary.grasp.clone().or_else(|| {
         let settings = input.grasp.as_ref()?;
-        let material = summary
-            .object
-            .as_deref()
-            .and_then(crate::pipeline::mass::surface_material);
-        let object =
-            crate::gripper::object_of(&summary, &input.run.display().to_string(), material)?;
+        let object = crate::pipeline::grasp_object(&summary, &input.run.display().to_string())?;
         Some(crate::gripper::plan(&object, settings))
     });
     let samples = match &input.telemetry {
