@@ -118,39 +118,31 @@ pub(super) fn decompress_chunk(
     let room = limit
         .min(raw.len() as u64 * 16 + (1 << 16))
         .min(PREALLOCATE_MAX_BYTES) as usize;
+    // All a decoder gives, or, for a chunk cut off by the end of the file, the prefix it gave
+    // before failing.
+    let drain = |compression: &'static str,
+                 decoder: std::io::Result<Box<dyn Read + '_>>|
+     -> Result<Bytes, ChunkError> {
+        let mut out = Vec::with_capacity(room);
+        match decoder.and_then(|d| d.take(limit + 1).read_to_end(&mut out)) {
+            Ok(_) => Ok(Bytes::from(out)),
+            Err(_) if !complete => Ok(Bytes::from(out)),
+            Err(e) => Err(ChunkError::Decompress {
+                compression,
+                detail: e.to_string(),
+            }),
+        }
+    };
     let out = match header.compression.as_str() {
         "" => raw,
-        "zstd" => {
-            let mut out = Vec::with_capacity(room);
-            let res = zstd::stream::read::Decoder::new(&raw[..])
-                .and_then(|d| d.take(limit + 1).read_to_end(&mut out));
-            match res {
-                Ok(_) => Bytes::from(out),
-                Err(_) if !complete => Bytes::from(out),
-                Err(e) => {
-                    return Err(ChunkError::Decompress {
-                        compression: "zstd",
-                        detail: e.to_string(),
-                    })
-                }
-            }
-        }
-        "lz4" => {
-            let mut out = Vec::with_capacity(room);
-            let res = lz4_flex::frame::FrameDecoder::new(&raw[..])
-                .take(limit + 1)
-                .read_to_end(&mut out);
-            match res {
-                Ok(_) => Bytes::from(out),
-                Err(_) if !complete => Bytes::from(out),
-                Err(e) => {
-                    return Err(ChunkError::Decompress {
-                        compression: "lz4",
-                        detail: e.to_string(),
-                    })
-                }
-            }
-        }
+        "zstd" => drain(
+            "zstd",
+            zstd::stream::read::Decoder::new(&raw[..]).map(|d| Box::new(d) as Box<dyn Read>),
+        )?,
+        "lz4" => drain(
+            "lz4",
+            Ok(Box::new(lz4_flex::frame::FrameDecoder::new(&raw[..]))),
+        )?,
         other => return Err(ChunkError::UnsupportedCompression(other.to_owned())),
     };
     if complete {
