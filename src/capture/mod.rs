@@ -239,17 +239,7 @@ impl Capture {
             .get(index)
             .ok_or(FrameError::NoSuchFrame(index))?;
         let depth_loc = pair.depth.ok_or(FrameError::NoDepth(index))?;
-        let topic = |id: u16| {
-            self.source
-                .channel(id)
-                .map(|c| c.topic.clone())
-                .unwrap_or_default()
-        };
-        let at = |loc: &MsgLoc, detail: &dyn std::fmt::Display| FrameError::Message {
-            topic: topic(loc.channel_id),
-            log_time: loc.log_time,
-            detail: detail.to_string(),
-        };
+        let at = |loc: &MsgLoc, detail: &dyn std::fmt::Display| self.message_error(loc, detail);
         let read = |loc: &MsgLoc| {
             self.source
                 .read(loc)
@@ -266,7 +256,7 @@ impl Capture {
                     decode::compressed_dimensions(&image).map_err(|e| at(&pair.color, &e))?;
                 let origin = format!(
                     "{} at log time {}",
-                    topic(pair.color.channel_id),
+                    self.topic_of(pair.color.channel_id),
                     pair.color.log_time
                 );
                 let color = FrameColor::encoded(
@@ -298,7 +288,7 @@ impl Capture {
         let t = pair.color.log_time;
         let (cw, ch) = color_img.dimensions();
         let camera = |e: CameraError, id: u16| FrameError::Camera {
-            topic: topic(id),
+            topic: self.topic_of(id),
             detail: e.to_string(),
         };
         let color_cam = self
@@ -435,15 +425,24 @@ impl Capture {
         self.source
             .read(&pair.color)
             .map(|m| m.data)
-            .map_err(|e| FrameError::Message {
-                topic: self
-                    .source
-                    .channel(pair.color.channel_id)
-                    .map(|c| c.topic.clone())
-                    .unwrap_or_default(),
-                log_time: pair.color.log_time,
-                detail: e.to_string(),
-            })
+            .map_err(|e| self.message_error(&pair.color, &e))
+    }
+
+    /// A channel's topic ("" when the file does not declare it).
+    fn topic_of(&self, channel_id: u16) -> String {
+        self.source
+            .channel(channel_id)
+            .map(|c| c.topic.clone())
+            .unwrap_or_default()
+    }
+
+    /// The error of a frame's message: its topic, log time and what is wrong with it.
+    fn message_error(&self, loc: &MsgLoc, detail: &dyn std::fmt::Display) -> FrameError {
+        FrameError::Message {
+            topic: self.topic_of(loc.channel_id),
+            log_time: loc.log_time,
+            detail: detail.to_string(),
+        }
     }
 
     /// The camera model nearest in time on a camera-model channel.
