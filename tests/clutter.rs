@@ -350,3 +350,20 @@ fn on_the_shelf_the_pack_the_depth_sees_through_is_fused_within_its_box() {
     assert!((e[1] / 0.108 - 1.0).abs() < 0.2, "{e:?}");
     assert!((e[2] / 0.045 - 1.0).abs() < 0.2, "{e:?}");
 }
+
+#[test]
+fn a_box_cut_by_the_image_edge_keeps_its_face_in_shadow() {
+    // Scene 3 of the clutter suite: a cardboard box cut off by the image's left edge. Its
+    // front face, in shadow, is the table's colour; it is one surface patch with the box's
+    // top, but the patch's preference (1.5 nats) was less than what colour said, so the
+    // mask kept the lit faces alone (IoU 0.709). The target's patches now weigh as much as
+    // another object's patch does against it (4 nats either way).
+    let tmp = crate::common::TempDir::new("clutter-edge");
+    let (path, truth, ids) = synthetic_scene(tmp.path(), 3);
+    let o = truth.objects.iter().find(|o| o.name == "edge_box").unwrap();
+    let r = replay(&path, &o.object, o.roi.unwrap());
+    let m = r.frames[0].detection.as_ref().unwrap().mask_color.full();
+    let (iou, _) = against_truth(&m, &ids, o.id, o.id);
+    // Measured: 0.891.
+    assert!(iou > 0.85, "edge box IoU {iou:.3}");
+}

@@ -55,8 +55,10 @@ const NO_DEPTH: f64 = 2.0;
 const MOSTLY_DEPTH: f64 = 0.5;
 /// Highest point above the plane that still belongs to something standing on it.
 const MAX_HEIGHT_M: f64 = 0.6;
-/// Preference (nats) for object of a cell in one of the target's surface patches.
-const PATCH_IN: f64 = 1.5;
+/// Preference (nats) for object of a cell in one of the target's surface patches: as strong
+/// as the cost of taking another object's patch ([`PATCH_OUT`]), so that the surfaces speak
+/// with one weight either way. A face in shadow, of the table's colour, stays with its box.
+const PATCH_IN: f64 = 4.0;
 /// Cost (nats) of calling a cell of another object's surface patch the object.
 const PATCH_OUT: f64 = 4.0;
 /// Smoothness kept across a concave crease (where objects meet the cut may fall).
