@@ -580,6 +580,23 @@ mod tests {
     }
 
     #[test]
+    fn the_span_of_evenly_sampled_points_is_their_whole_width() {
+        // A silhouette's columns sample its width evenly: 201 points over 6.6 cm and two
+        // strays beyond. Their 1-99% quantiles span 98% of the width; the even span all
+        // of it, and the strays do not move it.
+        let mut t: Vec<f64> = (0..=200)
+            .map(|i| -0.033 + 0.066 * i as f64 / 200.0)
+            .collect();
+        t.extend([0.09, -0.08]);
+        let (lo, hi) = round::even_span(&mut t, 0.01);
+        assert!((hi - lo - 0.066).abs() < 0.001, "{lo} {hi}");
+        assert!(
+            (lo + 0.033).abs() < 0.001 && (hi - 0.033).abs() < 0.001,
+            "{lo} {hi}"
+        );
+    }
+
+    #[test]
     fn a_box_seen_from_above_a_corner_is_a_box_of_its_size() {
         let cam = [0.4, -0.5, 0.45];
         let pts = visible(&cuboid(0.16, 0.06, 0.21, 0.3), cam);

@@ -133,7 +133,7 @@ pub(super) fn fit_upright_cylinder(pts: &[[f64; 3]], camera: [f64; 3], bx: &Fit)
         })
         .collect();
     let mut t: Vec<f64> = st.iter().map(|p| p[1]).collect();
-    let (t_lo, t_hi) = (quantile(&mut t, 0.01), quantile(&mut t, 0.99));
+    let (t_lo, t_hi) = even_span(&mut t, 0.01);
     let width = t_hi - t_lo;
     if width <= 0.0 {
         return Vec::new();
@@ -168,14 +168,26 @@ pub(super) fn fit_upright_cylinder(pts: &[[f64; 3]], camera: [f64; 3], bx: &Fit)
         let q = [(t_lo + t_hi) / 2.0, contour, width / 2.0, contour - front];
         fits.push(frame.fit(q, pts));
     }
-    // The circle of the silhouette: as deep as it is wide (5–95% of the width, so that a
-    // mug's handle stays out), its front where the visible front is.
+    // The circle of the silhouette: as deep as it is wide, its front where the visible front
+    // is. Its diameter is the middle 90% of the width: a mug's handle stays out, and where
+    // the arc does not tell the depth the circle errs thin rather than deep.
     let (w_lo, w_hi) = (quantile(&mut t, 0.05), quantile(&mut t, 0.95));
     let r = 0.5 * (w_hi - w_lo);
     if r > 0.0 {
         fits.push(frame.fit([(w_lo + w_hi) / 2.0, front + r, r, r], pts));
     }
     fits
+}
+
+/// The edges of a quantity sampled evenly over its span, from its `q` and `1 - q` quantiles
+/// (robust to a few stray samples beyond them). The columns of a silhouette sample its
+/// width evenly, so the points of an upright cylinder's side spread evenly across the line
+/// of sight: their 1–99% quantiles span 98% of the diameter, not all of it.
+pub(super) fn even_span(t: &mut [f64], q: f64) -> (f64, f64) {
+    let (lo, hi) = (quantile(t, q), quantile(t, 1.0 - q));
+    let half = 0.5 * (hi - lo) / (1.0 - 2.0 * q);
+    let mid = 0.5 * (lo + hi);
+    (mid - half, mid + half)
 }
 
 /// A cylinder's silhouette is its diameter; the eroded rim and the noise of the depth let a
