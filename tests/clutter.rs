@@ -367,3 +367,34 @@ fn a_box_cut_by_the_image_edge_keeps_its_face_in_shadow() {
     // Measured: 0.891.
     assert!(iou > 0.85, "edge box IoU {iou:.3}");
 }
+
+#[test]
+fn a_box_seen_over_its_top_is_as_deep_as_the_top_reaches() {
+    // The real sugar box of the development set (YCB 004: 17.6 x 9.2 x 4.5 cm in its
+    // reference), standing, seen from above a corner. Its hidden extent was the free-space
+    // bound, 11.6 cm (a step of the bound's 5% search more or less with a pixel of the
+    // mask: 12.2 cm). Where the top is seen, the silhouette's far boundary is the top's far
+    // edge: the rays of the mask's boundary pixels, met with the plane of the top, reach
+    // 8.6 cm.
+    let path = crate::common::fixtures().join("real_dev/sugar.mcap");
+    let r = replay(&path, "sugar box", [338.0, 88.0, 459.0, 330.0]);
+    let p = r.summary.primitive.as_ref().expect("a primitive");
+    let hidden = p.hidden.as_ref().expect("the hidden extent's record");
+    assert_eq!(
+        hidden.from,
+        physquant::contracts::stages::HiddenFrom::Silhouette,
+        "{hidden:?}"
+    );
+    assert!(
+        (hidden.chosen_m / 0.092 - 1.0).abs() < 0.12,
+        "hidden extent {:.3} m for 0.092",
+        hidden.chosen_m
+    );
+    // The bound stays a bound: at least the chosen extent.
+    assert!(
+        hidden.bound_m.is_none_or(|b| b >= hidden.chosen_m),
+        "{hidden:?}"
+    );
+    let e = sorted_size(&r);
+    assert!((e[0] / 0.176 - 1.0).abs() < 0.05, "{e:?}");
+}

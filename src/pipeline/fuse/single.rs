@@ -20,7 +20,7 @@ use super::primitive::{choose, fit_all, hint_from_label, thinner_than_seen, Fit}
 use super::{FuseError, FuseFrame};
 use crate::contracts::stages::{HiddenExtent, HiddenFrom, RefusedFit};
 use crate::contracts::{FuseMethod, Fused, Primitive, PrimitiveKind};
-use crate::geometry::{quantile, VoxelGrid};
+use crate::geometry::{quantile, Plane, VoxelGrid};
 
 /// Share of a fit's surface samples that may project outside the prompt box (grown by
 /// [`BOX_MARGIN`]): more, and it is larger than the box allows.
@@ -114,6 +114,58 @@ impl Evidence<'_> {
             bad as f64 / judged.max(1) as f64,
             outside as f64 / all.max(1) as f64,
         )
+    }
+
+    /// How far the top face reaches along the fit's `axis` from its front side, from the
+    /// silhouette: where the camera sees the top, the silhouette's far boundary is the top's
+    /// far edge, so the rays of the mask's boundary pixels meet the plane of the top there;
+    /// the rays of the rest of the boundary (the sides, the foot) meet it nearer the camera.
+    /// The far ones (95th percentile) give the reach; None when too few rays meet the plane.
+    fn top_reach(&self, fit: &Fit, axis: usize, camera: [f64; 3]) -> Option<f64> {
+        let (c, s) = (fit.angle.cos(), fit.angle.sin());
+        let (dir, across) = if axis == 0 {
+            ([c, s], [-s, c])
+        } else {
+            ([-s, c], [c, s])
+        };
+        let dot = |a: [f64; 2], b: [f64; 2]| a[0] * b[0] + a[1] * b[1];
+        let away = dot([fit.centre[0] - camera[0], fit.centre[1] - camera[1]], dir);
+        let sign = if away >= 0.0 { 1.0 } else { -1.0 };
+        let front = sign * dot(fit.centre, dir) - 0.5 * fit.extents[axis];
+        let (mid, half) = (dot(fit.centre, across), 0.5 * fit.extents[1 - axis]);
+        let top =
+            Plane::from_normal_point(self.plane.n, self.plane.camera([0.0, 0.0, fit.extents[2]]))?;
+        let m = self.frame.mask;
+        let inside = |u: i64, v: i64| {
+            u >= 0
+                && v >= 0
+                && u < m.width as i64
+                && v < m.height as i64
+                && m.get(u as u32, v as u32)
+        };
+        let mut reach = Vec::new();
+        for v in 0..m.height {
+            for u in 0..m.width {
+                let (x, y) = (u as i64, v as i64);
+                if !m.get(u, v)
+                    || [(1, 0), (-1, 0), (0, 1), (0, -1)]
+                        .iter()
+                        .all(|(dx, dy)| inside(x + dx, y + dy))
+                {
+                    continue;
+                }
+                let Some(q) = self.frame.view.ray_on_plane(u, v, &top) else {
+                    continue;
+                };
+                let l = self.plane.local(&q);
+                // Beside the footprint: a ray grazing the top's plane far from the object.
+                if (dot([l[0], l[1]], across) - mid).abs() > half + 0.01 {
+                    continue;
+                }
+                reach.push(sign * dot([l[0], l[1]], dir) - front);
+            }
+        }
+        (reach.len() >= 10).then(|| quantile(&mut reach, 0.99))
     }
 
     /// Share of `fit`'s surface samples projecting outside the prompt box (grown by its
@@ -377,21 +429,38 @@ fn hidden_extent(
     let partial = ev.frame.mask.touches_border();
     let base_free = ev.in_free_space(&fit.with_depth(axis, start, camera), Some(band));
     let limit = 4.0 * across.max(seen).max(fit.extents[2]);
+    // Whether the fit at depth `d` enters seen free space or leaves the prompt box; None
+    // when its far edge leaves the image (the view cannot bound it).
+    let refuted = |d: f64| -> Option<bool> {
+        let trial = fit.with_depth(axis, d, camera);
+        let (free, out_of_view) = ev.free_space(&trial, Some(band));
+        (out_of_view <= 0.1)
+            .then(|| free > base_free + FREE_SPACE_STEP || ev.outside_box(&trial) > OUTSIDE_BOX)
+    };
     let mut bound = None;
     let mut d = start;
     while d < limit && !partial {
         let next = d * 1.05 + 0.001;
-        let trial = fit.with_depth(axis, next, camera);
-        let (free, out_of_view) = ev.free_space(&trial, Some(band));
-        if out_of_view > 0.1 {
-            // The far edge leaves the image: the view cannot bound it.
-            break;
+        match refuted(next) {
+            None => break,
+            Some(true) => {
+                // The bound lies between the last depth allowed and the first refuted:
+                // halve the step down to a millimetre, so that a pixel more or less of the
+                // mask moves the bound by as much and not by a whole step.
+                let (mut ok, mut bad) = (d, next);
+                while bad - ok > 0.001 {
+                    let mid = 0.5 * (ok + bad);
+                    if refuted(mid) == Some(false) {
+                        ok = mid;
+                    } else {
+                        bad = mid;
+                    }
+                }
+                bound = Some(ok);
+                break;
+            }
+            Some(false) => d = next,
         }
-        if free > base_free + FREE_SPACE_STEP || ev.outside_box(&trial) > OUTSIDE_BOX {
-            bound = Some(d);
-            break;
-        }
-        d = next;
     }
     let top_seen = camera[2] > fit.extents[2] + 0.02;
     let (chosen, from) = if round_label(label) && fit.kind != PrimitiveKind::Box {
@@ -399,8 +468,11 @@ fn hidden_extent(
     } else if fit.kind == PrimitiveKind::UprightCylinder {
         // The ellipse's own depth, from the curvature of the visible arc.
         (fit.extents[axis], HiddenFrom::Fit)
-    } else if top_seen && bound.is_some() && fit.kind == PrimitiveKind::Box {
-        (bound.unwrap_or(seen), HiddenFrom::Silhouette)
+    } else if let Some(reach) = (top_seen && fit.kind == PrimitiveKind::Box)
+        .then(|| ev.top_reach(fit, axis, camera))
+        .flatten()
+    {
+        (reach, HiddenFrom::Silhouette)
     } else {
         (fit.extents[axis], HiddenFrom::Unknown)
     };
