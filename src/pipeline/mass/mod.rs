@@ -391,9 +391,25 @@ mod tests {
             "pear",
             "plum",
             "strawberry",
+            "avocado",
+            "carrot",
+            "cucumber",
+            "dinosaur toy",
+            "toy airplane",
+            "kitchen timer",
         ] {
             assert!(label_warning(Some(label)).is_none(), "{label}");
             assert!(prior_for(label).1.is_some(), "{label}");
+        }
+        // Contents in their usual container.
+        for label in [
+            "toothpaste",
+            "body wash",
+            "hand cream",
+            "mouthwash",
+            "shower gel",
+        ] {
+            assert!(label_warning(Some(label)).is_none(), "{label}");
         }
         // The racquetball's prior gives the regulation ball: 57 mm, about 40 g.
         let (p, _) = prior_for("racquetball");

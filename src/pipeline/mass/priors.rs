@@ -85,6 +85,12 @@ pub const PRIORS: &[Prior] = &[
     // i.e. juice of 1.03–1.06 g/cm³ (sucrose solution tables) in cells with a few per cent
     // of intercellular air: about as dense as water.
     p!(&["peach", "nectarine", "apricot", "plum", "pear", "cherry", "strawberry", "grape", "kiwi", "mango"], "fruit flesh", 1000.0, 1.0, 1.2),
+    // Avocado: 73% water with 15% fat (0.92 g/cm³) around a seed (USDA): about water.
+    p!(&["avocado"], "fruit flesh and seed", 1000.0, 1.0, 1.2),
+    // Carrots and parsnips sink (about 1.04 g/cm³); cucumbers and courgettes, 95% water with
+    // a little air, float (about 0.96) (FAO/INFOODS Density Database v2).
+    p!(&["carrot", "parsnip"], "root vegetable", 1040.0, 1.0, 1.15),
+    p!(&["cucumber", "zucchini", "courgette"], "vegetable", 960.0, 1.0, 1.15),
     // Potatoes sink: about 1.08 g/cm³.
     p!(&["potato"], "potato", 1080.0, 1.0, 1.15),
     p!(&["egg"], "egg", 1030.0, 1.0, 1.1),
@@ -219,6 +225,12 @@ pub const PRIORS: &[Prior] = &[
     p!(&["toy car", "die cast car", "model car"], "zinc alloy and plastic", 770.0, 1.0, 1.6),
     // 0.1 kg 15 cm action figure in a 15 x 6 x 4 cm envelope (0.36 L).
     p!(&["action figure", "figurine", "doll"], "plastic", 280.0, 1.0, 1.8),
+    // A toy of unknown kind: moulded plastic, mostly hollow or open (a 60 g vinyl animal of
+    // 12 x 5 x 8 cm, 0.48 L: 125 kg/m³; a solid figure is denser, hence the spread).
+    p!(&["toy", "toy animal", "animal toy", "toy figure"], "moulded plastic", 1040.0, 0.15, 2.2),
+    // 0.1 kg mechanical kitchen timer, 7 x 7 x 5.5 cm (0.27 L); 0.25 kg alarm clock,
+    // 12 x 6 x 11 cm (0.8 L).
+    p!(&["timer", "kitchen timer", "clock", "alarm clock"], "plastic case and mechanism", 340.0, 1.0, 1.7),
     // 80 g 57 mm puzzle cube (185 cm³).
     p!(&["rubik", "rubiks cube", "puzzle cube"], "ABS", 430.0, 1.0, 1.3),
 
@@ -353,7 +365,9 @@ pub struct Contents {
 /// 1030–1050; milk 1030; vegetable oil 920; vinegar 1010; liquid soap, shampoo and dish
 /// detergent 1010–1050; household bleach (5–8% hypochlorite) 1080–1110; prepared mustard
 /// 1050–1100; ketchup 1100–1150; mayonnaise ~910; honey ~1420; syrup ~1330; soups and
-/// canned vegetables in brine 1020–1060 (FAO/INFOODS; manufacturers' safety data sheets).
+/// canned vegetables in brine 1020–1060 (FAO/INFOODS; manufacturers' safety data sheets);
+/// body wash, hand cream and mouthwash 1000–1060, toothpaste (specific gravity) 1.3–1.6
+/// (manufacturers' safety data sheets).
 /// Crackers and biscuits have no handbook value: a typical 250 g box of crackers
 /// (16 x 6 x 21 cm, 2 L; the table's prior below) holds them at 125 kg/m³ of the box, so at
 /// the boxes' 88% fill about 145 kg/m³, with a wide spread (wafers and cookies pack denser).
@@ -374,7 +388,8 @@ pub const CONTENTS: &[Contents] = &[
     Contents { words: &["milk"], name: "milk", density_kg_m3: 1030.0, usual: "carton", spread: 1.05 },
     Contents { words: &["oil"], name: "vegetable oil", density_kg_m3: 920.0, usual: "bottle", spread: 1.05 },
     Contents { words: &["vinegar"], name: "vinegar", density_kg_m3: 1010.0, usual: "bottle", spread: 1.05 },
-    Contents { words: &["bleach", "cleanser", "cleaner", "detergent", "soap", "shampoo", "conditioner", "lotion"], name: "household liquid", density_kg_m3: 1060.0, usual: "bottle", spread: 1.1 },
+    Contents { words: &["bleach", "cleanser", "cleaner", "detergent", "soap", "shampoo", "conditioner", "lotion", "wash", "mouthwash", "cream", "gel"], name: "household liquid", density_kg_m3: 1060.0, usual: "bottle", spread: 1.1 },
+    Contents { words: &["toothpaste"], name: "toothpaste", density_kg_m3: 1400.0, usual: "tube", spread: 1.15 },
     Contents { words: &["mustard"], name: "prepared mustard", density_kg_m3: 1075.0, usual: "bottle", spread: 1.08 },
     Contents { words: &["ketchup", "sauce", "dressing"], name: "sauce", density_kg_m3: 1100.0, usual: "bottle", spread: 1.08 },
     Contents { words: &["mayonnaise", "mayo"], name: "mayonnaise", density_kg_m3: 910.0, usual: "jar", spread: 1.05 },
