@@ -398,3 +398,21 @@ fn a_box_seen_over_its_top_is_as_deep_as_the_top_reaches() {
     let e = sorted_size(&r);
     assert!((e[0] / 0.176 - 1.0).abs() < 0.05, "{e:?}");
 }
+
+#[test]
+fn a_tin_of_luncheon_meat_is_a_box_and_not_a_can() {
+    // Frame 0 of the real tabletop folder: a tin of potted meat (YCB 010, 10.0 x 8.4 x
+    // 5.2 cm), lying among cans. "Can" read as round: it was fitted as an upright cylinder
+    // as deep as it is wide, 9.0 x 8.4 x 7.3 cm. Luncheon meat comes in rectangular tins:
+    // the label now names a box, and the box's top gives its depth.
+    let tmp = crate::common::TempDir::new("clutter-meat");
+    let cap = tabletop(tmp.path(), 0);
+    let r = replay(&cap, "potted meat can", [25.0, 262.0, 120.0, 352.0]);
+    let p = r.summary.primitive.as_ref().expect("a primitive");
+    assert_eq!(p.kind, physquant::contracts::PrimitiveKind::Box, "{p:?}");
+    let e = sorted_size(&r);
+    for (got, want) in e.iter().zip([0.100, 0.084, 0.052]) {
+        // Measured: 9.7 x 8.4 x 5.1 cm.
+        assert!((got / want - 1.0).abs() < 0.12, "{e:?}");
+    }
+}

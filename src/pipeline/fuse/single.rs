@@ -16,7 +16,7 @@
 
 use nalgebra::{Isometry3, Point3, Vector3};
 
-use super::primitive::{choose, fit_all, hint_from_label, thinner_than_seen, Fit};
+use super::primitive::{choose, fit_all, hint_from_label, thinner_than_seen, Fit, RECTANGULAR};
 use super::{FuseError, FuseFrame};
 use crate::contracts::stages::{HiddenExtent, HiddenFrom, RefusedFit};
 use crate::contracts::{FuseMethod, Fused, Primitive, PrimitiveKind};
@@ -38,9 +38,9 @@ const ROUND: &[&str] = &[
 
 fn round_label(label: Option<&str>) -> bool {
     label.is_some_and(|l| {
-        crate::pipeline::words::words(l)
-            .iter()
-            .any(|w| ROUND.contains(&w.as_str()))
+        let words = crate::pipeline::words::words(l);
+        words.iter().any(|w| ROUND.contains(&w.as_str()))
+            && !words.iter().any(|w| RECTANGULAR.contains(&w.as_str()))
     })
 }
 
@@ -463,16 +463,23 @@ fn hidden_extent(
         }
     }
     let top_seen = camera[2] > fit.extents[2] + 0.02;
+    // The object is as wide as it gets up to its top (a box's lid, not a bottle's cap): the
+    // top's far edge is the far side's.
+    let flat_top = band.1 > 0.95 * fit.extents[2];
     let (chosen, from) = if round_label(label) && fit.kind != PrimitiveKind::Box {
         (across, HiddenFrom::LabelShape)
     } else if fit.kind == PrimitiveKind::UprightCylinder {
         // The ellipse's own depth, from the curvature of the visible arc.
         (fit.extents[axis], HiddenFrom::Fit)
-    } else if let Some(reach) = (top_seen && fit.kind == PrimitiveKind::Box)
+    } else if let Some(reach) = (top_seen && flat_top && fit.kind == PrimitiveKind::Box)
         .then(|| ev.top_reach(fit, axis, camera))
         .flatten()
     {
         (reach, HiddenFrom::Silhouette)
+    } else if let (true, Some(b), PrimitiveKind::Box) = (top_seen, bound, fit.kind) {
+        // A top narrower than the body: the free space beside and behind the body's widest
+        // part bounds it.
+        (b, HiddenFrom::Silhouette)
     } else {
         (fit.extents[axis], HiddenFrom::Unknown)
     };
@@ -601,7 +608,13 @@ mod tests {
         for l in ["two mugs", "drinking glasses", "Coffee-Cups", "jars"] {
             assert!(round_label(Some(l)), "{l}");
         }
-        for l in ["boxes", "bus", "canvas"] {
+        for l in [
+            "boxes",
+            "bus",
+            "canvas",
+            "potted meat can",
+            "tin of sardines",
+        ] {
             assert!(!round_label(Some(l)), "{l}");
         }
     }

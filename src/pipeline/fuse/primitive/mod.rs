@@ -247,16 +247,15 @@ pub fn fit_all(points: &[[f64; 3]], camera: [f64; 3]) -> Vec<Fit> {
     fits
 }
 
+/// Words of things sold in rectangular tins, whatever the container's word says ("potted
+/// meat can", "tin of sardines"): luncheon meat, corned beef and sardines come in rounded
+/// rectangular tins.
+pub const RECTANGULAR: &[&str] = &["meat", "spam", "sardine", "corned"];
+
 /// The shape a label names, if any ("soup can" → upright cylinder, "ball" → sphere).
 pub fn hint_from_label(label: &str) -> Option<PrimitiveKind> {
-    let l = label.to_lowercase();
-    let has = |words: &[&str]| {
-        l.split(|c: char| !c.is_alphanumeric()).any(|w| {
-            words
-                .iter()
-                .any(|k| w == *k || w.strip_suffix('s') == Some(k))
-        })
-    };
+    let words = crate::pipeline::words::words(label);
+    let has = |keys: &[&str]| words.iter().any(|w| keys.contains(&w.as_str()));
     if has(&[
         "ball",
         "sphere",
@@ -267,6 +266,8 @@ pub fn hint_from_label(label: &str) -> Option<PrimitiveKind> {
         "grapefruit",
     ]) {
         Some(PrimitiveKind::Sphere)
+    } else if has(RECTANGULAR) {
+        Some(PrimitiveKind::Box)
     } else if has(&[
         "can", "tin", "jar", "mug", "cup", "glass", "tumbler", "canister", "shaker", "bottle",
         "jug", "vase",
@@ -676,5 +677,13 @@ mod tests {
             Some(PrimitiveKind::UprightCylinder)
         );
         assert_eq!(hint_from_label("banana"), None);
+        // Plurals read through the one reading of words ("glasses" is not "glasse").
+        assert_eq!(
+            hint_from_label("drinking glasses"),
+            Some(PrimitiveKind::UprightCylinder)
+        );
+        // Luncheon meat and sardines come in rectangular tins.
+        assert_eq!(hint_from_label("potted meat can"), Some(PrimitiveKind::Box));
+        assert_eq!(hint_from_label("tin of sardines"), Some(PrimitiveKind::Box));
     }
 }
