@@ -120,18 +120,12 @@ impl Evidence<'_> {
     /// silhouette: where the camera sees the top, the silhouette's far boundary is the top's
     /// far edge, so the rays of the mask's boundary pixels meet the plane of the top there;
     /// the rays of the rest of the boundary (the sides, the foot) meet it nearer the camera.
-    /// The far ones (95th percentile) give the reach; None when too few rays meet the plane.
+    /// The far ones (99th percentile) give the reach; None when too few rays meet the plane.
     fn top_reach(&self, fit: &Fit, axis: usize, camera: [f64; 3]) -> Option<f64> {
-        let (c, s) = (fit.angle.cos(), fit.angle.sin());
-        let (dir, across) = if axis == 0 {
-            ([c, s], [-s, c])
-        } else {
-            ([-s, c], [c, s])
-        };
+        let dir = fit.away_along(axis, camera);
+        let across = [-dir[1], dir[0]];
         let dot = |a: [f64; 2], b: [f64; 2]| a[0] * b[0] + a[1] * b[1];
-        let away = dot([fit.centre[0] - camera[0], fit.centre[1] - camera[1]], dir);
-        let sign = if away >= 0.0 { 1.0 } else { -1.0 };
-        let front = sign * dot(fit.centre, dir) - 0.5 * fit.extents[axis];
+        let front = dot(fit.centre, dir) - 0.5 * fit.extents[axis];
         let (mid, half) = (dot(fit.centre, across), 0.5 * fit.extents[1 - axis]);
         let top =
             Plane::from_normal_point(self.plane.n, self.plane.camera([0.0, 0.0, fit.extents[2]]))?;
@@ -162,7 +156,7 @@ impl Evidence<'_> {
                 if (dot([l[0], l[1]], across) - mid).abs() > half + 0.01 {
                     continue;
                 }
-                reach.push(sign * dot([l[0], l[1]], dir) - front);
+                reach.push(dot([l[0], l[1]], dir) - front);
             }
         }
         (reach.len() >= 10).then(|| quantile(&mut reach, 0.99))

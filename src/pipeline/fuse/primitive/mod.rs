@@ -164,17 +164,9 @@ impl Fit {
     /// `camera` (plane frame) kept in place: how deep the unseen back reaches.
     pub fn with_depth(&self, axis: usize, d: f64, camera: [f64; 3]) -> Fit {
         let mut f = self.clone();
-        let (c, s) = (self.angle.cos(), self.angle.sin());
-        let dir = if axis == 0 { [c, s] } else { [-s, c] };
-        // Away from the camera along the axis.
-        let to_obj = [self.centre[0] - camera[0], self.centre[1] - camera[1]];
-        let sign = if to_obj[0] * dir[0] + to_obj[1] * dir[1] >= 0.0 {
-            1.0
-        } else {
-            -1.0
-        };
+        let dir = self.away_along(axis, camera);
         let old = self.extents[axis];
-        let shift = 0.5 * (d - old) * sign;
+        let shift = 0.5 * (d - old);
         f.centre = [
             self.centre[0] + dir[0] * shift,
             self.centre[1] + dir[1] * shift,
@@ -187,11 +179,11 @@ impl Fit {
                 let front = self
                     .hull
                     .iter()
-                    .map(|p| sign * (p[0] * dir[0] + p[1] * dir[1]))
+                    .map(|p| p[0] * dir[0] + p[1] * dir[1])
                     .fold(f64::INFINITY, f64::min);
                 for p in &mut f.hull {
-                    let along = sign * (p[0] * dir[0] + p[1] * dir[1]);
-                    let extra = (along - front) * (ratio - 1.0) * sign;
+                    let along = p[0] * dir[0] + p[1] * dir[1];
+                    let extra = (along - front) * (ratio - 1.0);
                     p[0] += dir[0] * extra;
                     p[1] += dir[1] * extra;
                 }
@@ -219,6 +211,19 @@ impl Fit {
             }
         }
         f
+    }
+
+    /// The unit direction of `axis` (0 or 1, plane frame) that points away from `camera`:
+    /// the way the unseen back lies.
+    pub fn away_along(&self, axis: usize, camera: [f64; 3]) -> [f64; 2] {
+        let (c, s) = (self.angle.cos(), self.angle.sin());
+        let dir = if axis == 0 { [c, s] } else { [-s, c] };
+        let to_obj = [self.centre[0] - camera[0], self.centre[1] - camera[1]];
+        if to_obj[0] * dir[0] + to_obj[1] * dir[1] >= 0.0 {
+            dir
+        } else {
+            [-dir[0], -dir[1]]
+        }
     }
 
     /// A point in the fit's own frame: centred on the footprint, x along `angle`.
