@@ -416,3 +416,25 @@ fn a_tin_of_luncheon_meat_is_a_box_and_not_a_can() {
         assert!((got / want - 1.0).abs() < 0.12, "{e:?}");
     }
 }
+
+#[test]
+fn an_oval_bottle_is_bounded_by_its_rounded_back_not_a_boxs_corners() {
+    // Frame 0 of the real tabletop folder: a mustard bottle (YCB 006, 19.0 x 9.6 x 5.8 cm,
+    // oval) seen over a corner of its broad face. Fitted as a free hull, its hidden depth
+    // was bounded where the hull's back corners entered the free space beside the bottle:
+    // 3.8 cm. A bottle is round about the vertical, so its back is probed with the ellipse
+    // inside the footprint, and it is an upright (elliptic) cylinder.
+    let tmp = crate::common::TempDir::new("clutter-mustard");
+    let cap = tabletop(tmp.path(), 0);
+    let r = replay(&cap, "mustard bottle", [253.0, 43.0, 315.0, 157.0]);
+    let p = r.summary.primitive.as_ref().expect("a primitive");
+    assert_eq!(
+        p.kind,
+        physquant::contracts::PrimitiveKind::UprightCylinder,
+        "{p:?}"
+    );
+    let e = sorted_size(&r);
+    // Measured: 18.6 x 8.9 x 5.1 cm.
+    assert!((e[0] / 0.190 - 1.0).abs() < 0.05, "{e:?}");
+    assert!((e[2] / 0.058 - 1.0).abs() < 0.15, "{e:?}");
+}

@@ -421,12 +421,20 @@ fn hidden_extent(
     // An object cut by the image edge: its far edge may be outside the view and its prompt
     // box clipped by the edge, so neither bounds it.
     let partial = ev.frame.mask.touches_border();
-    let base_free = ev.in_free_space(&fit.with_depth(axis, start, camera), Some(band));
+    // A round thing's back is rounded: a box's back corners would enter the free space
+    // beside it, so its bound is probed with the elliptic footprint inside the fit's.
+    let round = round_label(label);
+    let probe = if round && fit.kind != PrimitiveKind::UprightCylinder {
+        elliptic(fit)
+    } else {
+        fit.clone()
+    };
+    let base_free = ev.in_free_space(&probe.with_depth(axis, start, camera), Some(band));
     let limit = 4.0 * across.max(seen).max(fit.extents[2]);
     // Whether the fit at depth `d` enters seen free space or leaves the prompt box; None
     // when its far edge leaves the image (the view cannot bound it).
     let refuted = |d: f64| -> Option<bool> {
-        let trial = fit.with_depth(axis, d, camera);
+        let trial = probe.with_depth(axis, d, camera);
         let (free, out_of_view) = ev.free_space(&trial, Some(band));
         (out_of_view <= 0.1)
             .then(|| free > base_free + FREE_SPACE_STEP || ev.outside_box(&trial) > OUTSIDE_BOX)
@@ -460,7 +468,7 @@ fn hidden_extent(
     // The object is as wide as it gets up to its top (a box's lid, not a bottle's cap): the
     // top's far edge is the far side's.
     let flat_top = band.1 > 0.95 * fit.extents[2];
-    let (chosen, from) = if round_label(label) && fit.kind != PrimitiveKind::Box {
+    let (chosen, from) = if round {
         (across, HiddenFrom::LabelShape)
     } else if fit.kind == PrimitiveKind::UprightCylinder {
         // The ellipse's own depth, from the curvature of the visible arc.
@@ -479,8 +487,8 @@ fn hidden_extent(
     };
     let hi = bound.unwrap_or(f64::INFINITY);
     let chosen = chosen.clamp(seen, hi.max(seen));
-    let out = fit.with_depth(axis, chosen, camera);
-    let volume_at = |d: f64| fit.with_depth(axis, d.max(0.002), camera).volume_m3;
+    let out = probe.with_depth(axis, chosen, camera);
+    let volume_at = |d: f64| probe.with_depth(axis, d.max(0.002), camera).volume_m3;
     let range = match from {
         HiddenFrom::Silhouette => [volume_at(0.85 * chosen), volume_at(chosen * 1.05)],
         HiddenFrom::LabelShape => [
@@ -505,6 +513,15 @@ fn hidden_extent(
     };
     let v = out.volume_m3;
     (out, Some(record), Some([range[0].min(v), range[1].max(v)]))
+}
+
+/// The upright elliptic cylinder inscribed in a fit's footprint (resized to its own
+/// extent, which works out its volume and surface).
+fn elliptic(fit: &Fit) -> Fit {
+    let mut e = fit.clone();
+    e.kind = PrimitiveKind::UprightCylinder;
+    e.hull.clear();
+    e.with_depth(0, fit.extents[0], [0.0; 3])
 }
 
 /// The band of heights (plane frame) at the top of where the object is as wide across the
