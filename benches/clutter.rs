@@ -11,21 +11,38 @@
 //! Goals: IoU >= 0.85 for every target; median size error <= 5% (objects cut by the image
 //! edge are judged by IoU only: their size cannot be seen); nothing larger than its prompt
 //! box allows. Exits 1 when a goal is missed.
+//!
+//! `cargo bench --bench clutter -- --frames 10` renders each scene as ten posed frames along
+//! a 29° arc (a wrist camera's pass, every view on one side of the objects) and replays those.
 
 mod common;
 
 use std::time::Instant;
 
 use physquant::capture::{Capture, CaptureOptions};
-use physquant::contracts::TargetHint;
+use physquant::contracts::{FuseMethod, TargetHint};
 use physquant::geometry::median;
 use physquant::pipeline::{self, ReplaySettings};
 use physquant::synth::clutter::{self, ClutterRow};
 
 fn main() {
-    let dir = common::data_dir().join("clutter");
+    let args: Vec<String> = std::env::args().collect();
+    let frames = args
+        .iter()
+        .position(|a| a == "--frames")
+        .map(|i| {
+            args.get(i + 1)
+                .and_then(|v| v.parse::<usize>().ok())
+                .expect("--frames takes a number of frames")
+        })
+        .unwrap_or(1);
+    let dir = if frames == 1 {
+        common::data_dir().join("clutter")
+    } else {
+        common::data_dir().join(format!("clutter_{frames}_frames"))
+    };
     let started = Instant::now();
-    let manifest = clutter::write_suite(&dir, 1, &mut |_, _, _| {}).expect("clutter suite");
+    let manifest = clutter::write_suite(&dir, frames, &mut |_, _, _| {}).expect("clutter suite");
     eprintln!(
         "rendered the suite in {:.1} s",
         started.elapsed().as_secs_f64()
@@ -100,7 +117,24 @@ fn main() {
         // The box back-projected at the object's far depth, with the margin the method uses.
         let bounded = match (&size, replay.fused.as_ref()) {
             (Some(g), Some(f)) => {
-                let far = f.points.iter().map(|p| p[2] as f64).fold(0.0f64, f64::max);
+                // Carving's points are in the world frame: the first frame's camera sees them.
+                let camera_from_world = match f.method {
+                    FuseMethod::VoxelCarving | FuseMethod::SilhouetteCarving => cap
+                        .load_frame(0)
+                        .ok()
+                        .and_then(|fr| fr.world_from_camera)
+                        .map(|w| w.inverse()),
+                    _ => None,
+                }
+                .unwrap_or_else(nalgebra::Isometry3::identity);
+                let far = f
+                    .points
+                    .iter()
+                    .map(|p| {
+                        let q = nalgebra::Point3::new(p[0] as f64, p[1] as f64, p[2] as f64);
+                        (camera_from_world * q).z
+                    })
+                    .fold(0.0f64, f64::max);
                 let r = row.roi;
                 let fx = clutter::intrinsics().fx;
                 let allowed = ((r[2] - r[0]) / fx).hypot((r[3] - r[1]) / fx) * far * 1.1 + 0.01;

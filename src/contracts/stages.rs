@@ -88,6 +88,9 @@ named_enum! {
         /// Carving by silhouettes alone (depth unusable).
         SilhouetteCarving = "silhouette_carving",
         SingleView = "single_view",
+        /// Posed views all on one side of the object: the prompt view's primitive, fitted to
+        /// every view's points inside the carved hull and no larger than the hull.
+        PrimitiveInHull = "primitive_in_hull",
     }
 }
 

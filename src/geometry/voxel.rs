@@ -33,6 +33,28 @@ impl VoxelGrid {
             + Vector3::from(self.axes[2]) * ((k as f64 + 0.5) * s)
     }
 
+    /// Whether an occupied voxel lies within `margin` voxels of world point `p`.
+    pub fn holds(&self, p: &Vector3<f64>, margin: usize) -> bool {
+        let d = p - Vector3::from(self.origin);
+        let idx = |a: usize| (d.dot(&Vector3::from(self.axes[a])) / self.voxel_m).floor();
+        let (i, j, k) = (idx(0), idx(1), idx(2));
+        let m = margin as f64;
+        let range = |c: f64, n: usize| {
+            let lo = (c - m).max(0.0);
+            let hi = (c + m).min(n as f64 - 1.0);
+            (lo <= hi).then_some(lo as usize..=hi as usize)
+        };
+        let (Some(ri), Some(rj), Some(rk)) = (
+            range(i, self.dims[0]),
+            range(j, self.dims[1]),
+            range(k, self.dims[2]),
+        ) else {
+            return false;
+        };
+        rk.into_iter()
+            .any(|k| rj.clone().any(|j| ri.clone().any(|i| self.get(i, j, k))))
+    }
+
     pub fn count(&self) -> usize {
         self.occupied.iter().filter(|b| **b).count()
     }
@@ -111,5 +133,33 @@ impl VoxelGrid {
                 }
             }
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn a_grid_holds_the_points_near_its_occupied_voxels_only() {
+        // A 4 x 4 x 4 grid of 1 cm voxels at (1, 0, 0), with voxel (1, 2, 3) occupied.
+        let mut g = VoxelGrid {
+            origin: [1.0, 0.0, 0.0],
+            axes: [[1.0, 0.0, 0.0], [0.0, 1.0, 0.0], [0.0, 0.0, 1.0]],
+            voxel_m: 0.01,
+            dims: [4, 4, 4],
+            occupied: vec![false; 64],
+        };
+        let i = g.index(1, 2, 3);
+        g.occupied[i] = true;
+        let inside = Vector3::new(1.015, 0.025, 0.035);
+        assert!(g.holds(&inside, 0));
+        // One voxel away: held with a margin of one, not without.
+        let beside = Vector3::new(1.025, 0.025, 0.035);
+        assert!(!g.holds(&beside, 0));
+        assert!(g.holds(&beside, 1));
+        // Outside the grid altogether.
+        assert!(!g.holds(&Vector3::new(0.5, 0.025, 0.035), 1));
+        assert!(!g.holds(&Vector3::new(1.015, 0.025, 0.5), 1));
     }
 }

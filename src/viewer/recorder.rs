@@ -67,7 +67,11 @@ impl Recorder for ViewerRecorder {
             self.viewer.object_primitive(p)?;
             self.viewer.object_free_space(p)?;
         }
-        let posed = fused.method != FuseMethod::SingleView;
+        // Carving's points and grid are in the world frame; a primitive's in its view's.
+        let posed = matches!(
+            fused.method,
+            FuseMethod::VoxelCarving | FuseMethod::SilhouetteCarving
+        );
         self.viewer.world_axes(posed)?;
         if let (Some(grid), true) = (&fused.grid, posed) {
             let label = format!(

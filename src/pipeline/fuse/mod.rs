@@ -5,7 +5,11 @@
 //! that see it, it falls outside the object's mask (silhouette) or in front of the measured
 //! depth (free space). Depth carving is skipped in frames whose depth passes through the
 //! object. The envelope is the carved volume with the holes of each horizontal slice filled
-//! (the cavity of a cup counts, as it does for the density priors).
+//! (the cavity of a cup counts, as it does for the density priors). When the posed views all
+//! stand on one side of the object (the largest gap between their azimuths about the plane's
+//! normal exceeds half a turn), no silhouette bounds its back: the single-view primitive of
+//! the prompt view, fitted to the points of every view inside the carved hull and no larger
+//! than the hull, is the estimate instead.
 //!
 //! Without poses, a single view is used: the object's points in the support-plane frame give
 //! its footprint and height, and a shape prior chosen from the footprint (box, cylinder or
@@ -20,7 +24,9 @@ use nalgebra::Isometry3;
 use rayon::prelude::*;
 
 use super::detect::DepthView;
-use crate::contracts::{FrameOutput, Fused, RgbdFrame, WarningCode, WarningStage, Warnings};
+use crate::contracts::{
+    FrameOutput, FuseMethod, Fused, RgbdFrame, WarningCode, WarningStage, Warnings,
+};
 use crate::geometry::{Mask, Plane};
 
 /// One frame's contribution.
@@ -74,10 +80,75 @@ pub fn fuse(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fused, Fuse
         .filter(|f| f.world_from_camera.is_some())
         .collect();
     if posed.len() >= 3 {
-        carve::carve(&posed)
+        let carved = carve::carve(&posed)?;
+        let depth_seen = posed.iter().any(|f| !f.through_object);
+        if depth_seen && largest_view_gap(&carved, &posed).is_some_and(|g| g > std::f64::consts::PI)
+        {
+            // Every view faces one side: no silhouette bounds the back, and the carved hull
+            // runs back to the grid's edge. The prompt view's primitive completes the back
+            // (the label's shape, the free space it sees), fitted to what every view sees
+            // inside the carved hull. (Where depth passes through the object in every view,
+            // the silhouettes alone are what there is.)
+            let hull = carved.grid.as_ref().ok_or(FuseError::CarvingFailed)?;
+            if let Ok(single) = single::within_hull(frames, label, hull) {
+                return Ok(within_carve(single, &carved));
+            }
+        }
+        Ok(carved)
     } else {
         single::single_view(frames, label)
     }
+}
+
+/// The largest angle about the support plane's normal between the directions from the
+/// object to consecutive cameras (radians): 2π for one view, below π when the views stand
+/// on every side of it. None without points.
+fn largest_view_gap(carved: &Fused, posed: &[&FuseFrame<'_>]) -> Option<f64> {
+    if carved.points.is_empty() {
+        return None;
+    }
+    let n = carved.points.len() as f64;
+    let centre = carved
+        .points
+        .iter()
+        .fold(nalgebra::Vector3::zeros(), |a, p| {
+            a + nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) / n
+        });
+    let (u, v, _) = carved.plane.basis();
+    let mut az: Vec<f64> = posed
+        .iter()
+        .filter_map(|f| f.world_from_camera.as_ref())
+        .map(|wc| {
+            let d = wc.translation.vector - centre;
+            d.dot(&v).atan2(d.dot(&u))
+        })
+        .collect();
+    az.sort_by(f64::total_cmp);
+    let wrap = az.first()? + std::f64::consts::TAU - az.last()?;
+    Some(az.windows(2).map(|w| w[1] - w[0]).fold(wrap, f64::max))
+}
+
+/// A single view's estimate held inside the carved hull of all views: its volume no more
+/// than the hull's (every view's silhouette and free space bound the object).
+fn within_carve(mut single: Fused, carved: &Fused) -> Fused {
+    let hull = carved
+        .carved_volume_m3
+        .unwrap_or(carved.volume_m3)
+        .max(carved.volume_m3);
+    if single.volume_m3 > hull {
+        let k = hull / single.volume_m3;
+        single.volume_m3 = hull;
+        single.surface_m2 *= k.powf(2.0 / 3.0);
+    }
+    if let Some(r) = single.volume_range_m3.as_mut() {
+        r[1] = r[1].min(hull).max(single.volume_m3);
+        r[0] = r[0].min(single.volume_m3);
+    }
+    single.method = FuseMethod::PrimitiveInHull;
+    single.carved_volume_m3 = Some(hull);
+    single.views = carved.views;
+    single.dropped_frames = carved.dropped_frames.clone();
+    single
 }
 
 /// What each frame with a detection contributes.

@@ -236,17 +236,23 @@ pub fn measure(
     label: Option<&str>,
     grid: Grid,
 ) -> Result<Fused, FuseError> {
-    // The frame the user's prompt was drawn on (the first) when there is one: in other
-    // frames of an unposed capture the same box may hold something else. Else the frame that
-    // sees most of the object.
-    let usable = || frames.iter().filter(|f| !f.through_object);
-    let f = usable()
-        .find(|f| f.user_prompt && f.mask.count() >= 30)
-        .or_else(|| usable().max_by_key(|f| f.mask.count()))
-        .or_else(|| frames.iter().max_by_key(|f| f.mask.count()))
-        .ok_or(FuseError::NoFrame)?;
-    let plane = f.plane;
-    let (u0, v0, n) = plane.basis();
+    measure_in(frames, label, grid, None)
+}
+
+/// The single-view shape of the prompt view, fitted to the points of every posed view that
+/// fall inside `hull` (the carved hull of all views, world frame): what the other views see
+/// of the object's sides widens what the prompt view's fit must hold.
+pub fn within_hull(
+    frames: &[FuseFrame<'_>],
+    label: Option<&str>,
+    hull: &VoxelGrid,
+) -> Result<Fused, FuseError> {
+    measure_in(frames, label, Grid::Voxels, Some(hull))
+}
+
+/// The object's points of one view (camera frame): the mask's inner pixels with depth, its
+/// outer ring and flying pixels left out.
+fn view_points(f: &FuseFrame<'_>) -> Vec<Vector3<f64>> {
     // The silhouette's outer pixel ring is where sensors mix foreground and background
     // ("flying pixels" that smear the footprint backwards): it is left out.
     let inner = f.mask.erode(1);
@@ -266,6 +272,53 @@ pub fn measure(
                 }
             }
         }
+    }
+    pts
+}
+
+/// The points of the other posed views that lie inside `hull`, in `f`'s camera frame.
+fn other_views_points(
+    frames: &[FuseFrame<'_>],
+    f: &FuseFrame<'_>,
+    hull: &VoxelGrid,
+) -> Vec<Vector3<f64>> {
+    let Some(camera_from_world) = f.world_from_camera.map(|w| w.inverse()) else {
+        return Vec::new();
+    };
+    frames
+        .iter()
+        .filter(|g| g.frame != f.frame && !g.through_object)
+        .filter_map(|g| Some((g, g.world_from_camera?)))
+        .flat_map(|(g, wc)| {
+            view_points(g)
+                .into_iter()
+                .map(move |p| wc * Point3::from(p))
+                .filter(|p| hull.holds(&p.coords, 1))
+                .map(|p| (camera_from_world * p).coords)
+        })
+        .collect()
+}
+
+fn measure_in(
+    frames: &[FuseFrame<'_>],
+    label: Option<&str>,
+    grid: Grid,
+    hull: Option<&VoxelGrid>,
+) -> Result<Fused, FuseError> {
+    // The frame the user's prompt was drawn on (the first) when there is one: in other
+    // frames of an unposed capture the same box may hold something else. Else the frame that
+    // sees most of the object.
+    let usable = || frames.iter().filter(|f| !f.through_object);
+    let f = usable()
+        .find(|f| f.user_prompt && f.mask.count() >= 30)
+        .or_else(|| usable().max_by_key(|f| f.mask.count()))
+        .or_else(|| frames.iter().max_by_key(|f| f.mask.count()))
+        .ok_or(FuseError::NoFrame)?;
+    let plane = f.plane;
+    let (u0, v0, n) = plane.basis();
+    let mut pts = view_points(f);
+    if let Some(hull) = hull {
+        pts.extend(other_views_points(frames, f, hull));
     }
     if pts.len() < 30 {
         return Err(FuseError::TooFewPointsWithDepth);
