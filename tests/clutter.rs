@@ -475,3 +475,19 @@ fn posed_views_on_one_side_complete_the_back_with_the_primitive_not_the_grid() {
         can.mass_kg
     );
 }
+
+#[test]
+fn a_white_bowls_floor_near_the_table_is_not_depth_through_it() {
+    // Frame 3 of the real tabletop folder: a shallow white bowl seen from above. Its floor
+    // lies within a centimetre of the table and fills 56% of the mask, so the depth was read
+    // as passing through the object ("transparent or reflective?"), and the scale tool fell
+    // back to the plane. Its rim stands above the table: it is an open vessel.
+    let tmp = crate::common::TempDir::new("clutter-bowl");
+    let cap = tabletop(tmp.path(), 3);
+    let r = replay(&cap, "bowl", [398.0, 210.0, 531.0, 315.0]);
+    let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
+    assert!(!codes.contains(&WarningCode::DepthThroughObject), "{codes:?}");
+    let e = sorted_size(&r);
+    // Measured: 13.5 x 13.5 x 4.5 cm.
+    assert!(e[0] > 0.12 && e[0] < 0.16 && e[2] > 0.035 && e[2] < 0.06, "{e:?}");
+}

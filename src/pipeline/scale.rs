@@ -15,7 +15,9 @@
 //! When the depth inside the mask is missing or reads the support plane behind the object
 //! (glass, reflective surfaces), the result is flagged `through_object` and the extents fall
 //! back to the mask's footprint on the plane: every point takes the depth at which the mask's
-//! lowest pixel (where the object meets the table) meets the plane.
+//! lowest pixel (where the object meets the table) meets the plane. Depth near the plane
+//! inside a rim that stands above it is an open vessel's floor (a bowl, a plate), not depth
+//! through the object: through a glass, the rim reads the table behind it too.
 
 use nalgebra::Vector3;
 use rayon::prelude::*;
@@ -30,6 +32,8 @@ use crate::geometry::raster::{register_depth_in, PlacedMask};
 use crate::geometry::{median, DepthMap, Intrinsics, Mask, Plane};
 
 pub const EROSION_PX: u32 = 5;
+/// Width of the mask's rim that tells an open vessel's floor from depth through the object.
+const RIM_PX: u32 = 3;
 /// Half-size of the depth patch (5x5).
 pub const PATCH_HALF: i64 = 2;
 /// How far beyond the mask's box [`measure`] reads depth: the erosion and the widest patch.
@@ -110,7 +114,11 @@ pub fn measure(
     let total = crop.count();
     // Depth validity inside the (uneroded) mask.
     let h_min = min_height(plane_threshold_m);
-    let (mut valid, mut behind) = (0usize, 0usize);
+    // The mask's rim (its outer RIM_PX pixels): an opaque open vessel (a bowl, a plate) shows
+    // its floor near the plane inside a rim that stands above it; through a glass, the rim
+    // reads the table or the wall behind as well.
+    let core = crop.erode(RIM_PX);
+    let (mut valid, mut behind, mut rim, mut rim_behind) = (0usize, 0usize, 0usize, 0usize);
     for (i, m) in crop.data.iter().enumerate() {
         if !*m {
             continue;
@@ -119,18 +127,18 @@ pub fn measure(
         let z = depth.get(u, v);
         if z > 0.0 {
             valid += 1;
-            if plane.distance(&k.back_project(u as f64, v as f64, z as f64)) < h_min {
-                behind += 1;
+            let low = plane.distance(&k.back_project(u as f64, v as f64, z as f64)) < h_min;
+            behind += low as usize;
+            if !core.data[i] {
+                rim += 1;
+                rim_behind += low as usize;
             }
         }
     }
     let valid_fraction = valid as f64 / total as f64;
-    let behind_fraction = if valid > 0 {
-        behind as f64 / valid as f64
-    } else {
-        1.0
-    };
-    let through = valid_fraction < 0.25 || behind_fraction > 0.5;
+    let share = |n: usize, of: usize| if of > 0 { n as f64 / of as f64 } else { 1.0 };
+    let behind_fraction = share(behind, valid);
+    let through = valid_fraction < 0.25 || (behind_fraction > 0.5 && share(rim_behind, rim) > 0.5);
 
     let eroded = crop.erode(EROSION_PX);
     let eroded = if eroded.count() >= 4 {
@@ -498,6 +506,24 @@ mod tests {
         assert!((r.literal_x_m.unwrap() - 0.0725).abs() < 0.003);
         assert!(!r.through_object);
         assert_eq!(r.min_x.depth_source, Some(DepthSource::Patch5));
+    }
+
+    #[test]
+    fn an_open_vessels_floor_on_the_plane_is_not_depth_through_it() {
+        // A bowl seen from above: its floor reads the plane's depth, its rim (the outer 6 px)
+        // stands 4 cm in front of it.
+        let (mask, mut depth, plane) = scene(1.0);
+        for y in 60..140u32 {
+            for x in 80..120u32 {
+                if !(86..114).contains(&x) || !(66..134).contains(&y) {
+                    depth.set(x, y, 0.96);
+                }
+            }
+        }
+        let r = measure(0, &mask, &depth, &k(), &plane, 0.005).unwrap();
+        assert!(r.depth_behind_fraction > 0.5, "{}", r.depth_behind_fraction);
+        assert!(!r.through_object);
+        assert_eq!(r.method, ScaleMethod::Depth);
     }
 
     #[test]
