@@ -486,8 +486,39 @@ fn a_white_bowls_floor_near_the_table_is_not_depth_through_it() {
     let cap = tabletop(tmp.path(), 3);
     let r = replay(&cap, "bowl", [398.0, 210.0, 531.0, 315.0]);
     let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
-    assert!(!codes.contains(&WarningCode::DepthThroughObject), "{codes:?}");
+    assert!(
+        !codes.contains(&WarningCode::DepthThroughObject),
+        "{codes:?}"
+    );
     let e = sorted_size(&r);
     // Measured: 13.5 x 13.5 x 4.5 cm.
-    assert!(e[0] > 0.12 && e[0] < 0.16 && e[2] > 0.035 && e[2] < 0.06, "{e:?}");
+    assert!(
+        e[0] > 0.12 && e[0] < 0.16 && e[2] > 0.035 && e[2] < 0.06,
+        "{e:?}"
+    );
+}
+
+#[test]
+fn an_object_on_a_low_table_rests_on_the_table_not_the_floor_beneath() {
+    // Frame 5 of the real tabletop folder: food containers and a bag of coffee on a coffee
+    // table over a carpet. The table's top and the carpet are parallel planes, both under the
+    // prompt's middle; the carpet, the larger, was the support, so the containers measured
+    // from the floor: 58 cm tall, held to their prompt boxes. The prompt box sees the table
+    // around the object's foot and next to nothing of the floor.
+    let tmp = crate::common::TempDir::new("clutter-low-table");
+    let cap = tabletop(tmp.path(), 5);
+    for (label, roi) in [
+        ("food container", [341.0, 140.0, 550.0, 266.0]),
+        ("bag of coffee", [71.0, 54.0, 199.0, 129.0]),
+    ] {
+        let r = replay(&cap, label, roi);
+        let s = r.summary.size_m.expect("a size");
+        // Measured: 8.1 and 7.2 cm tall.
+        assert!(s.height > 0.05 && s.height < 0.12, "{label}: {s:?}");
+        let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
+        assert!(
+            !codes.contains(&WarningCode::SizeBounded),
+            "{label}: {codes:?}"
+        );
+    }
 }

@@ -235,6 +235,7 @@ fn support_plane(view: &DepthView<'_>, hint: &TargetHint, seed: u64) -> Option<(
     let prompt = hint.roi.map(|roi| PromptCore {
         roi,
         core: core_points(&pts, &roi, view),
+        boxed: boxed_points(&pts, &roi, view),
     });
     let prompt = prompt.as_ref();
     if let Some(up) = view.up {
@@ -382,7 +383,7 @@ fn level_support(
     let candidates = sequential_planes(level, 30, threshold, seed, |pts, seed| {
         crate::geometry::fit_level_plane_ransac(pts, up, SUPPORT_TILT_DEG, 64, threshold, seed)
     });
-    let Some(PromptCore { roi, core }) = prompt else {
+    let Some(PromptCore { roi, core, .. }) = prompt else {
         return candidates.first().map(|c| c.0);
     };
     let grown = {
@@ -401,17 +402,75 @@ fn level_support(
         }
         outside >= 30 && 2 * outside >= inside
     };
-    candidates
+    let qualifying: Vec<&(Plane, usize)> = candidates
         .iter()
         .filter(|(plane, _)| holds(plane, core, threshold) && reaches_beyond(plane))
-        .max_by_key(|c| c.1)
-        .map(|c| c.0)
+        .collect();
+    let largest = qualifying.iter().max_by_key(|c| c.1)?;
+    Some(resting_on(&qualifying, largest, prompt?, threshold))
 }
 
-/// The prompt box and the points that project into its middle.
+/// Largest angle between two planes' normals for them to be parallel (a table's top and the
+/// floor under it, a shelf's boards).
+const PARALLEL_DEG: f64 = 10.0;
+
+/// The plane the object rests on: `best`, unless almost nothing in the prompt box touches it
+/// (under a tenth of the box's points within 2 cm above it); then the parallel candidate
+/// that most of them touch. A table and the floor under it both lie below the prompt's
+/// middle, but the box sees the table around the object's foot, half a metre above the
+/// floor. (A plane the box does see, such as a bowl's floor under a ball, stays a contact
+/// for the cut to find, not the support.)
+fn resting_on(
+    candidates: &[&(Plane, usize)],
+    best: &(Plane, usize),
+    prompt: &PromptCore<'_>,
+    threshold: f64,
+) -> Plane {
+    if prompt.boxed.len() < 20 {
+        return best.0;
+    }
+    let touch = |plane: &Plane| {
+        prompt
+            .boxed
+            .iter()
+            .filter(|p| (-threshold..=TOUCH_M).contains(&plane.distance(p)))
+            .count()
+    };
+    if 10 * touch(&best.0) >= prompt.boxed.len() {
+        return best.0;
+    }
+    let parallel = PARALLEL_DEG.to_radians().cos();
+    candidates
+        .iter()
+        .filter(|c| c.0.n().dot(&best.0.n()) >= parallel)
+        .max_by_key(|c| touch(&c.0))
+        .map(|c| c.0)
+        .unwrap_or(best.0)
+}
+
+/// How far above a plane the points that touch it may lie (an object's foot, depth noise).
+const TOUCH_M: f64 = 0.02;
+
+/// The prompt box, the points that project into its middle and those that project into it.
 struct PromptCore<'p> {
     roi: [f64; 4],
     core: Vec<&'p Vector3<f64>>,
+    boxed: Vec<&'p Vector3<f64>>,
+}
+
+/// The points that project into the prompt box.
+fn boxed_points<'p>(
+    all: &'p [Vector3<f64>],
+    roi: &[f64; 4],
+    view: &DepthView<'_>,
+) -> Vec<&'p Vector3<f64>> {
+    all.iter()
+        .filter(|p| {
+            view.color_k
+                .project(p)
+                .is_some_and(|(u, v)| u >= roi[0] && u < roi[2] && v >= roi[1] && v < roi[3])
+        })
+        .collect()
 }
 
 /// The points that project into the prompt's inner half: its middle, where the object is.
@@ -457,15 +516,20 @@ fn choose_support(
         fit_plane_ransac(pts, 256, threshold, seed)
     });
     let largest = candidates.first()?.1;
-    let Some(PromptCore { core, .. }) = prompt else {
+    let Some(prompt) = prompt else {
         return candidates.first().map(|c| c.0);
     };
-    candidates
+    let qualifying: Vec<&(Plane, usize)> = candidates
         .iter()
-        .filter(|(plane, count)| 3 * count >= largest && holds(plane, core, threshold))
+        .filter(|(plane, count)| 3 * count >= largest && holds(plane, &prompt.core, threshold))
+        .collect();
+    let Some(best) = qualifying
+        .iter()
         .max_by(|a, b| (-a.0.n().y).total_cmp(&(-b.0.n().y)))
-        .or(candidates.first())
-        .map(|c| c.0)
+    else {
+        return candidates.first().map(|c| c.0);
+    };
+    Some(resting_on(&qualifying, best, prompt, threshold))
 }
 
 /// The depth pixels that stand on the plane, with their points, and the plane's inlier count.
