@@ -234,8 +234,9 @@ fn support_plane(view: &DepthView<'_>, hint: &TargetHint, seed: u64) -> Option<(
     // The prompt's box and the points in its middle, found once for every support test.
     let prompt = hint.roi.map(|roi| PromptCore {
         roi,
-        core: core_points(&pts, &roi, view),
-        boxed: boxed_points(&pts, &roi, view),
+        // Its inner half: its middle, where the object is.
+        core: points_in(&pts, &crate::geometry::inner_half(&roi), view),
+        boxed: points_in(&pts, &roi, view),
     });
     let prompt = prompt.as_ref();
     if let Some(up) = view.up {
@@ -458,33 +459,17 @@ struct PromptCore<'p> {
     boxed: Vec<&'p Vector3<f64>>,
 }
 
-/// The points that project into the prompt box.
-fn boxed_points<'p>(
+/// The points that project into the rectangle `r` (color pixels).
+fn points_in<'p>(
     all: &'p [Vector3<f64>],
-    roi: &[f64; 4],
+    r: &[f64; 4],
     view: &DepthView<'_>,
 ) -> Vec<&'p Vector3<f64>> {
     all.iter()
         .filter(|p| {
             view.color_k
                 .project(p)
-                .is_some_and(|(u, v)| u >= roi[0] && u < roi[2] && v >= roi[1] && v < roi[3])
-        })
-        .collect()
-}
-
-/// The points that project into the prompt's inner half: its middle, where the object is.
-fn core_points<'p>(
-    all: &'p [Vector3<f64>],
-    roi: &[f64; 4],
-    view: &DepthView<'_>,
-) -> Vec<&'p Vector3<f64>> {
-    let inner = crate::geometry::inner_half(roi);
-    all.iter()
-        .filter(|p| {
-            view.color_k.project(p).is_some_and(|(u, v)| {
-                u >= inner[0] && u < inner[2] && v >= inner[1] && v < inner[3]
-            })
+                .is_some_and(|(u, v)| u >= r[0] && u < r[2] && v >= r[1] && v < r[3])
         })
         .collect()
 }
