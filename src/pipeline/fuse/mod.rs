@@ -115,14 +115,21 @@ fn largest_view_gap(carved: &Fused, posed: &[&FuseFrame<'_>]) -> Option<f64> {
             a + nalgebra::Vector3::new(p[0] as f64, p[1] as f64, p[2] as f64) / n
         });
     let (u, v, _) = carved.plane.basis();
-    let mut az: Vec<f64> = posed
-        .iter()
-        .filter_map(|f| f.world_from_camera.as_ref())
-        .map(|wc| {
-            let d = wc.translation.vector - centre;
-            d.dot(&v).atan2(d.dot(&u))
-        })
-        .collect();
+    largest_gap(
+        posed
+            .iter()
+            .filter_map(|f| f.world_from_camera.as_ref())
+            .map(|wc| {
+                let d = wc.translation.vector - centre;
+                d.dot(&v).atan2(d.dot(&u))
+            })
+            .collect(),
+    )
+}
+
+/// The largest angle between consecutive azimuths (radians) around the circle; None for
+/// none.
+fn largest_gap(mut az: Vec<f64>) -> Option<f64> {
     az.sort_by(f64::total_cmp);
     let wrap = az.first()? + std::f64::consts::TAU - az.last()?;
     Some(az.windows(2).map(|w| w[1] - w[0]).fold(wrap, f64::max))
@@ -332,6 +339,22 @@ pub fn single_view_shapes(
 mod tests {
     use super::*;
     use crate::geometry::VoxelGrid;
+
+    #[test]
+    fn views_on_one_side_leave_more_than_half_the_turn_unseen() {
+        use std::f64::consts::{PI, TAU};
+        let deg = |d: &[f64]| d.iter().map(|a| a.to_radians()).collect::<Vec<_>>();
+        // A wrist camera's 30 degree pass: the rest of the turn is one gap.
+        let pass = largest_gap(deg(&[-105.0, -100.0, -90.0, -75.0])).unwrap();
+        assert!((pass - (TAU - 30f64.to_radians())).abs() < 1e-9, "{pass}");
+        assert!(pass > PI);
+        // An orbit, also across the branch cut of atan2 at +-180 degrees.
+        let orbit = largest_gap(deg(&[170.0, -170.0, -90.0, 0.0, 90.0])).unwrap();
+        assert!((orbit - 90f64.to_radians()).abs() < 1e-9, "{orbit}");
+        // One view sees one side; none, nothing.
+        assert_eq!(largest_gap(vec![0.3]), Some(TAU));
+        assert_eq!(largest_gap(Vec::new()), None);
+    }
 
     #[test]
     fn slice_filling_closes_a_cup() {
