@@ -89,8 +89,11 @@ pub fn fuse(frames: &[FuseFrame<'_>], label: Option<&str>) -> Result<Fused, Fuse
             // (the label's shape, the free space it sees), fitted to what every view sees
             // inside the carved hull. (Where depth passes through the object in every view,
             // the silhouettes alone are what there is.)
-            let hull = carved.grid.as_ref().ok_or(FuseError::CarvingFailed)?;
-            if let Ok(single) = single::within_hull(frames, label, hull) {
+            if let Some(Ok(single)) = carved
+                .grid
+                .as_ref()
+                .map(|hull| single::within_hull(frames, label, hull))
+            {
                 return Ok(within_carve(single, &carved));
             }
         }
@@ -136,12 +139,9 @@ fn largest_gap(mut az: Vec<f64>) -> Option<f64> {
 }
 
 /// A single view's estimate held inside the carved hull of all views: its volume no more
-/// than the hull's (every view's silhouette and free space bound the object).
+/// than the hull's enclosed volume (every view's silhouette and free space bound the object).
 fn within_carve(mut single: Fused, carved: &Fused) -> Fused {
-    let hull = carved
-        .carved_volume_m3
-        .unwrap_or(carved.volume_m3)
-        .max(carved.volume_m3);
+    let hull = carved.volume_m3;
     if single.volume_m3 > hull {
         let k = hull / single.volume_m3;
         single.volume_m3 = hull;
@@ -152,7 +152,7 @@ fn within_carve(mut single: Fused, carved: &Fused) -> Fused {
         r[0] = r[0].min(single.volume_m3);
     }
     single.method = FuseMethod::PrimitiveInHull;
-    single.carved_volume_m3 = Some(hull);
+    single.carved_volume_m3 = carved.carved_volume_m3;
     single.views = carved.views;
     single.dropped_frames = carved.dropped_frames.clone();
     single

@@ -478,7 +478,7 @@ fn hidden_extent(
     // beside it, so its bound is probed with the elliptic footprint inside the fit's.
     let round = round_label(label);
     let probe = if round && fit.kind != PrimitiveKind::UprightCylinder {
-        elliptic(fit)
+        fit.as_upright_cylinder()
     } else {
         fit.clone()
     };
@@ -566,15 +566,6 @@ fn hidden_extent(
     };
     let v = out.volume_m3;
     (out, Some(record), Some([range[0].min(v), range[1].max(v)]))
-}
-
-/// The upright elliptic cylinder inscribed in a fit's footprint (resized to its own
-/// extent, which works out its volume and surface).
-fn elliptic(fit: &Fit) -> Fit {
-    let mut e = fit.clone();
-    e.kind = PrimitiveKind::UprightCylinder;
-    e.hull.clear();
-    e.with_depth(0, fit.extents[0], [0.0; 3])
 }
 
 /// The band of heights (plane frame) at the top of where the object is as wide across the

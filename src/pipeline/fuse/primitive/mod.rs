@@ -197,13 +197,7 @@ impl Fit {
             }
             PrimitiveKind::UprightCylinder => {
                 let [l, w, h] = f.extents;
-                let (a, b) = (l / 2.0, w / 2.0);
-                let hh = ((a - b) / (a + b)).powi(2);
-                let perimeter = std::f64::consts::PI
-                    * (a + b)
-                    * (1.0 + 3.0 * hh / (10.0 + (4.0 - 3.0 * hh).sqrt()));
-                f.volume_m3 = std::f64::consts::PI * a * b * h;
-                f.surface_m2 = 2.0 * std::f64::consts::PI * a * b + perimeter * h;
+                (f.volume_m3, f.surface_m2) = elliptic_cylinder(l / 2.0, w / 2.0, h);
             }
             PrimitiveKind::LyingCylinder | PrimitiveKind::Sphere => {
                 f.volume_m3 = self.volume_m3 * ratio;
@@ -211,6 +205,20 @@ impl Fit {
             }
         }
         f
+    }
+
+    /// The upright elliptic cylinder inscribed in this fit's footprint (its extents, centre
+    /// and axes).
+    pub fn as_upright_cylinder(&self) -> Fit {
+        let [l, w, h] = self.extents;
+        let (volume_m3, surface_m2) = elliptic_cylinder(l / 2.0, w / 2.0, h);
+        Fit {
+            kind: PrimitiveKind::UprightCylinder,
+            volume_m3,
+            surface_m2,
+            hull: Vec::new(),
+            ..self.clone()
+        }
     }
 
     /// The unit direction of `axis` (0 or 1, plane frame) that points away from `camera`:
@@ -232,6 +240,18 @@ impl Fit {
         let (dx, dy) = (p[0] - self.centre[0], p[1] - self.centre[1]);
         [c * dx + s * dy, -s * dx + c * dy, p[2]]
     }
+}
+
+/// Volume and surface (top and bottom included) of an upright elliptic cylinder of
+/// semi-axes `a`, `b` and height `h`, with Ramanujan's perimeter of the ellipse.
+fn elliptic_cylinder(a: f64, b: f64, h: f64) -> (f64, f64) {
+    let hh = ((a - b) / (a + b)).powi(2);
+    let perimeter =
+        std::f64::consts::PI * (a + b) * (1.0 + 3.0 * hh / (10.0 + (4.0 - 3.0 * hh).sqrt()));
+    (
+        std::f64::consts::PI * a * b * h,
+        2.0 * std::f64::consts::PI * a * b + perimeter * h,
+    )
 }
 
 /// All fits to `points` (plane frame, z up) seen from `camera` (plane frame), best first.

@@ -229,10 +229,7 @@ impl ViewFrame {
                 d.max(p[2] - h)
             }
         });
-        // Ramanujan's perimeter of the ellipse.
-        let hh = ((a - b) / (a + b)).powi(2);
-        let perimeter =
-            std::f64::consts::PI * (a + b) * (1.0 + 3.0 * hh / (10.0 + (4.0 - 3.0 * hh).sqrt()));
+        let (volume_m3, surface_m2) = elliptic_cylinder(a, b, h);
         Fit {
             kind: PrimitiveKind::UprightCylinder,
             residual_m: residual,
@@ -242,8 +239,8 @@ impl ViewFrame {
             ],
             angle: across[1].atan2(across[0]),
             extents: [2.0 * a, 2.0 * b, h],
-            volume_m3: std::f64::consts::PI * a * b * h,
-            surface_m2: 2.0 * std::f64::consts::PI * a * b + perimeter * h,
+            volume_m3,
+            surface_m2,
             hull: Vec::new(),
         }
     }
