@@ -441,39 +441,44 @@ fn an_oval_bottle_is_bounded_by_its_rounded_back_not_a_boxs_corners() {
 
 #[test]
 fn posed_views_on_one_side_complete_the_back_with_the_primitive_not_the_grid() {
-    // Ten posed frames of synthetic scene 1 along a 29° arc (a robot's wrist camera moving
-    // past the table): every view faces the objects' fronts, so no silhouette bounds their
-    // backs and the carved hull ran back to its grid: the can standing on the tin measured
-    // 15.3 x 7.5 x 6.8 cm and 2.9x its mass. The prompt view's primitive, fitted to what all
-    // views see inside the hull, completes the back.
+    // Ten posed frames of synthetic scenes 1 and 3 along a 29° arc (a robot's wrist camera
+    // moving past the table): every view faces the objects' fronts, so no silhouette bounds
+    // their backs and the carved hull ran back to its grid: the can standing on the tin
+    // measured 15.3 x 7.5 x 6.8 cm and 2.9x its mass. The prompt view's primitive, fitted to
+    // what all views see inside the hull, completes the back. In scene 3 the tin's top, a
+    // small level plane that the can's prompt box touches more than the table, must stay a
+    // contact and not become the support (it did: 6.5 x 6.1 x 5.2 cm, mask IoU 0.54).
     use physquant::synth::clutter::{self, ClutterSpec};
-    let tmp = crate::common::TempDir::new("clutter-posed");
-    let path = tmp.path().join("posed.mcap");
-    let spec = ClutterSpec {
-        seed: 1,
-        frames: 10,
-        ..ClutterSpec::default()
-    };
-    let truth = clutter::write_clutter(&spec, &path, &mut |_, _| {}).unwrap();
-    let can = truth
-        .objects
-        .iter()
-        .find(|o| o.name == "stacked_can")
-        .expect("the stacked can");
-    let r = replay(&path, &can.object, can.roi.expect("a prompt box"));
-    assert_eq!(r.summary.frames_used.len(), 10);
-    let e = sorted_size(&r);
-    for (got, want) in e.iter().zip(can.extents_m) {
-        // Measured: 10.0 x 6.6 x 6.5 cm for 10.1 x 6.6 x 6.6.
-        assert!((got / want - 1.0).abs() < 0.08, "{e:?}");
+    for seed in [1, 3] {
+        let tmp = crate::common::TempDir::new("clutter-posed");
+        let path = tmp.path().join("posed.mcap");
+        let spec = ClutterSpec {
+            seed,
+            frames: 10,
+            ..ClutterSpec::default()
+        };
+        let truth = clutter::write_clutter(&spec, &path, &mut |_, _| {}).unwrap();
+        let can = truth
+            .objects
+            .iter()
+            .find(|o| o.name == "stacked_can")
+            .expect("the stacked can");
+        let r = replay(&path, &can.object, can.roi.expect("a prompt box"));
+        assert_eq!(r.summary.frames_used.len(), 10);
+        let e = sorted_size(&r);
+        for (got, want) in e.iter().zip(can.extents_m) {
+            // Measured: 10.0 x 6.6 x 6.5 cm (scene 1), 10.0 x 6.5 x 6.3 (scene 3) for
+            // 10.1 x 6.6 x 6.6.
+            assert!((got / want - 1.0).abs() < 0.08, "scene {seed}: {e:?}");
+        }
+        assert!(r.summary.primitive.is_some(), "{:?}", r.summary.primitive);
+        let m = r.summary.mass_kg.expect("a mass");
+        assert!(
+            (m / can.mass_kg - 1.0).abs() < 0.25,
+            "scene {seed}: {m} kg for {}",
+            can.mass_kg
+        );
     }
-    assert!(r.summary.primitive.is_some(), "{:?}", r.summary.primitive);
-    let m = r.summary.mass_kg.expect("a mass");
-    assert!(
-        (m / can.mass_kg - 1.0).abs() < 0.25,
-        "{m} kg for {}",
-        can.mass_kg
-    );
 }
 
 #[test]

@@ -417,10 +417,11 @@ const PARALLEL_DEG: f64 = 10.0;
 
 /// The plane the object rests on: `best`, unless almost nothing in the prompt box touches it
 /// (under a tenth of the box's points within 2 cm above it); then the parallel candidate
-/// that most of them touch. A table and the floor under it both lie below the prompt's
-/// middle, but the box sees the table around the object's foot, half a metre above the
-/// floor. (A plane the box does see, such as a bowl's floor under a ball, stays a contact
-/// for the cut to find, not the support.)
+/// that most of them touch, of an extent like `best`'s (at least half its inliers). A table
+/// and the floor under it both lie below the prompt's middle, but the box sees the table
+/// around the object's foot, half a metre above the floor. (A plane the box does see, such
+/// as a bowl's floor under a ball, and a small one such as a tin's top under a can, stay
+/// contacts for the cut to find, not the support.)
 fn resting_on(
     candidates: &[&(Plane, usize)],
     best: &(Plane, usize),
@@ -443,7 +444,7 @@ fn resting_on(
     let parallel = PARALLEL_DEG.to_radians().cos();
     candidates
         .iter()
-        .filter(|c| c.0.n().dot(&best.0.n()) >= parallel)
+        .filter(|c| c.0.n().dot(&best.0.n()) >= parallel && 2 * c.1 >= best.1)
         .max_by_key(|c| touch(&c.0))
         .map(|c| c.0)
         .unwrap_or(best.0)
