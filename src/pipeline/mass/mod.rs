@@ -11,8 +11,9 @@
 //! - a vessel (bowl, cup, mug, plate, vase) or an empty container: its walls alone, open at
 //!   the top where it is open;
 //! - anything else: the envelope × a density prior of the table below ([`PRIORS`]): the
-//!   material's density times a fill factor, the best match the longest key whose words all
-//!   appear in order in the label.
+//!   material's density times a fill factor, the best match the key of most words that all
+//!   appear in order in the label (between as many, the one first in the label: in "foam
+//!   brick" the modifier names the material, the head noun the shape).
 //!
 //! An unknown label gets a generic prior, a wide interval and a warning. No value here is
 //! derived from the masses of a benchmark object set.
@@ -220,29 +221,54 @@ fn walls_and_contents(label: &str, env: &Envelope) -> Option<MassEstimate> {
     })
 }
 
-fn contains_seq(hay: &[String], needle: &[String]) -> bool {
-    !needle.is_empty() && hay.windows(needle.len()).any(|w| w == needle)
-}
-
-/// The prior for a label, and the key that matched (None: generic).
+/// The prior for a label, and the key that matched (None: generic). The key of most words
+/// wins; between keys of as many words, the one that comes first in the label: a modifier
+/// names what the thing is made of or what kind of thing it is ("foam brick", "toy brick",
+/// "foam ball"), the head noun only its shape. A wall material's word comes before all
+/// ("wooden box"), then a container's word whatever stands before it (an "egg carton" is a
+/// carton). What follows "of" is read first ("a bowl of cherries" as "cherries bowl"). Then
+/// the longer key.
 pub fn prior_for(label: &str) -> (Prior, Option<&'static str>) {
     let lw = words(label);
-    let mut best: Option<(usize, usize, &Prior, &'static str)> = None;
+    let of = lw.iter().position(|w| w == "of");
+    let names = |list: &[&str], kw: &[String]| list.iter().any(|k| words(k) == kw);
+    let rank = |at: usize, kw: &[String]| match of {
+        _ if WALLS.iter().any(|w| names(w.words, kw)) => 0,
+        _ if CONTAINERS.iter().any(|c| names(c.words, kw)) => 1,
+        Some(k) if at > k => 1 + at - k,
+        Some(k) => 2 + at + lw.len() - k,
+        None => 2 + at,
+    };
+    // (words, earlier in the label, key length), the prior, the key.
+    type Match = (
+        (usize, std::cmp::Reverse<usize>, usize),
+        &'static Prior,
+        &'static str,
+    );
+    let mut best: Option<Match> = None;
     for p in PRIORS {
         for key in p.keys {
             let kw = words(key);
-            if contains_seq(&lw, &kw) {
-                let score = (kw.len(), key.len());
-                if best.is_none_or(|(a, b, _, _)| score > (a, b)) {
-                    best = Some((score.0, score.1, p, key));
+            if let Some(at) = position_of(&lw, &kw) {
+                let score = (kw.len(), std::cmp::Reverse(rank(at, &kw)), key.len());
+                if best.is_none_or(|(b, _, _)| score > b) {
+                    best = Some((score, p, key));
                 }
             }
         }
     }
     match best {
-        Some((_, _, p, key)) => (*p, Some(key)),
+        Some((_, p, key)) => (*p, Some(key)),
         None => (GENERIC, None),
     }
+}
+
+/// Where `needle` first appears in `hay` as a run of words.
+fn position_of(hay: &[String], needle: &[String]) -> Option<usize> {
+    if needle.is_empty() {
+        return None;
+    }
+    hay.windows(needle.len()).position(|w| w == needle)
 }
 
 /// The mass of an envelope: a container's walls and contents or a vessel's walls when the
@@ -440,6 +466,22 @@ mod tests {
             Some("disinfecting wipes")
         );
         assert_eq!(prior_for("spaceship").1, None);
+    }
+
+    #[test]
+    fn a_modifier_names_the_material_and_the_head_noun_the_shape() {
+        // "brick" alone is fired clay; a foam brick or a toy brick is not.
+        assert_eq!(prior_for("brick").0.material, "fired clay");
+        assert_eq!(prior_for("foam brick").1, Some("foam"));
+        assert_eq!(prior_for("toy ball").1, Some("toy"));
+        assert_eq!(prior_for("yellow toy brick").0.material, "ABS");
+        assert_eq!(prior_for("yellow foam ball").1, Some("foam"));
+        // A key of more words still wins wherever it stands.
+        assert_eq!(prior_for("toy lego brick").1, Some("lego brick"));
+        // A container's word names the object.
+        assert_eq!(prior_for("egg carton").1, Some("carton"));
+        // A wall material's word names the material.
+        assert_eq!(prior_for("wooden box").0.material, "wood");
     }
 
     fn cube(volume: f64) -> Envelope {

@@ -137,7 +137,8 @@ pub const PRIORS: &[Prior] = &[
     // LEGO 2x4 brick: 2.3 g, 31.8 x 15.8 x 11.4 mm (5.7 cm³): 400 kg/m³.
     p!(&["lego", "lego brick"], "ABS", 1040.0, 0.39, 1.3),
     // DUPLO 2x4 brick: 6.6 g, 64 x 32 x 24 mm (49 cm³): 135 kg/m³.
-    p!(&["duplo", "duplo brick", "toy block", "plastic block"], "ABS", 1040.0, 0.13, 1.5),
+    // Mega Bloks and other toddlers' building bricks are moulded like DUPLO's.
+    p!(&["duplo", "duplo brick", "toy block", "plastic block", "lego duplo", "toy brick", "building brick", "building block", "mega bloks", "mega blok"], "ABS", 1040.0, 0.13, 1.5),
     p!(&["stone", "rock", "pebble"], "granite", 2650.0, 1.0, 1.15),
     p!(&["brick"], "fired clay", 1900.0, 1.0, 1.2),
     p!(&["candle"], "paraffin", 900.0, 1.0, 1.15),
