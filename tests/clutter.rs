@@ -527,3 +527,32 @@ fn an_object_on_a_low_table_rests_on_the_table_not_the_floor_beneath() {
         );
     }
 }
+
+#[test]
+fn a_neighbour_the_box_margin_clips_is_not_taken_for_a_flat_target() {
+    // Frame 6 of the real tabletop folder: a black and white marker lying on the table, 2 cm
+    // high at 0.95 m, beside a bag of coffee and the foot of a wipes canister. Its depth
+    // stands nowhere above the plane's noise and the colour cut found nothing, so the
+    // standing component nearest the box was taken instead: the canister's foot and the
+    // bag's edge, clipped to the box's margin (mask box [118, 179, 167, 210], outside the
+    // prompt's top left corner), with no warning. A component that does not reach the box's
+    // middle is not the target: the box is the bounded fallback, and it says so.
+    let tmp = crate::common::TempDir::new("clutter-marker");
+    let cap = tabletop(tmp.path(), 6);
+    let roi = [125.0, 185.0, 198.0, 246.0];
+    let r = replay(&cap, "marker", roi);
+    let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
+    assert!(
+        codes.contains(&WarningCode::RoiFallback) || codes.contains(&WarningCode::CutImplausible),
+        "{codes:?}"
+    );
+    let det = r.frames[0].detection.as_ref().expect("a detection");
+    let b = det.bbox_px;
+    assert!(
+        b[0] >= roi[0] - 4.0
+            && b[1] >= roi[1] - 4.0
+            && b[2] <= roi[2] + 4.0
+            && b[3] <= roi[3] + 4.0,
+        "{b:?}"
+    );
+}

@@ -183,6 +183,13 @@ pub fn assemble(
     let hint = &h.hint;
     let mut warnings = Vec::new();
     let cut = seg.and_then(|s| cut_detection(f, s, &prompt(s, pick, h, f)?, h.box_from, &view));
+    // Without a cut, a component stands for the target only if it reaches the box's middle:
+    // what a box's margin clips of a neighbour beside it is not the target.
+    let pick = match (seg, hint.roi) {
+        (Some(s), Some(r)) if cut.is_none() => pick
+            .filter(|&i| reaches_middle(&from_component(s, i, &view, hint, None).mask, &view, &r)),
+        _ => pick,
+    };
     let det = match (seg, pick) {
         _ if cut.is_some() => cut,
         (Some(s), Some(i)) => Some(from_component(s, i, &view, hint, h.box_from)),
@@ -228,8 +235,9 @@ pub fn assemble(
                     WarningStage::Detect,
                     WarningCode::RoiFallback,
                     format!(
-                        "frame {}: the cut found no object in the {} box and nothing stands out \
-                         of the support plane there; the box is used as the object's mask, \
+                        "frame {}: the cut found no object in the {} box and nothing that \
+                         stands out of the support plane reaches its middle; the box is used as \
+                         the object's mask, \
                          with only the depth at the object's own distance ({} depth pixels): \
                          its size is bounded by the box",
                         f.index,
@@ -355,6 +363,20 @@ fn implausible_cut(d: &Detection, r: &[f64; 4]) -> Option<String> {
     } else {
         None
     }
+}
+
+/// At least a tenth of the mask's depth pixels fall in the inner half of the box `r`.
+fn reaches_middle(mask: &Mask, view: &DepthView<'_>, r: &[f64; 4]) -> bool {
+    let inner = crate::geometry::inner_half(r);
+    let (mut all, mut middle) = (0usize, 0usize);
+    for (i, _) in mask.data.iter().enumerate().filter(|(_, m)| **m) {
+        let (u, v) = (i as u32 % mask.width, i as u32 / mask.width);
+        if let Some((_, (x, y))) = view.point(u, v) {
+            all += 1;
+            middle += usize::from(x >= inner[0] && x < inner[2] && y >= inner[1] && y < inner[3]);
+        }
+    }
+    all > 0 && 10 * middle >= all
 }
 
 /// The chosen component as a detection; a box (the user's or a model's) bounds the object:
