@@ -183,12 +183,10 @@ pub fn assemble(
     let hint = &h.hint;
     let mut warnings = Vec::new();
     let cut = seg.and_then(|s| cut_detection(f, s, &prompt(s, pick, h, f)?, h.box_from, &view));
-    // Without a cut, a component stands for the target only if it reaches the box's middle:
-    // what a box's margin clips of a neighbour beside it is not the target.
-    let pick = match (seg, hint.roi) {
-        (Some(s), Some(r)) if cut.is_none() => pick
-            .filter(|&i| reaches_middle(&from_component(s, i, &view, hint, None).mask, &view, &r)),
-        _ => pick,
+    let pick = if cut.is_none() {
+        seg.and_then(|s| stands_in(s, pick?, &view, hint))
+    } else {
+        pick
     };
     let det = match (seg, pick) {
         _ if cut.is_some() => cut,
@@ -235,10 +233,9 @@ pub fn assemble(
                     WarningStage::Detect,
                     WarningCode::RoiFallback,
                     format!(
-                        "frame {}: the cut found no object in the {} box and nothing that \
-                         stands out of the support plane reaches its middle; the box is used as \
-                         the object's mask, \
-                         with only the depth at the object's own distance ({} depth pixels): \
+                        "frame {}: the cut found no object in the {} box and nothing stands out \
+                         of the support plane in its middle; the box is used as the object's \
+                         mask, with only the depth at the object's own distance ({} depth pixels): \
                          its size is bounded by the box",
                         f.index,
                         if h.box_from.is_some() {
@@ -362,6 +359,18 @@ fn implausible_cut(d: &Detection, r: &[f64; 4]) -> Option<String> {
         ))
     } else {
         None
+    }
+}
+
+/// The component that stands in for the target without a cut: with a box, only one that
+/// reaches its middle (what the box's margin clips of a neighbour beside it is not the
+/// target).
+fn stands_in(s: &Segmentation, i: usize, view: &DepthView<'_>, hint: &TargetHint) -> Option<usize> {
+    match hint.roi {
+        Some(r) => {
+            reaches_middle(&from_component(s, i, view, hint, None).mask, view, &r).then_some(i)
+        }
+        None => Some(i),
     }
 }
 
