@@ -556,3 +556,26 @@ fn a_neighbour_the_box_margin_clips_is_not_taken_for_a_flat_target() {
         "{b:?}"
     );
 }
+
+#[test]
+fn a_clear_cup_is_measured_from_its_silhouette_not_the_table_behind_it() {
+    // Frame 6 of the real tabletop folder: a translucent pink plastic cup, its depth reading
+    // the table behind it (87% of the mask on or behind the plane). The single view fitted
+    // its primitive to those table points: 11.4 x 6.8 x 4.1 cm. Frames 4 and 8 see the same
+    // cup's surface: 8.6 x 7.1 x 7.1 and 8.3 x 7.1 x 7.0 cm. A round thing standing on the
+    // plane is measured from its silhouette: its foot on the plane, its width there, as deep
+    // as wide, its height where the silhouette's top rays reach its far side.
+    let tmp = crate::common::TempDir::new("clutter-clear-cup");
+    let cap = tabletop(tmp.path(), 6);
+    let r = replay(&cap, "plastic cup", [338.0, 138.0, 396.0, 212.0]);
+    let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
+    assert!(
+        codes.contains(&WarningCode::DepthThroughObject),
+        "{codes:?}"
+    );
+    let e = sorted_size(&r);
+    // Measured: 7.2 x 7.0 x 7.0 cm.
+    for (got, want) in e.iter().zip([0.084, 0.071, 0.071]) {
+        assert!((got / want - 1.0).abs() < 0.2, "{e:?}");
+    }
+}

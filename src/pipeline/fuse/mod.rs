@@ -13,10 +13,12 @@
 //!
 //! Without poses, a single view is used: the object's points in the support-plane frame give
 //! its footprint and height, and a shape prior chosen from the footprint (box, cylinder or
-//! rounded) gives the volume.
+//! rounded) gives the volume. Where that view's depth passes through a round thing (a
+//! glass, a clear cup), its silhouette on the plane gives it ([`silhouette`]).
 
 pub mod carve;
 pub mod primitive;
+pub mod silhouette;
 pub mod single;
 pub mod size;
 

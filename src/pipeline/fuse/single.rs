@@ -316,6 +316,12 @@ fn measure_in(
         .ok_or(FuseError::NoFrame)?;
     let plane = f.plane;
     let (u0, v0, n) = plane.basis();
+    // A round thing standing up whose depth passes through it (a glass, a clear cup): its
+    // silhouette on the plane. (A flat thing too low to stand out of the plane's noise is
+    // flagged the same way, but the points on the plane inside its mask are its footprint.)
+    if f.through_object && hull.is_none() && round_label(label) {
+        return through_object(f, grid);
+    }
     let mut pts = view_points(f);
     if let Some(hull) = hull {
         pts.extend(other_views_points(frames, f, hull));
@@ -379,6 +385,43 @@ fn measure_in(
     }
     let fit = choose(&valid, label.and_then(hint_from_label)).ok_or(FuseError::NoPrimitive)?;
     let (fit, hidden, range) = hidden_extent(&fit, &local, camera, &evidence, label);
+    let shape = Shape {
+        fit,
+        hidden,
+        range,
+        refused,
+        method: FuseMethod::SingleView,
+    };
+    Ok(shaped(shape, &frame, plane, &pts, grid))
+}
+
+/// A single view's fit with what was decided about it.
+struct Shape {
+    fit: Fit,
+    hidden: Option<HiddenExtent>,
+    range: Option<[f64; 2]>,
+    refused: Vec<RefusedFit>,
+    method: FuseMethod,
+}
+
+/// The fused shape of a fit in the plane frame `frame`, at least as large as the points
+/// `pts` (camera frame) span along its axes.
+fn shaped(
+    shape: Shape,
+    frame: &PlaneFrame,
+    plane: Plane,
+    pts: &[Vector3<f64>],
+    grid: Grid,
+) -> Fused {
+    let Shape {
+        fit,
+        hidden,
+        range,
+        refused,
+        method,
+    } = shape;
+    let (u0, v0, n) = (frame.u, frame.v, frame.n);
+    let base = frame.base;
     let (c, s) = (fit.angle.cos(), fit.angle.sin());
     let e1 = u0 * c + v0 * s;
     let e2 = n.cross(&e1);
@@ -391,9 +434,9 @@ fn measure_in(
     };
     let [a, b, height] = fit.extents;
     let (a, b) = (a.max(seen(&e1)), b.max(seen(&e2)));
-    let grid = (grid == Grid::Voxels).then(|| primitive_grid(&fit, &frame));
-    Ok(Fused {
-        method: FuseMethod::SingleView,
+    let grid = (grid == Grid::Voxels).then(|| primitive_grid(&fit, frame));
+    Fused {
+        method,
         primitive: Some(Primitive {
             kind: fit.kind,
             residual_m: fit.residual_m,
@@ -421,7 +464,57 @@ fn measure_in(
             .collect(),
         carved: grid.clone(),
         grid,
-    })
+    }
+}
+
+/// A view whose depth passes through the object: the primitive its silhouette bounds on the
+/// plane ([`super::silhouette`]), the only frame there is.
+fn through_object(f: &FuseFrame<'_>, grid: Grid) -> Result<Fused, FuseError> {
+    let plane = f.plane;
+    let (u, v, n) = plane.basis();
+    let centre = f.view.color_from_depth.translation.vector;
+    let frame = PlaneFrame {
+        origin: plane.project(&centre),
+        u,
+        v,
+        n,
+        base: 0.0,
+    };
+    let k = f.view.depth_k;
+    let rotation = f.view.color_from_depth.rotation;
+    let local = |x: u32, y: u32| {
+        let d = rotation * Vector3::new((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy, 1.0);
+        Vector3::new(d.dot(&u), d.dot(&v), d.dot(&n))
+    };
+    let m = f.mask;
+    let step = ((m.count() / 4000) as f64).sqrt().ceil().max(1.0) as usize;
+    let mut rays = super::silhouette::Rays {
+        camera: frame.local(&centre),
+        lowest: Vec::new(),
+        all: Vec::new(),
+    };
+    for x in 0..m.width {
+        if let Some(y) = (0..m.height).rev().find(|&y| m.get(x, y)) {
+            rays.lowest.push(local(x, y));
+        }
+    }
+    for y in (0..m.height).step_by(step) {
+        for x in (0..m.width).step_by(step) {
+            if m.get(x, y) {
+                rays.all.push(local(x, y));
+            }
+        }
+    }
+    let round = super::silhouette::round_fit(&rays)?;
+    let feet: Vec<Vector3<f64>> = round.feet.iter().map(|q| frame.camera(*q)).collect();
+    let shape = Shape {
+        fit: round.fit,
+        hidden: Some(round.hidden),
+        range: Some(round.range),
+        refused: Vec::new(),
+        method: FuseMethod::SingleView,
+    };
+    Ok(shaped(shape, &frame, plane, &feet, grid))
 }
 
 /// The fit's extent along the line of sight: at least what is seen, at most what free space
