@@ -573,6 +573,11 @@ fn a_clear_cup_is_measured_from_its_silhouette_not_the_table_behind_it() {
         codes.contains(&WarningCode::DepthThroughObject),
         "{codes:?}"
     );
+    let fused = r.fused.as_ref().expect("a shape");
+    assert_eq!(
+        fused.method,
+        physquant::contracts::FuseMethod::SilhouetteOnPlane
+    );
     let e = sorted_size(&r);
     // Measured: 7.2 x 7.0 x 7.0 cm.
     for (got, want) in e.iter().zip([0.084, 0.071, 0.071]) {

@@ -91,6 +91,9 @@ named_enum! {
         /// Posed views all on one side of the object: the prompt view's primitive, fitted to
         /// every view's points inside the carved hull and no larger than the hull.
         PrimitiveInHull = "primitive_in_hull",
+        /// One view whose depth passes through a round thing (a glass, a clear cup): the
+        /// upright cylinder its silhouette bounds on the support plane, no points fitted.
+        SilhouetteOnPlane = "silhouette_on_plane",
     }
 }
 

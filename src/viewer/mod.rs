@@ -510,15 +510,15 @@ impl Viewer {
 
     /// A single view's fitted primitive as a wireframe: its outline at the base and the top
     /// and the lines between (rings for round shapes).
-    pub fn object_primitive(&self, p: &crate::contracts::Primitive) -> ViewerResult<()> {
+    /// `fit` says how it was found (its residual, or from its silhouette).
+    pub fn object_primitive(&self, p: &crate::contracts::Primitive, fit: &str) -> ViewerResult<()> {
         let strips = primitive_strips(p);
         let label = format!(
-            "{} {} x {} x {}, residual {:.1} mm",
+            "{} {} x {} x {}, {fit}",
             p.kind.name().replace('_', " "),
             length_text(p.extents_m[0]),
             length_text(p.extents_m[1]),
             length_text(p.extents_m[2]),
-            p.residual_m * 1000.0
         );
         let n = strips.len();
         self.rec

@@ -64,7 +64,12 @@ impl Recorder for ViewerRecorder {
     fn fused(&mut self, fused: &Fused) -> RecordResult {
         self.viewer.object_points(&fused.points)?;
         if let Some(p) = &fused.primitive {
-            self.viewer.object_primitive(p)?;
+            let fit = if fused.method == FuseMethod::SilhouetteOnPlane {
+                "from its silhouette".to_owned()
+            } else {
+                format!("residual {:.1} mm", p.residual_m * 1000.0)
+            };
+            self.viewer.object_primitive(p, &fit)?;
             self.viewer.object_free_space(p)?;
         }
         // Carving's points and grid are in the world frame; a primitive's in its view's.

@@ -2,6 +2,7 @@
 
 use crate::contracts::model::{Exchange, Stage};
 use crate::contracts::units::{format_kg, length_text, truncate};
+use crate::contracts::FuseMethod;
 use crate::pipeline::agent::answers;
 use crate::pipeline::summary::{geometry_answer, min_ratio};
 use crate::pipeline::Replay;
@@ -109,11 +110,18 @@ pub fn estimate_markdown(replay: &Replay) -> String {
             f.views,
             f.primitive
                 .as_ref()
-                .map(|p| format!(
-                    ", fitted {} with a residual of {:.1} mm",
-                    p.kind.name().replace('_', " "),
-                    p.residual_m * 1000.0
-                ))
+                .map(|p| if f.method == FuseMethod::SilhouetteOnPlane {
+                    format!(
+                        ", {} from its silhouette on the plane: the depth passes through it",
+                        p.kind.name().replace('_', " ")
+                    )
+                } else {
+                    format!(
+                        ", fitted {} with a residual of {:.1} mm",
+                        p.kind.name().replace('_', " "),
+                        p.residual_m * 1000.0
+                    )
+                })
                 .unwrap_or_default(),
             length_text(f.length_m),
             length_text(f.width_m),

@@ -512,7 +512,7 @@ fn through_object(f: &FuseFrame<'_>, grid: Grid) -> Result<Fused, FuseError> {
         hidden: Some(round.hidden),
         range: Some(round.range),
         refused: Vec::new(),
-        method: FuseMethod::SingleView,
+        method: FuseMethod::SilhouetteOnPlane,
     };
     Ok(shaped(shape, &frame, plane, &feet, grid))
 }
