@@ -318,8 +318,9 @@ fn measure_in(
     let (u0, v0, n) = plane.basis();
     // A round thing standing up whose depth passes through it (a glass, a clear cup): its
     // silhouette on the plane. (A flat thing too low to stand out of the plane's noise is
-    // flagged the same way, but the points on the plane inside its mask are its footprint.)
-    if f.through_object && hull.is_none() && round_label(label) {
+    // flagged the same way, but the points on the plane inside its mask are its footprint.
+    // A silhouette cut by the image's edge does not show its foot.)
+    if f.through_object && hull.is_none() && round_label(label) && !f.mask.touches_border() {
         return through_object(f, grid);
     }
     let mut pts = view_points(f);
