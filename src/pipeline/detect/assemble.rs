@@ -183,14 +183,13 @@ pub fn assemble(
     let hint = &h.hint;
     let mut warnings = Vec::new();
     let cut = seg.and_then(|s| cut_detection(f, s, &prompt(s, pick, h, f)?, h.box_from, &view));
-    let pick = if cut.is_none() {
-        seg.and_then(|s| stands_in(s, pick?, &view, hint))
-    } else {
-        pick
+    let component = match (&cut, seg, pick) {
+        (None, Some(s), Some(i)) => stand_in(s, i, &view, h),
+        _ => None,
     };
-    let det = match (seg, pick) {
+    let det = match (seg, component) {
         _ if cut.is_some() => cut,
-        (Some(s), Some(i)) => Some(from_component(s, i, &view, hint, h.box_from)),
+        (_, Some(d)) => Some(d),
         (Some(s), None) if cue.is_some() => {
             let mut mask = cue.unwrap_or_default();
             // The prompt box bounds the object: what the colour cue finds beyond it is not it.
@@ -362,16 +361,15 @@ fn implausible_cut(d: &Detection, r: &[f64; 4]) -> Option<String> {
     }
 }
 
-/// The component that stands in for the target without a cut: with a box, only one that
+/// The chosen component as the target when the cut found none; with a box, only one that
 /// reaches its middle (what the box's margin clips of a neighbour beside it is not the
 /// target).
-fn stands_in(s: &Segmentation, i: usize, view: &DepthView<'_>, hint: &TargetHint) -> Option<usize> {
-    match hint.roi {
-        Some(r) => {
-            reaches_middle(&from_component(s, i, view, hint, None).mask, view, &r).then_some(i)
-        }
-        None => Some(i),
-    }
+fn stand_in(s: &Segmentation, i: usize, view: &DepthView<'_>, h: &FrameHint) -> Option<Detection> {
+    let d = from_component(s, i, view, &h.hint, h.box_from);
+    h.hint
+        .roi
+        .is_none_or(|r| reaches_middle(&d.mask, view, &r))
+        .then_some(d)
 }
 
 /// At least a tenth of the mask's depth pixels fall in the inner half of the box `r`.
