@@ -17,7 +17,7 @@
 
 use nalgebra::Vector3;
 
-use super::primitive::Fit;
+use super::primitive::{elliptic_cylinder, Fit};
 use super::FuseError;
 use crate::contracts::stages::{HiddenExtent, HiddenFrom};
 use crate::contracts::PrimitiveKind;
@@ -78,39 +78,30 @@ pub fn round_fit(rays: &Rays) -> Result<RoundFit, FuseError> {
     // behind the front.
     let feet_width = quantile(&mut side, 0.98) - quantile(&mut side, 0.02);
     let middle = front + 0.5 * feet_width.max(0.005);
-    let mut spread: Vec<f64> = rays
+    // Each ray that goes forward, per metre forward: how far it goes across and up. At the
+    // forward distance t it stands at t × these.
+    let per_forward: Vec<(f64, f64)> = rays
         .all
         .iter()
         .filter_map(|d| {
             let f = d.dot(&forward);
-            (f > 1e-6).then(|| d.dot(&across) * middle / f)
+            (f > 1e-6).then(|| (d.dot(&across) / f, d.z / f))
         })
         .collect();
-    if spread.len() < 5 {
+    if per_forward.len() < 5 {
         return Err(FuseError::NoFootprint);
     }
+    let mut spread: Vec<f64> = per_forward.iter().map(|(a, _)| a * middle).collect();
     let (left, right) = (quantile(&mut spread, 0.01), quantile(&mut spread, 0.99));
     let width = (right - left).max(0.005);
     let depth = width;
     // The height: where the silhouette's rays stand at the far side, front + depth.
     let far = front + depth;
-    // The ray from the camera reaches the forward distance `far` at t = far / (d · forward).
-    let mut heights: Vec<f64> = rays
-        .all
-        .iter()
-        .filter_map(|d| {
-            let f = d.dot(&forward);
-            (f > 1e-6).then(|| c.z + d.z * (far / f))
-        })
-        .collect();
-    if heights.len() < 5 {
-        return Err(FuseError::NoFootprint);
-    }
+    let mut heights: Vec<f64> = per_forward.iter().map(|(_, up)| c.z + up * far).collect();
     let height = quantile(&mut heights, 0.99).max(0.005);
     let centre = c + forward * (front + 0.5 * depth) + across * (0.5 * (left + right));
     let angle = across.y.atan2(across.x);
-    let volume_m3 = std::f64::consts::PI * 0.25 * width * depth * height;
-    let surface_m2 = super::envelope_area(width, depth, height, volume_m3);
+    let (volume_m3, surface_m2) = elliptic_cylinder(0.5 * width, 0.5 * depth, height);
     let fit = Fit {
         kind: PrimitiveKind::UprightCylinder,
         residual_m: 0.0,

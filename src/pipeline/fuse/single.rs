@@ -314,8 +314,6 @@ fn measure_in(
         .or_else(|| usable().max_by_key(|f| f.mask.count()))
         .or_else(|| frames.iter().max_by_key(|f| f.mask.count()))
         .ok_or(FuseError::NoFrame)?;
-    let plane = f.plane;
-    let (u0, v0, n) = plane.basis();
     // A round thing standing up whose depth passes through it (a glass, a clear cup): its
     // silhouette on the plane. (A flat thing too low to stand out of the plane's noise is
     // flagged the same way, but the points on the plane inside its mask are its footprint.
@@ -323,6 +321,8 @@ fn measure_in(
     if f.through_object && hull.is_none() && round_label(label) && !f.mask.touches_border() {
         return through_object(f, grid);
     }
+    let plane = f.plane;
+    let (u0, v0, n) = plane.basis();
     let mut pts = view_points(f);
     if let Some(hull) = hull {
         pts.extend(other_views_points(frames, f, hull));
@@ -484,7 +484,7 @@ fn through_object(f: &FuseFrame<'_>, grid: Grid) -> Result<Fused, FuseError> {
     let k = f.view.depth_k;
     let rotation = f.view.color_from_depth.rotation;
     let local = |x: u32, y: u32| {
-        let d = rotation * Vector3::new((x as f64 - k.cx) / k.fx, (y as f64 - k.cy) / k.fy, 1.0);
+        let d = rotation * k.back_project(x as f64, y as f64, 1.0);
         Vector3::new(d.dot(&u), d.dot(&v), d.dot(&n))
     };
     let m = f.mask;

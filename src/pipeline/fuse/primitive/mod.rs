@@ -244,7 +244,7 @@ impl Fit {
 
 /// Volume and surface (top and bottom included) of an upright elliptic cylinder of
 /// semi-axes `a`, `b` and height `h`, with Ramanujan's perimeter of the ellipse.
-fn elliptic_cylinder(a: f64, b: f64, h: f64) -> (f64, f64) {
+pub(super) fn elliptic_cylinder(a: f64, b: f64, h: f64) -> (f64, f64) {
     let hh = ((a - b) / (a + b)).powi(2);
     let perimeter =
         std::f64::consts::PI * (a + b) * (1.0 + 3.0 * hh / (10.0 + (4.0 - 3.0 * hh).sqrt()));
