@@ -199,6 +199,18 @@ pub fn fuse_stage(
     match fuse(contributions, label) {
         Ok(mut f) => {
             bound_by_prompts(&mut f, contributions, warnings);
+            if f.method == FuseMethod::SilhouetteOnPlane
+                && !contributions.iter().any(|c| c.through_object)
+            {
+                warnings.warn(
+                    WarningStage::Fuse,
+                    WarningCode::DepthThroughObject,
+                    "the depth on its top reads well below the height its silhouette gives: the \
+                     depth passes partly through the object (clear or translucent?); it is \
+                     measured from its silhouette on the plane"
+                        .to_owned(),
+                );
+            }
             for d in &f.dropped_frames {
                 warnings.push(
                     crate::contracts::Warning::new(

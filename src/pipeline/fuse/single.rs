@@ -321,6 +321,11 @@ fn measure_in(
     if f.through_object && hull.is_none() && round_label(label) && !f.mask.touches_border() {
         return through_object(f, grid);
     }
+    // So is one whose depth reaches only part of the way to its top: a translucent cup
+    // seen partly through, its points a smear between its front wall and the table behind.
+    if hull.is_none() && round_label(label) && !f.mask.touches_border() && depth_falls_short(f) {
+        return through_object(f, grid);
+    }
     let plane = f.plane;
     let (u0, v0, n) = plane.basis();
     let mut pts = view_points(f);
@@ -471,6 +476,21 @@ fn shaped(
 /// A view whose depth passes through the object: the primitive its silhouette bounds on the
 /// plane ([`super::silhouette`]), the only frame there is.
 fn through_object(f: &FuseFrame<'_>, grid: Grid) -> Result<Fused, FuseError> {
+    let (frame, round) = silhouette(f)?;
+    let feet: Vec<Vector3<f64>> = round.feet.iter().map(|q| frame.camera(*q)).collect();
+    let shape = Shape {
+        fit: round.fit,
+        hidden: Some(round.hidden),
+        range: Some(round.range),
+        refused: Vec::new(),
+        method: FuseMethod::SilhouetteOnPlane,
+    };
+    Ok(shaped(shape, &frame, f.plane, &feet, grid))
+}
+
+/// The upright cylinder on the plane that the mask's silhouette bounds, in the plane frame
+/// under the camera.
+fn silhouette(f: &FuseFrame<'_>) -> Result<(PlaneFrame, super::silhouette::RoundFit), FuseError> {
     let plane = f.plane;
     let (u, v, n) = plane.basis();
     let centre = f.view.color_from_depth.translation.vector;
@@ -506,17 +526,46 @@ fn through_object(f: &FuseFrame<'_>, grid: Grid) -> Result<Fused, FuseError> {
             }
         }
     }
-    let round = super::silhouette::round_fit(&rays)?;
-    let feet: Vec<Vector3<f64>> = round.feet.iter().map(|q| frame.camera(*q)).collect();
-    let shape = Shape {
-        fit: round.fit,
-        hidden: Some(round.hidden),
-        range: Some(round.range),
-        refused: Vec::new(),
-        method: FuseMethod::SilhouetteOnPlane,
-    };
-    Ok(shaped(shape, &frame, plane, &feet, grid))
+    Ok((frame, super::silhouette::round_fit(&rays)?))
 }
+
+/// Whether the depth of a round thing falls short of its top: the points of the mask's top
+/// sixth of rows (its far rim, a lid's far edge, a cap) lie, at their median, lower above
+/// the plane than [`SHORT_OF_TOP`] of the height its silhouette gives. On the real tabletop
+/// frames opaque cans, canisters, bottles, mugs and cups read 1.02-1.55 of it, and a
+/// translucent plastic cup, whose depth lies between its front wall, its inside and the
+/// table behind, 0.46-0.61.
+fn depth_falls_short(f: &FuseFrame<'_>) -> bool {
+    let Ok((_, round)) = silhouette(f) else {
+        return false;
+    };
+    let tall = round.fit.extents[2];
+    let m = f.mask;
+    let Some(top) = (0..m.height).find(|&y| (0..m.width).any(|x| m.get(x, y))) else {
+        return false;
+    };
+    let Some(bottom) = (0..m.height)
+        .rev()
+        .find(|&y| (0..m.width).any(|x| m.get(x, y)))
+    else {
+        return false;
+    };
+    let rows = top..=top + (bottom - top) / 6;
+    let mut h: Vec<f64> = rows
+        .flat_map(|y| (0..m.width).map(move |x| (x, y)))
+        .filter(|&(x, y)| m.get(x, y))
+        .filter_map(|(x, y)| f.view.point(x, y))
+        .map(|(p, _)| f.plane.distance(&p))
+        .collect();
+    if h.len() < 10 {
+        return false;
+    }
+    let rim = quantile(&mut h, 0.5);
+    rim < SHORT_OF_TOP * tall
+}
+
+/// See [`depth_falls_short`].
+const SHORT_OF_TOP: f64 = 0.75;
 
 /// The fit's extent along the line of sight: at least what is seen, at most what free space
 /// and the prompt box allow, and from the label's shape or the visible top where they tell.
