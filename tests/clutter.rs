@@ -559,12 +559,14 @@ fn a_neighbour_the_box_margin_clips_is_not_taken_for_a_flat_target() {
 
 #[test]
 fn a_clear_cup_is_measured_from_its_silhouette_not_the_table_behind_it() {
-    // Frame 6 of the real tabletop folder: a translucent pink plastic cup, its depth reading
-    // the table behind it (87% of the mask on or behind the plane). The single view fitted
-    // its primitive to those table points: 11.4 x 6.8 x 4.1 cm. Frames 4 and 8 see the same
-    // cup's surface: 8.6 x 7.1 x 7.1 and 8.3 x 7.1 x 7.0 cm. A round thing standing on the
-    // plane is measured from its silhouette: its foot on the plane, its width there, as deep
-    // as wide, its height where the silhouette's top rays reach its far side.
+    // Frame 6 of the real tabletop folder: a translucent pink plastic cup, its depth a smear
+    // between its front wall, its inside and the table behind: its top rows read 3.9 cm
+    // above the table where its silhouette says 6.4 cm. Fitted to those points it was
+    // 12.3 x 6.9 x 6.8 cm (11.4 x 6.8 x 4.1 while the support plane was a slice through the
+    // objects' tops). Frames 4 and 8 see the same cup's surface: 8.6 x 7.1 x 7.1 and
+    // 8.3 x 7.1 x 7.0 cm. A round thing standing on the plane is measured from its
+    // silhouette: its foot on the plane, its width there, as deep as wide, its height where
+    // the silhouette's top rays reach its far side.
     let tmp = crate::common::TempDir::new("clutter-clear-cup");
     let cap = tabletop(tmp.path(), 6);
     let r = replay(&cap, "plastic cup", [338.0, 138.0, 396.0, 212.0]);
@@ -579,8 +581,69 @@ fn a_clear_cup_is_measured_from_its_silhouette_not_the_table_behind_it() {
         physquant::contracts::FuseMethod::SilhouetteOnPlane
     );
     let e = sorted_size(&r);
-    // Measured: 7.2 x 7.0 x 7.0 cm.
+    // Measured: 7.5 x 7.4 x 6.4 cm.
     for (got, want) in e.iter().zip([0.084, 0.071, 0.071]) {
         assert!((got / want - 1.0).abs() < 0.2, "{e:?}");
     }
+}
+
+#[test]
+fn among_small_objects_the_support_is_the_table_not_a_slice_through_their_tops() {
+    // Frame 6: a toy brick between a plastic cup, a food container's lid and a mug. Around its
+    // box the table shows only in fragments, and the plane chosen there was cut at a slant
+    // through the cup's rim, the lid and the inside of the mug, with the table seen 4-9 cm
+    // through it: 99% of the brick's depth lay "on or behind" it (depth_through_object).
+    let tmp = crate::common::TempDir::new("clutter-slice-plane");
+    let cap = tabletop(tmp.path(), 6);
+    let r = replay(&cap, "toy brick", [396.0, 150.0, 443.0, 245.0]);
+    let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
+    assert!(
+        !codes.contains(&WarningCode::DepthThroughObject),
+        "{codes:?}"
+    );
+    let plane = r.frames[0].detection.as_ref().unwrap().plane;
+    // Bare table in the frame's foreground, read straight from the depth image (registered
+    // to the colour image, millimetres) with the folder's intrinsics.
+    let depth =
+        image::open(crate::common::fixtures().join("rgbd_frames/uoc_tabletop/000006-depth.png"))
+            .unwrap()
+            .into_luma16();
+    for (u, v) in [(200u32, 300u32), (260, 325), (350, 400), (440, 425)] {
+        let z = depth.get_pixel(u, v).0[0] as f64 / 1000.0;
+        assert!(z > 0.0, "no depth at ({u}, {v})");
+        let p = nalgebra::Vector3::new(
+            (u as f64 - 322.549) / 612.937 * z,
+            (v as f64 - 248.158) / 613.173 * z,
+            z,
+        );
+        let h = plane.distance(&p);
+        // Before: 7.4 to 9.6 cm below the plane.
+        assert!(
+            h.abs() < 0.015,
+            "table at ({u}, {v}) is {h:.3} m off the plane"
+        );
+    }
+}
+
+#[test]
+fn a_translucent_cup_whose_depth_falls_short_of_its_rim_is_measured_from_its_silhouette() {
+    // Frame 6's second pink cup, in the foreground: its depth is a smear short of its top
+    // (its top rows read under half the height its silhouette gives), and few of its points
+    // lie on or behind the plane, so nothing flagged it: fitted to the smear it was
+    // 10.4 x 7.2 x 7.0 cm. The same cup seen on its surface in frames 4 and 8: 8.3-8.6 x 7.1.
+    let tmp = crate::common::TempDir::new("clutter-short-cup");
+    let cap = tabletop(tmp.path(), 6);
+    let r = replay(&cap, "plastic cup", [487.0, 330.0, 572.0, 428.0]);
+    let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
+    assert!(
+        codes.contains(&WarningCode::DepthThroughObject),
+        "{codes:?}"
+    );
+    assert_eq!(
+        r.fused.as_ref().expect("a shape").method,
+        physquant::contracts::FuseMethod::SilhouetteOnPlane
+    );
+    let e = sorted_size(&r);
+    // Measured: 8.6 x 7.7 x 6.2 cm.
+    assert!(e[0] < 0.095 && e[0] > 0.07, "{e:?}");
 }

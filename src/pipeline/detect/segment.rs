@@ -250,7 +250,44 @@ fn support_plane(view: &DepthView<'_>, hint: &TargetHint, seed: u64) -> Option<(
         }
     }
     let plane = choose_support(fit_on, prompt, threshold, seed)?;
+    // Around a small prompt the ring may hold only fragments of the table between objects,
+    // and the plane chosen there a slice through the objects' tops; the whole view then
+    // shows the table.
+    if fit_on.len() < pts.len() && seen_through(&plane, fit_on, threshold) {
+        if let Some(wide) = choose_support(&pts, prompt, threshold, seed)
+            .filter(|p| !seen_through(p, fit_on, threshold))
+        {
+            return Some((wide, threshold, false));
+        }
+    }
     Some((plane, threshold, false))
+}
+
+/// Points seen farther than this many inlier thresholds behind a plane (on its side away
+/// from the camera) are seen through it, up to [`THROUGH_TO`] thresholds.
+const THROUGH_FROM: f64 = 2.0;
+/// Beyond this many thresholds behind a plane lies another surface seen past its edge (the
+/// floor beyond a table's edge, half a metre down), which says nothing against it.
+const THROUGH_TO: f64 = 12.0;
+
+/// The camera sees more of `pts` a few centimetres through the plane than on it, so the plane
+/// is no surface there. A surface hides what lies just behind it; a plane that sequential
+/// RANSAC cut at a slant through the tops of several objects (a cup's rim, a lid, the inside
+/// of a mug), with the table they stand on in view a few centimetres below it, holds as many
+/// points as the table's fragments but has the table seen through it. (The free-space
+/// argument of visibility-based surface reconstruction: a ray that reaches a point passes
+/// through no surface before it.)
+fn seen_through(plane: &Plane, pts: &[Vector3<f64>], threshold: f64) -> bool {
+    let (mut on, mut through) = (0usize, 0usize);
+    for p in pts {
+        let d = plane.distance(p);
+        if d.abs() < threshold {
+            on += 1;
+        } else if d < -THROUGH_FROM * threshold && d > -THROUGH_TO * threshold {
+            through += 1;
+        }
+    }
+    through > on
 }
 
 /// The points of `fit_on` no higher (along `up`) than the prompt's middle: what the target
