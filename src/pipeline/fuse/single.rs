@@ -318,13 +318,15 @@ fn measure_in(
     // silhouette on the plane. (A flat thing too low to stand out of the plane's noise is
     // flagged the same way, but the points on the plane inside its mask are its footprint.
     // A silhouette cut by the image's edge does not show its foot.)
-    if f.through_object && hull.is_none() && round_label(label) && !f.mask.touches_border() {
-        return through_object(f, grid);
-    }
-    // So is one whose depth reaches only part of the way to its top: a translucent cup
-    // seen partly through, its points a smear between its front wall and the table behind.
-    if hull.is_none() && round_label(label) && !f.mask.touches_border() && depth_falls_short(f) {
-        return through_object(f, grid);
+    if hull.is_none() && round_label(label) && !f.mask.touches_border() {
+        if f.through_object {
+            return from_silhouette(f, silhouette(f)?, grid);
+        }
+        // So is one whose depth reaches only part of the way to its top: a translucent cup
+        // seen partly through, its points a smear between its front wall and the table behind.
+        if let Some(s) = silhouette(f).ok().filter(|s| depth_falls_short(f, &s.1)) {
+            return from_silhouette(f, s, grid);
+        }
     }
     let plane = f.plane;
     let (u0, v0, n) = plane.basis();
@@ -474,9 +476,12 @@ fn shaped(
 }
 
 /// A view whose depth passes through the object: the primitive its silhouette bounds on the
-/// plane ([`super::silhouette`]), the only frame there is.
-fn through_object(f: &FuseFrame<'_>, grid: Grid) -> Result<Fused, FuseError> {
-    let (frame, round) = silhouette(f)?;
+/// plane ([`super::silhouette`], found by [`silhouette`]), the only frame there is.
+fn from_silhouette(
+    f: &FuseFrame<'_>,
+    (frame, round): (PlaneFrame, super::silhouette::RoundFit),
+    grid: Grid,
+) -> Result<Fused, FuseError> {
     let feet: Vec<Vector3<f64>> = round.feet.iter().map(|q| frame.camera(*q)).collect();
     let shape = Shape {
         fit: round.fit,
@@ -534,25 +539,16 @@ fn silhouette(f: &FuseFrame<'_>) -> Result<(PlaneFrame, super::silhouette::Round
 /// the plane than [`SHORT_OF_TOP`] of the height its silhouette gives. On the real tabletop
 /// frames opaque cans, canisters, bottles, mugs and cups read 1.02-1.55 of it, and a
 /// translucent plastic cup, whose depth lies between its front wall, its inside and the
-/// table behind, 0.46-0.61.
-fn depth_falls_short(f: &FuseFrame<'_>) -> bool {
-    let Ok((_, round)) = silhouette(f) else {
-        return false;
-    };
+/// table behind, 0.46-0.61. `round` is the view's silhouette fit.
+fn depth_falls_short(f: &FuseFrame<'_>, round: &super::silhouette::RoundFit) -> bool {
     let tall = round.fit.extents[2];
     let m = f.mask;
-    let Some(top) = (0..m.height).find(|&y| (0..m.width).any(|x| m.get(x, y))) else {
+    let Some([x0, top, x1, end]) = m.bbox() else {
         return false;
     };
-    let Some(bottom) = (0..m.height)
-        .rev()
-        .find(|&y| (0..m.width).any(|x| m.get(x, y)))
-    else {
-        return false;
-    };
-    let rows = top..=top + (bottom - top) / 6;
+    let rows = top..=top + (end - 1 - top) / 6;
     let mut h: Vec<f64> = rows
-        .flat_map(|y| (0..m.width).map(move |x| (x, y)))
+        .flat_map(|y| (x0..x1).map(move |x| (x, y)))
         .filter(|&(x, y)| m.get(x, y))
         .filter_map(|(x, y)| f.view.point(x, y))
         .map(|(p, _)| f.plane.distance(&p))
