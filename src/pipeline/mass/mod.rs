@@ -59,23 +59,38 @@ pub fn read_label(label: &str) -> Reading {
         full: has(&["full", "filled"]),
         ..Reading::default()
     };
+    let is_wall = |w: &String| {
+        WALLS
+            .iter()
+            .any(|m| m.words.iter().any(|k| words(k)[0] == *w))
+    };
+    let contents_of = |w: &String| {
+        CONTENTS
+            .iter()
+            .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
+    };
     // The last container word is the head noun ("sugar box", "box of sugar" both name a box).
-    for w in &ws {
+    for (i, w) in ws.iter().enumerate() {
         if let Some(c) = CONTAINERS
             .iter()
             .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
         {
             r.container = Some(*c);
         }
-        if let Some(c) = CONTENTS
-            .iter()
-            .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
-        {
+        if let Some(c) = contents_of(w) {
             r.contents.get_or_insert(*c);
         }
+        // A material right before a cleaner is what the cleaner is for ("glass cleaner",
+        // "stainless steel cleaner"), not what its bottle is made of.
+        let cleans = ws[i + 1..]
+            .iter()
+            .find(|w| !is_wall(w))
+            .and_then(contents_of)
+            .is_some_and(|c| c.name == "household liquid");
         if let Some(m) = WALLS
             .iter()
             .find(|m| m.words.iter().any(|k| words(k)[0] == *w))
+            .filter(|_| !cleans)
         {
             // "tin" names a can; its material is steel either way.
             r.material.get_or_insert(*m);
@@ -94,6 +109,21 @@ pub fn read_label(label: &str) -> Reading {
     let vessel_head = last.is_some_and(|w| VESSELS.contains(&w)) || drinking_glass;
     let dessert_mix = |c: Option<Contents>| c.is_some_and(|c| c.name == "dessert mix");
     if vessel_head && !of && !r.full && !dessert_mix(r.contents) && r.container.is_none() {
+        r.contents = None;
+    }
+    // A thing of its own named last is what the label names, and the contents before it say
+    // what it is for or soaked in: "bleach wipes" are wipes, not a bottle of bleach.
+    let thing_head = last.is_some_and(|h| {
+        let h = h.to_owned();
+        contents_of(&h).is_none()
+            && !CONTAINERS
+                .iter()
+                .any(|c| c.words.iter().any(|k| words(k)[0] == h))
+            && PRIORS
+                .iter()
+                .any(|p| p.keys.iter().any(|k| words(k) == [h.clone()]))
+    });
+    if thing_head && !of && r.container.is_none() && r.vessel.is_none() {
         r.contents = None;
     }
     // "glass" as the head noun is a drinking glass, a vessel ("glass" before another noun
@@ -219,6 +249,10 @@ fn walls_and_contents(label: &str, env: &Envelope) -> Option<MassEstimate> {
             k.name,
             thickness * 1000.0
         ),
+        // "a glass (3.0 mm walls)", not "a glass glass".
+        (None, Some(v), _) if v == material.name => {
+            format!("a {v} ({:.1} mm walls)", thickness * 1000.0)
+        }
         (None, Some(v), _) => format!(
             "a {} {v} ({:.1} mm walls)",
             material.name,
@@ -254,6 +288,7 @@ fn walls_and_contents(label: &str, env: &Envelope) -> Option<MassEstimate> {
         // What the label was read as, in the words that matched.
         prior_key: Some(match (contents, vessel, r.container) {
             (Some(c), _, Some(k)) => format!("{} of {}", k.name, c.words[0]),
+            (None, Some(v), _) if v == material.name => v.to_owned(),
             (None, Some(v), _) => format!("{} {v}", material.name),
             (_, _, Some(k)) => format!("empty {}", k.name),
             _ => material.name.to_owned(),
@@ -506,6 +541,70 @@ mod tests {
     /// "spray bottle" was a bottle of unknown contents (200 kg/m³, between an empty and a
     /// full one); what a spray bottle holds is a household liquid (a cleaner, a hair or
     /// plant spray), so it is a bottle of one, as "bleach bottle" is.
+    #[test]
+    fn a_material_before_a_cleaner_is_what_it_cleans() {
+        // Before, "glass cleaner" was a glass bottle with 3 mm walls (1250 kg/m³).
+        for label in [
+            "glass cleaner",
+            "Windex bottle",
+            "stainless steel cleaner",
+            "wood cleaner spray",
+        ] {
+            let r = read_label(label);
+            assert_eq!(
+                r.contents.map(|c| c.name),
+                Some("household liquid"),
+                "{label}"
+            );
+            assert_eq!(r.material, None, "{label}");
+            assert_eq!(surface_material(label), Some("plastic"), "{label}");
+        }
+        // A material that is the container's still is.
+        assert_eq!(
+            read_label("glass jar of honey").material.map(|m| m.name),
+            Some("glass")
+        );
+    }
+
+    #[test]
+    fn a_thing_named_last_is_that_thing_not_what_soaks_it() {
+        // Before, "bleach wipes" (and "Clorox wipes", now that the brand reads as bleach)
+        // was a bottle of bleach.
+        for label in ["bleach wipes", "Clorox wipes", "disinfecting wipes"] {
+            let r = read_label(label);
+            assert_eq!(r.contents, None, "{label}");
+            assert_eq!(r.container, None, "{label}");
+            assert_eq!(prior_for(label).0.material, "wet wipes", "{label}");
+        }
+        assert_eq!(
+            read_label("Clorox bottle").contents.map(|c| c.name),
+            Some("household liquid")
+        );
+    }
+
+    #[test]
+    fn tissues_are_a_box_of_sheets_and_a_roll_mostly_air() {
+        let env = Envelope {
+            volume_m3: 0.24 * 0.12 * 0.086,
+            surface_m2: 2.0 * (0.24 * 0.12 + 0.24 * 0.086 + 0.12 * 0.086),
+            height_m: 0.086,
+        };
+        for label in ["tissue box", "box of tissues", "Kleenex"] {
+            let e = estimate(Some(label), &env);
+            // 210 g of tissue and a 40-60 g carton; before, an empty box (0.11 kg) or the
+            // generic prior (1.1 kg).
+            assert!((0.2..0.35).contains(&e.mass_kg), "{label}: {}", e.mass_kg);
+        }
+        let roll = Envelope {
+            volume_m3: std::f64::consts::PI / 4.0 * 0.11 * 0.11 * 0.114,
+            surface_m2: 0.06,
+            height_m: 0.114,
+        };
+        // A toilet roll weighs about 85 g; before, solid paper (0.87 kg).
+        let e = estimate(Some("toilet paper roll"), &roll);
+        assert!((0.06..0.12).contains(&e.mass_kg), "{}", e.mass_kg);
+    }
+
     #[test]
     fn a_spray_bottle_holds_a_household_liquid() {
         for label in [

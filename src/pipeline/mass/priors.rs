@@ -258,6 +258,13 @@ pub const PRIORS: &[Prior] = &[
     // Office things.
     // A ream of A4 at 80 g/m²: 500 x 0.0624 m² x 80 g = 2.5 kg in 29.7 x 21 x 5 cm (3.1 L).
     p!(&["ream", "ream of paper", "paper", "printer paper"], "paper", 800.0, 1.0, 1.15),
+    // Rolls of tissue are loosely wound cellulose fibre (1500 kg/m³): a two-ply toilet roll
+    // of 200 sheets of 11.4 x 10.2 cm at 2 x 17 g/m² is 79 g of tissue and a 6 g core in
+    // D 11 cm H 11.4 cm (1.08 L): 79 kg/m³, 0.053 of fibre; a kitchen roll of 84 sheets of
+    // 27.9 x 15.2 cm at 2 x 20 g/m² is 142 g and a 12 g core in D 12 cm H 27.9 cm (3.16 L):
+    // 49 kg/m³, 0.033 of fibre.
+    p!(&["toilet paper", "toilet roll", "toilet tissue", "roll of toilet paper"], "rolled tissue paper", 1500.0, 0.053, 1.4),
+    p!(&["paper towel", "kitchen roll", "roll of paper towel"], "rolled tissue paper", 1500.0, 0.033, 1.5),
     // 0.1 kg pocket calculator, 15 x 8 x 1.5 cm (0.18 L).
     p!(&["calculator"], "electronics and plastic", 550.0, 1.0, 1.4),
     // Vinyl erasers: PVC about 1400 kg/m³.
@@ -381,6 +388,10 @@ pub struct Contents {
 /// Crackers and biscuits have no handbook value: a typical 250 g box of crackers
 /// (16 x 6 x 21 cm, 2 L; the table's prior below) holds them at 125 kg/m³ of the box, so at
 /// the boxes' 88% fill about 145 kg/m³, with a wide spread (wafers and cookies pack denser).
+/// Facial tissues have no handbook value either: a flat box of 160 two-ply sheets (20.8 x
+/// 21.3 cm at 2 x 15 g/m², the usual basis weight of a facial tissue ply) holds 210 g in
+/// 24 x 12 x 8.6 cm (2.5 L), 85 kg/m³ of the box, so at the boxes' fill about 100 kg/m³,
+/// with a wide spread (boxes are sold at 50 to 250 sheets).
 #[rustfmt::skip]
 pub const CONTENTS: &[Contents] = &[
     Contents { words: &["sugar"], name: "granulated sugar", density_kg_m3: 850.0, usual: "box", spread: 1.1 },
@@ -392,6 +403,7 @@ pub const CONTENTS: &[Contents] = &[
     Contents { words: &["pasta", "spaghetti", "macaroni"], name: "dry pasta", density_kg_m3: 450.0, usual: "box", spread: 1.25 },
     Contents { words: &["nut", "nuts", "cashews", "peanuts", "almonds"], name: "nuts", density_kg_m3: 550.0, usual: "can", spread: 1.2 },
     Contents { words: &["cracker", "crackers", "cookie", "cookies", "biscuit", "biscuits", "wafer", "wafers"], name: "crackers", density_kg_m3: 145.0, usual: "box", spread: 1.5 },
+    Contents { words: &["tissues", "tissue"], name: "facial tissues", density_kg_m3: 100.0, usual: "box", spread: 1.5 },
     Contents { words: &["chips", "crisps"], name: "potato chips", density_kg_m3: 80.0, usual: "bag", spread: 1.4 },
     Contents { words: &["water"], name: "water", density_kg_m3: 1000.0, usual: "bottle", spread: 1.05 },
     Contents { words: &["juice", "soda", "cola", "lemonade", "beer", "drink", "beverage"], name: "beverage", density_kg_m3: 1040.0, usual: "bottle", spread: 1.05 },
