@@ -140,6 +140,11 @@ pub struct Primitive {
     /// the view sees it as wide as its body) or at an end (lying); null for the other kinds.
     #[serde(default)]
     pub profile_fill: Option<f64>,
+    /// Where the cylinder narrows, each slice's width as a share of the body's, in equal
+    /// slices from the base up (upright) or along the first axis (lying); null where it
+    /// does not narrow.
+    #[serde(default)]
+    pub profile_widths: Option<Vec<f64>>,
 }
 
 named_enum! {

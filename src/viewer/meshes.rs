@@ -32,31 +32,41 @@ pub(super) fn primitive_strips(p: &crate::contracts::Primitive) -> Vec<Vec<[f32;
             out
         }
         PrimitiveKind::UprightCylinder => {
-            let mut out = vec![
-                ring(&|t| at(a * t.cos(), b * t.sin(), 0.0)),
-                ring(&|t| at(a * t.cos(), b * t.sin(), h)),
-            ];
-            out.extend((0..4).map(|k| {
-                let t = k as f64 * std::f64::consts::FRAC_PI_2;
-                vec![
-                    at(a * t.cos(), b * t.sin(), 0.0),
-                    at(a * t.cos(), b * t.sin(), h),
-                ]
+            // Rings where the width changes (the base, a shoulder, a neck, the top) and four
+            // lines up the side following the profile.
+            let profile = Profile::of(p);
+            let mut out: Vec<Vec<[f32; 3]>> = profile
+                .rings()
+                .into_iter()
+                .map(|(z, k)| ring(&|t| at(k * a * t.cos(), k * b * t.sin(), z * h)))
+                .collect();
+            out.extend((0..4).map(|i| {
+                let t = i as f64 * std::f64::consts::FRAC_PI_2;
+                profile
+                    .outline()
+                    .into_iter()
+                    .map(|(z, k)| at(k * a * t.cos(), k * b * t.sin(), z * h))
+                    .collect()
             }));
             out
         }
         PrimitiveKind::LyingCylinder => {
+            // Along the first axis from -a to a; a neck stays on the body's axis.
             let r = h / 2.0;
-            let mut out = vec![
-                ring(&|t| at(-a, b * t.cos(), r + r * t.sin())),
-                ring(&|t| at(a, b * t.cos(), r + r * t.sin())),
-            ];
-            out.extend((0..4).map(|k| {
-                let t = k as f64 * std::f64::consts::FRAC_PI_2;
-                vec![
-                    at(-a, b * t.cos(), r + r * t.sin()),
-                    at(a, b * t.cos(), r + r * t.sin()),
-                ]
+            let profile = Profile::of(p);
+            let x = |z: f64| -a + 2.0 * a * z;
+            let mut out: Vec<Vec<[f32; 3]>> = profile
+                .rings()
+                .into_iter()
+                .map(|(z, k)| ring(&|t| at(x(z), k * b * t.cos(), r + k * r * t.sin())))
+                .collect();
+            out.extend((0..4).map(|i| {
+                let t = i as f64 * std::f64::consts::FRAC_PI_2;
+                profile
+                    .outline()
+                    .into_iter()
+                    .map(|(z, k)| at(x(z), k * b * t.cos(), r + k * r * t.sin()))
+                    .collect()
             }));
             out
         }
@@ -68,6 +78,45 @@ pub(super) fn primitive_strips(p: &crate::contracts::Primitive) -> Vec<Vec<[f32;
                 ring(&|t| at(0.0, b * t.cos(), r + r * t.sin())),
             ]
         }
+    }
+}
+
+/// A cylinder's profile along its axis: each slice's width as a share of the body's
+/// (`Primitive::profile_widths`; a plain cylinder is one slice of the body's width).
+struct Profile<'a>(&'a [f64]);
+
+impl<'a> Profile<'a> {
+    fn of(p: &'a crate::contracts::Primitive) -> Self {
+        match p.profile_widths.as_deref() {
+            Some(w) if !w.is_empty() => Profile(w),
+            _ => Profile(&[1.0]),
+        }
+    }
+
+    /// (place along the axis from 0 to 1, width share) of the rings to draw: at either end,
+    /// and at each step where the width changes by more than a twentieth of the body's.
+    fn rings(&self) -> Vec<(f64, f64)> {
+        let w = self.0;
+        let n = w.len() as f64;
+        let mut out = vec![(0.0, w[0])];
+        for i in 1..w.len() {
+            if (w[i] - w[i - 1]).abs() > 0.05 {
+                out.push((i as f64 / n, w[i - 1]));
+                out.push((i as f64 / n, w[i]));
+            }
+        }
+        out.push((1.0, w[w.len() - 1]));
+        out
+    }
+
+    /// The side's outline: each slice's width from its start to its end, stepping between.
+    fn outline(&self) -> Vec<(f64, f64)> {
+        let n = self.0.len() as f64;
+        self.0
+            .iter()
+            .enumerate()
+            .flat_map(|(i, k)| [(i as f64 / n, *k), ((i + 1) as f64 / n, *k)])
+            .collect()
     }
 }
 
@@ -90,6 +139,7 @@ mod tests {
             hidden: None,
             refused: Vec::new(),
             profile_fill: None,
+            profile_widths: None,
         }
     }
 
@@ -154,6 +204,46 @@ mod tests {
         for q in strips.iter().flatten().map(|q| local(&p, *q)) {
             let r = (q[0].powi(2) + q[1].powi(2) + (q[2] - 0.05).powi(2)).sqrt();
             assert!((r - 0.05).abs() < 1e-6, "{q:?}");
+        }
+    }
+
+    #[test]
+    fn a_narrowing_cylinder_is_drawn_with_its_shoulder_and_neck() {
+        // A bottle: the body's width for three fifths of its height, a neck of 40% above.
+        let mut p = primitive(PrimitiveKind::UprightCylinder, [0.08, 0.08, 0.2]);
+        p.profile_widths = Some(vec![1.0, 1.0, 1.0, 0.4, 0.4]);
+        let strips = primitive_strips(&p);
+        // Rings at the base, both sides of the shoulder and the top; four side lines.
+        assert_eq!(strips.len(), 8);
+        let radius = |q: [f64; 3]| q[0].hypot(q[1]);
+        for (k, z, r) in [
+            (0, 0.0, 0.04),
+            (1, 0.12, 0.04),
+            (2, 0.12, 0.016),
+            (3, 0.2, 0.016),
+        ] {
+            for q in strips[k].iter().map(|q| local(&p, *q)) {
+                assert!(
+                    (radius(q) - r).abs() < 1e-6 && (q[2] - z).abs() < 1e-6,
+                    "{k}: {q:?}"
+                );
+            }
+        }
+        // A side line runs up the body and in at the shoulder to the neck.
+        let side: Vec<[f64; 3]> = strips[4].iter().map(|q| local(&p, *q)).collect();
+        assert!((radius(side[0]) - 0.04).abs() < 1e-6);
+        assert!((radius(*side.last().unwrap()) - 0.016).abs() < 1e-6);
+        assert!((side.last().unwrap()[2] - 0.2).abs() < 1e-6);
+        // Lying, the neck stays on the body's axis at the end.
+        let mut p = primitive(PrimitiveKind::LyingCylinder, [0.2, 0.08, 0.08]);
+        p.profile_widths = Some(vec![1.0, 1.0, 1.0, 0.4, 0.4]);
+        let end = primitive_strips(&p)[3].clone();
+        for q in end.iter().map(|q| local(&p, *q)) {
+            let r = q[1].hypot(q[2] - 0.04);
+            assert!(
+                (r - 0.016).abs() < 1e-6 && (q[0] - 0.1).abs() < 1e-6,
+                "{q:?}"
+            );
         }
     }
 }

@@ -19,14 +19,32 @@ const MIN_POINTS: usize = 8;
 /// A slice at least this share of the body's width is the body.
 const BODY: f64 = 0.9;
 
+/// How much of its cylinder a round thing fills, slice by slice.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Profile {
+    /// The share of the cylinder's volume the thing fills; 1 where nothing narrows.
+    pub fill: f64,
+    /// Each slice's width as a share of the body's, from the base up (upright) or along the
+    /// first axis (lying), 1 where it is the body; empty where nothing narrows.
+    pub widths: Vec<f64>,
+}
+
+impl Profile {
+    /// Nothing narrows.
+    pub const FULL: Profile = Profile {
+        fill: 1.0,
+        widths: Vec::new(),
+    };
+}
+
 /// The share of the upright cylinder `fit` that the thing fills, from the points `pts`
-/// (plane frame: x, y on the plane, z up) seen from `camera`; 1 where nothing narrows.
-pub fn top_fill(fit: &Fit, pts: &[[f64; 3]], camera: [f64; 3]) -> f64 {
+/// (plane frame: x, y on the plane, z up) seen from `camera`.
+pub fn top_fill(fit: &Fit, pts: &[[f64; 3]], camera: [f64; 3]) -> Profile {
     let h = fit.extents[2];
     let (dx, dy) = (fit.centre[0] - camera[0], fit.centre[1] - camera[1]);
     let norm = dx.hypot(dy);
     if h <= 0.0 || norm < 1e-9 {
-        return 1.0;
+        return Profile::FULL;
     }
     // Across the line of sight, on the plane.
     let (tx, ty) = (-dy / norm, dx / norm);
@@ -47,17 +65,17 @@ pub fn top_fill(fit: &Fit, pts: &[[f64; 3]], camera: [f64; 3]) -> f64 {
     let phi = fit.angle - ty.atan2(tx);
     let across_fit =
         2.0 * (0.5 * fit.extents[0] * phi.cos()).hypot(0.5 * fit.extents[1] * phi.sin());
-    1.0 - narrowed(&widths, across_fit, false, |w, _| w)
+    narrowed(&widths, across_fit, false, |w, _| w)
 }
 
 /// The share of the lying cylinder `fit` that the thing fills, from the points `pts` (plane
 /// frame): a bottle lying on its body has its neck on the body's axis, so where the points
 /// of a slice along the axis reach the height `top`, the slice is `2 top - D` wide (`D` the
 /// body's height); a neck and a cap at one end, a taper at either, narrow it.
-pub fn end_fill(fit: &Fit, pts: &[[f64; 3]]) -> f64 {
+pub fn end_fill(fit: &Fit, pts: &[[f64; 3]]) -> Profile {
     let [l, _, d] = fit.extents;
     if l <= 0.0 || d <= 0.0 {
-        return 1.0;
+        return Profile::FULL;
     }
     let (ex, ey) = (fit.angle.cos(), fit.angle.sin());
     let slices = ((l / 0.01).round() as usize).clamp(8, 40);
@@ -74,40 +92,56 @@ pub fn end_fill(fit: &Fit, pts: &[[f64; 3]]) -> f64 {
         .iter_mut()
         .map(|h| (h.len() >= MIN_POINTS).then(|| quantile(h, 0.97)))
         .collect();
-    1.0 - narrowed(&tops, d, true, |top, body| (2.0 * top - body).max(0.0))
+    narrowed(&tops, d, true, |top, body| (2.0 * top - body).max(0.0))
 }
 
-/// The share of a cylinder lost where its slices narrow below its body at its end (its top;
-/// with `both_ends`, either end), scanning in from the end to the first slice as wide as the
+/// The profile of a cylinder whose slices narrow below its body at its end (its top; with
+/// `both_ends`, either end), scanning in from the end to the first slice as wide as the
 /// body. Each slice has a reading (None: too few points to tell) and `width(reading, body)`
 /// is its width; the body is the reading most slices reach (a cap and a shoulder are the
-/// few), no more than `cap`, the fit's own, and as wide as itself.
+/// few), no more than `cap`, the fit's own, and as wide as itself. A slice of the narrowed
+/// end holds the body's area times its width's share squared; one without a reading, and
+/// every slice between the ends, holds the body's.
 fn narrowed(
     readings: &[Option<f64>],
     cap: f64,
     both_ends: bool,
     width: impl Fn(f64, f64) -> f64,
-) -> f64 {
+) -> Profile {
     let mut measured: Vec<f64> = readings.iter().flatten().copied().collect();
     if measured.len() < 5 {
-        return 0.0;
+        return Profile::FULL;
     }
     let body = quantile(&mut measured, 0.75).min(cap);
     if body <= 0.0 {
-        return 0.0;
+        return Profile::FULL;
     }
     let widths: Vec<Option<f64>> = readings.iter().map(|r| r.map(|r| width(r, body))).collect();
     let full = |w: &Option<f64>| w.is_some_and(|w| w >= BODY * body);
-    let loss = |w: &Option<f64>| w.map_or(0.0, |w| 1.0 - (w / body).min(1.0).powi(2));
     let Some(last) = widths.iter().rposition(full) else {
-        return 0.0;
+        return Profile::FULL;
     };
-    let mut lost: f64 = widths[last + 1..].iter().map(loss).sum();
-    if both_ends {
-        let first = widths.iter().position(full).unwrap_or(last);
-        lost += widths[..first].iter().map(loss).sum::<f64>();
+    let first = if both_ends {
+        widths.iter().position(full).unwrap_or(last)
+    } else {
+        0
+    };
+    let shares: Vec<f64> = widths
+        .iter()
+        .enumerate()
+        .map(|(i, w)| match w {
+            Some(w) if i < first || i > last => (w / body).min(1.0),
+            _ => 1.0,
+        })
+        .collect();
+    if shares.iter().all(|s| *s >= 1.0) {
+        return Profile::FULL;
     }
-    lost / widths.len() as f64
+    let fill = shares.iter().map(|s| s * s).sum::<f64>() / shares.len() as f64;
+    Profile {
+        fill,
+        widths: shares,
+    }
 }
 
 #[cfg(test)]
@@ -168,10 +202,10 @@ mod tests {
             ..cylinder(0.08)
         };
         let bottle = lying(|t| if t < 0.14 { 0.04 } else { 0.015 }, 0.2, 0.04);
-        let f = end_fill(&fit, &bottle);
+        let f = end_fill(&fit, &bottle).fill;
         assert!((f - 0.742).abs() < 0.03, "{f}");
         let tube = lying(|_| 0.04, 0.2, 0.04);
-        assert_eq!(end_fill(&fit, &tube), 1.0);
+        assert_eq!(end_fill(&fit, &tube), Profile::FULL);
     }
 
     #[test]
@@ -180,17 +214,30 @@ mod tests {
         // of revolution fills 0.7 + 0.3 x (3/8)² = 0.742 of the cylinder.
         let h = 0.2;
         let bottle = seen(|z| if z < 0.14 { 0.04 } else { 0.015 }, h);
-        let f = top_fill(&cylinder(h), &bottle, [0.0, 0.0, 0.3]);
+        let p = top_fill(&cylinder(h), &bottle, [0.0, 0.0, 0.3]);
+        let f = p.fill;
         assert!((f - 0.742).abs() < 0.03, "{f}");
+        // The profile is the body's width up to the shoulder and the neck's share above it.
+        let n = p.widths.len();
+        assert_eq!(n, 20);
+        assert!(p.widths[..13].iter().all(|w| *w == 1.0), "{:?}", p.widths);
+        assert!(
+            p.widths[15..].iter().all(|w| (w - 0.375).abs() < 0.05),
+            "{:?}",
+            p.widths
+        );
         let can = seen(|_| 0.04, h);
-        assert_eq!(top_fill(&cylinder(h), &can, [0.0, 0.0, 0.3]), 1.0);
+        assert_eq!(top_fill(&cylinder(h), &can, [0.0, 0.0, 0.3]), Profile::FULL);
         // A mug's handle, wider than the body halfway up, does not make its rim a neck.
         let mut mug = seen(|_| 0.04, h);
         mug.extend((0..40).map(|k| [0.055, 0.5, 0.06 + 0.002 * k as f64]));
-        assert_eq!(top_fill(&cylinder(h), &mug, [0.0, 0.0, 0.3]), 1.0);
+        assert_eq!(top_fill(&cylinder(h), &mug, [0.0, 0.0, 0.3]), Profile::FULL);
         // A base hidden by a neighbour in front (nothing seen below 8 cm, then a strip
         // narrowed by it) takes nothing off.
         let hidden: Vec<[f64; 3]> = seen(|z| if z < 0.1 { 0.02 } else { 0.04 }, h);
-        assert_eq!(top_fill(&cylinder(h), &hidden, [0.0, 0.0, 0.3]), 1.0);
+        assert_eq!(
+            top_fill(&cylinder(h), &hidden, [0.0, 0.0, 0.3]),
+            Profile::FULL
+        );
     }
 }

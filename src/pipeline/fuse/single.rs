@@ -395,12 +395,12 @@ fn measure_in(
     let (mut fit, hidden, mut range) = hidden_extent(&fit, &local, camera, &evidence, label);
     // A bottle's neck and cap do not fill the cylinder up to the cap's top, nor, lying, to
     // its end. (An open vessel is widest at its rim, and keeps its cylinder.)
-    let profile_fill = match fit.kind {
+    let profile = match fit.kind {
         PrimitiveKind::UprightCylinder => Some(super::profile::top_fill(&fit, &local, camera)),
         PrimitiveKind::LyingCylinder => Some(super::profile::end_fill(&fit, &local)),
         _ => None,
     };
-    if let Some(share) = profile_fill {
+    if let Some(share) = profile.as_ref().map(|p| p.fill) {
         fit.volume_m3 *= share;
         range = range.map(|r| r.map(|v| v * share));
     }
@@ -409,7 +409,7 @@ fn measure_in(
         hidden,
         range,
         refused,
-        profile_fill,
+        profile,
         method: FuseMethod::SingleView,
     };
     Ok(shaped(shape, &frame, plane, &pts, grid))
@@ -421,8 +421,8 @@ struct Shape {
     hidden: Option<HiddenExtent>,
     range: Option<[f64; 2]>,
     refused: Vec<RefusedFit>,
-    /// The share of a cylinder its profile fills ([`super::profile`]).
-    profile_fill: Option<f64>,
+    /// How much of a cylinder its profile fills ([`super::profile`]).
+    profile: Option<super::profile::Profile>,
     method: FuseMethod,
 }
 
@@ -440,7 +440,7 @@ fn shaped(
         hidden,
         range,
         refused,
-        profile_fill,
+        profile,
         method,
     } = shape;
     let (u0, v0, n) = (frame.u, frame.v, frame.n);
@@ -469,7 +469,8 @@ fn shaped(
             base_height_m: base,
             hidden,
             refused,
-            profile_fill,
+            profile_fill: profile.as_ref().map(|p| p.fill),
+            profile_widths: profile.map(|p| p.widths).filter(|w| !w.is_empty()),
         }),
         surface_m2: fit.surface_m2,
         volume_m3: fit.volume_m3,
@@ -504,7 +505,7 @@ fn from_silhouette(
         hidden: Some(round.hidden),
         range: Some(round.range),
         refused: Vec::new(),
-        profile_fill: None,
+        profile: None,
         method: FuseMethod::SilhouetteOnPlane,
     };
     Ok(shaped(shape, &frame, f.plane, &feet, grid))
