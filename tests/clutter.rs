@@ -149,6 +149,30 @@ fn a_two_coloured_drill_keeps_both_colours_and_its_length() {
 }
 
 #[test]
+fn a_drill_whose_chuck_touches_a_mug_keeps_its_grip_and_battery() {
+    // Frame 2's drill lies on its side with its black chuck against the blue mug's handle:
+    // the barrel's surface patch runs on into the mug, out of the box, so it counted as a
+    // neighbour, and the black grip, nearer its colour than the orange battery's, was
+    // refused as that neighbour's part. When the barrel then joined the target, the refusal
+    // stood: the mask was the barrel alone (336-434 x 102-143), the drill "stood on another
+    // object" 3.8 cm up, 16.1 x 7.6 x 5.9 cm and 0.23 kg.
+    let tmp = crate::common::TempDir::new("clutter-drill-mug");
+    let cap = tabletop(tmp.path(), 2);
+    let r = replay(&cap, "power drill", [330.0, 95.0, 430.0, 198.0]);
+    let det = r.frames[0].detection.as_ref().expect("a detection");
+    let m = det.mask_color.full();
+    // The grip and the battery (color image, looked at).
+    for (x, y) in [(373, 144), (397, 177)] {
+        assert!(m.get(x, y), "({x}, {y}) is the drill but not in its mask");
+    }
+    let sep = det.separation.as_ref().expect("a cut");
+    assert_eq!(sep.rests_on_m, None, "{sep:?}");
+    // Measured: 17.6 x 10.8 x 9.5 cm.
+    let size = sorted_size(&r);
+    assert!(size[0] > 0.16 && size[1] > 0.09, "{size:?}");
+}
+
+#[test]
 fn the_tin_under_the_can_is_never_fitted_thinner_than_what_is_seen() {
     let tmp = crate::common::TempDir::new("clutter-thin");
     let cap = tabletop(tmp.path(), 3);

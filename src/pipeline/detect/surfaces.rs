@@ -378,18 +378,20 @@ pub fn choose(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4]) -> Ch
                 && touches(g, s, &[j], k as u32 + 1)
         })
     };
-    let mut refused = Vec::new();
-    loop {
-        let touching: Vec<usize> = usable
+    // The patches touching the set, and of those the ones a touching neighbour outside the
+    // set claims. A neighbour's claim lapses when the neighbour joins the set (a patch that
+    // reaches out of the domain may be the target's own, the chuck of a drill touching a
+    // mug): refusals are judged against the set as it stands.
+    let claimed = |set: &[usize]| -> (Vec<usize>, Vec<usize>) {
+        usable
             .iter()
             .copied()
-            .filter(|k| !set.contains(k) && !refused.contains(k))
-            .filter(|&k| touches(g, s, &set, k as u32 + 1))
-            .collect();
-        let (theirs, ours): (Vec<usize>, Vec<usize>) = touching
-            .into_iter()
-            .partition(|&k| neighbours_part(&set, k));
-        refused.extend(theirs);
+            .filter(|k| !set.contains(k))
+            .filter(|&k| touches(g, s, set, k as u32 + 1))
+            .partition(|&k| neighbours_part(set, k))
+    };
+    loop {
+        let (_, ours) = claimed(&set);
         let best = ours
             .iter()
             .map(|&k| {
@@ -406,6 +408,7 @@ pub fn choose(g: &Grid<'_>, s: &Surfaces, at: &Layout<'_>, roi: &[f64; 4]) -> Ch
             _ => break,
         }
     }
+    let (refused, _) = claimed(&set);
     let b = union_box(&set, &bbox);
     let (gw, gh) = (0.05 * (b[2] - b[0]), 0.05 * (b[3] - b[1]));
     let grown = [b[0] - gw, b[1] - gh, b[2] + gw, b[3] + gh];
