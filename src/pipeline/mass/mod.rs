@@ -538,9 +538,6 @@ mod tests {
         assert_eq!(surface_material("ceramic pitcher"), Some("ceramic"));
     }
 
-    /// "spray bottle" was a bottle of unknown contents (200 kg/m³, between an empty and a
-    /// full one); what a spray bottle holds is a household liquid (a cleaner, a hair or
-    /// plant spray), so it is a bottle of one, as "bleach bottle" is.
     #[test]
     fn a_material_before_a_cleaner_is_what_it_cleans() {
         // Before, "glass cleaner" was a glass bottle with 3 mm walls (1250 kg/m³).
@@ -605,6 +602,9 @@ mod tests {
         assert!((0.06..0.12).contains(&e.mass_kg), "{}", e.mass_kg);
     }
 
+    /// "spray bottle" was a bottle of unknown contents (200 kg/m³, between an empty and a
+    /// full one); what a spray bottle holds is a household liquid (a cleaner, a hair or
+    /// plant spray), so it is a bottle of one, as "bleach bottle" is.
     #[test]
     fn a_spray_bottle_holds_a_household_liquid() {
         for label in [
