@@ -580,6 +580,45 @@ mod tests {
     }
 
     #[test]
+    fn a_container_named_without_its_contents_is_not_the_generic_prior() {
+        // Before, these read as the generic 450 kg/m³ (a 1.9 L food container came out
+        // 0.86 kg on real tabletop frame 5), and "plastic box" as a cardboard box.
+        let env = Envelope {
+            volume_m3: 1.9e-3,
+            surface_m2: 0.1,
+            height_m: 0.07,
+        };
+        for label in [
+            "plastic container",
+            "food container",
+            "Tupperware",
+            "plastic box",
+        ] {
+            let (p, key) = prior_for(label);
+            assert_eq!(p.material, "polypropylene, empty", "{label}: {key:?}");
+            let m = estimate(Some(label), &env).mass_kg;
+            assert!((0.1..0.2).contains(&m), "{label}: {m}");
+        }
+        // Of unknown contents, as a bottle is: between an empty one and a full one.
+        let bottle = prior_for("bottle").0;
+        for label in ["container", "tub", "canister"] {
+            let p = prior_for(label).0;
+            assert_eq!(p.effective_density(), bottle.effective_density(), "{label}");
+            assert_eq!(p.spread, bottle.spread, "{label}");
+        }
+        // What the label says it holds still decides.
+        assert_eq!(
+            read_label("container of salt").contents.map(|c| c.name),
+            Some("salt")
+        );
+        assert_eq!(prior_for("tin").0, prior_for("can").0);
+        assert_eq!(
+            prior_for("thermos").0.material,
+            "stainless steel double wall"
+        );
+    }
+
+    #[test]
     fn tissues_are_a_box_of_sheets_and_a_roll_mostly_air() {
         let env = Envelope {
             volume_m3: 0.24 * 0.12 * 0.086,

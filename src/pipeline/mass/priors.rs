@@ -62,10 +62,19 @@ pub const PRIORS: &[Prior] = &[
     p!(&["glass bottle", "beer bottle", "wine bottle"], "soda-lime glass", 2500.0, 0.16, 1.6),
     // A bottle of unknown material and contents.
     p!(&["bottle"], "plastic or glass, empty or full", 1000.0, 0.2, 3.0),
+    // A tub, a canister or a container of unknown material and contents, as a bottle.
+    p!(&["container", "tub", "canister"], "plastic, empty or full", 1000.0, 0.2, 3.0),
+    // A food storage container named by its material or use holds nothing the label names,
+    // as a "plastic bottle" is an empty one: a 1.2 L polypropylene box with its lid, about
+    // 17 x 12 x 8 cm (1.6 L) and 0.12 kg: 75 kg/m³, 0.083 of PP.
+    p!(&["plastic container", "food container", "storage container", "food storage container", "tupperware", "plastic box", "plastic tub", "lunch box", "lunchbox"], "polypropylene, empty", 905.0, 0.083, 1.6),
+    // A vacuum flask: a 0.5 L stainless double-walled bottle weighs about 0.35 kg in D 7 cm
+    // H 25 cm (0.96 L): 365 kg/m³, 0.046 of steel; a drink inside adds up to 0.5 kg.
+    p!(&["thermos", "vacuum flask", "insulated bottle", "thermos flask"], "stainless steel double wall", 7850.0, 0.046, 1.8),
     // 345 g full 330 ml can, D 6.6 cm H 11.5 cm ≈ 0.39 L: 880 kg/m³.
     p!(&["soda can", "can of soda", "beer can", "drink can"], "beverage", 1000.0, 0.88, 1.2),
     // 400 g can of soup, D 7.5 cm H 10.5 cm ≈ 0.46 L: 870 kg/m³.
-    p!(&["can of soup", "soup can", "canned food", "tin can", "can"], "food in a steel can", 1000.0, 0.87, 1.3),
+    p!(&["can of soup", "soup can", "canned food", "tin can", "can", "tin"], "food in a steel can", 1000.0, 0.87, 1.3),
     // 240 g of cashews in a D 10 cm H 12 cm canister ≈ 0.94 L (filled to 80%): 260 kg/m³.
     p!(&["cashew can", "can of nuts", "nut can", "can of cashews"], "nuts", 520.0, 0.5, 1.5),
     // 75-count wipes canister, 650 g, D 10 cm H 18 cm ≈ 1.4 L: 460 kg/m³.
