@@ -31,44 +31,17 @@ pub(super) fn primitive_strips(p: &crate::contracts::Primitive) -> Vec<Vec<[f32;
             );
             out
         }
-        PrimitiveKind::UprightCylinder => {
-            // Rings where the width changes (the base, a shoulder, a neck, the top) and four
-            // lines up the side following the profile.
-            let profile = Profile::of(p);
-            let mut out: Vec<Vec<[f32; 3]>> = profile
-                .rings()
-                .into_iter()
-                .map(|(z, k)| ring(&|t| at(k * a * t.cos(), k * b * t.sin(), z * h)))
-                .collect();
-            out.extend((0..4).map(|i| {
-                let t = i as f64 * std::f64::consts::FRAC_PI_2;
-                profile
-                    .outline()
-                    .into_iter()
-                    .map(|(z, k)| at(k * a * t.cos(), k * b * t.sin(), z * h))
-                    .collect()
-            }));
-            out
-        }
+        // Rings where the width steps (the base, a shoulder, a neck, the top) and four lines
+        // along the side following the profile.
+        PrimitiveKind::UprightCylinder => swept(&Profile::of(p), &|s, k, t| {
+            at(k * a * t.cos(), k * b * t.sin(), s * h)
+        }),
+        // Along the first axis from -a to a; a neck stays on the body's axis.
         PrimitiveKind::LyingCylinder => {
-            // Along the first axis from -a to a; a neck stays on the body's axis.
             let r = h / 2.0;
-            let profile = Profile::of(p);
-            let x = |z: f64| -a + 2.0 * a * z;
-            let mut out: Vec<Vec<[f32; 3]>> = profile
-                .rings()
-                .into_iter()
-                .map(|(z, k)| ring(&|t| at(x(z), k * b * t.cos(), r + k * r * t.sin())))
-                .collect();
-            out.extend((0..4).map(|i| {
-                let t = i as f64 * std::f64::consts::FRAC_PI_2;
-                profile
-                    .outline()
-                    .into_iter()
-                    .map(|(z, k)| at(x(z), k * b * t.cos(), r + k * r * t.sin()))
-                    .collect()
-            }));
-            out
+            swept(&Profile::of(p), &|s, k, t| {
+                at(-a + 2.0 * a * s, k * b * t.cos(), r + k * r * t.sin())
+            })
         }
         PrimitiveKind::Sphere => {
             let r = h / 2.0;
@@ -79,6 +52,31 @@ pub(super) fn primitive_strips(p: &crate::contracts::Primitive) -> Vec<Vec<[f32;
             ]
         }
     }
+}
+
+/// The wireframe of a round thing swept along its profile: a ring at each of the profile's
+/// rings and four lines along its outline; `surface(s, k, t)` is the point at place `s` along
+/// the axis (0 to 1), width share `k` and angle `t` around it.
+fn swept(profile: &Profile<'_>, surface: &dyn Fn(f64, f64, f64) -> [f32; 3]) -> Vec<Vec<[f32; 3]>> {
+    let around = |s: f64, k: f64| -> Vec<[f32; 3]> {
+        (0..=48)
+            .map(|i| surface(s, k, i as f64 / 48.0 * std::f64::consts::TAU))
+            .collect()
+    };
+    let mut out: Vec<Vec<[f32; 3]>> = profile
+        .rings()
+        .into_iter()
+        .map(|(s, k)| around(s, k))
+        .collect();
+    out.extend((0..4).map(|i| {
+        let t = i as f64 * std::f64::consts::FRAC_PI_2;
+        profile
+            .outline()
+            .into_iter()
+            .map(|(s, k)| surface(s, k, t))
+            .collect()
+    }));
+    out
 }
 
 /// A cylinder's profile along its axis: each slice's width as a share of the body's
