@@ -15,9 +15,9 @@ pub fn words(s: &str) -> Vec<String> {
 
 /// Brand names of household products that name one kind of thing, and the words for that
 /// thing: a "Windex bottle" is a bottle of glass cleaner, "Cheez-It" a box of crackers.
-/// Only brands whose products are all of one kind are listed (Clorox sells wipes too, but
-/// "wipes" is then the head noun and wins: see the label grammar). A brand's words are
-/// matched as the label splits them ("Jell-O" → "jell o").
+/// Only brands known for one kind of product are listed; where a brand sells another kind
+/// too, the label's head noun names it and wins ("Clorox wipes" are wipes: see the label
+/// grammar). A brand's words are matched as the label splits them ("Jell-O" → "jell o").
 #[rustfmt::skip]
 pub const BRANDS: &[(&str, &str)] = &[
     ("windex", "glass cleaner"),

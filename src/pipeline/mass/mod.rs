@@ -59,22 +59,25 @@ pub fn read_label(label: &str) -> Reading {
         full: has(&["full", "filled"]),
         ..Reading::default()
     };
-    let is_wall = |w: &String| {
-        WALLS
+    // The table entry a label word names, for each table.
+    let container_of = |w: &String| {
+        CONTAINERS
             .iter()
-            .any(|m| m.words.iter().any(|k| words(k)[0] == *w))
+            .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
     };
     let contents_of = |w: &String| {
         CONTENTS
             .iter()
             .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
     };
+    let wall_of = |w: &String| {
+        WALLS
+            .iter()
+            .find(|m| m.words.iter().any(|k| words(k)[0] == *w))
+    };
     // The last container word is the head noun ("sugar box", "box of sugar" both name a box).
     for (i, w) in ws.iter().enumerate() {
-        if let Some(c) = CONTAINERS
-            .iter()
-            .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
-        {
+        if let Some(c) = container_of(w) {
             r.container = Some(*c);
         }
         if let Some(c) = contents_of(w) {
@@ -84,14 +87,10 @@ pub fn read_label(label: &str) -> Reading {
         // "stainless steel cleaner"), not what its bottle is made of.
         let cleans = ws[i + 1..]
             .iter()
-            .find(|w| !is_wall(w))
+            .find(|w| wall_of(w).is_none())
             .and_then(contents_of)
             .is_some_and(|c| c.name == "household liquid");
-        if let Some(m) = WALLS
-            .iter()
-            .find(|m| m.words.iter().any(|k| words(k)[0] == *w))
-            .filter(|_| !cleans)
-        {
+        if let Some(m) = wall_of(w).filter(|_| !cleans) {
             // "tin" names a can; its material is steel either way.
             r.material.get_or_insert(*m);
         }
@@ -112,16 +111,13 @@ pub fn read_label(label: &str) -> Reading {
         r.contents = None;
     }
     // A thing of its own named last is what the label names, and the contents before it say
-    // what it is for or soaked in: "bleach wipes" are wipes, not a bottle of bleach.
-    let thing_head = last.is_some_and(|h| {
-        let h = h.to_owned();
-        contents_of(&h).is_none()
-            && !CONTAINERS
-                .iter()
-                .any(|c| c.words.iter().any(|k| words(k)[0] == h))
+    // what it is for or soaked in: "bleach wipes" are wipes, not a bottle of bleach. (A
+    // container named last is the container: `r.container` is then set.)
+    let thing_head = ws.last().is_some_and(|h| {
+        contents_of(h).is_none()
             && PRIORS
                 .iter()
-                .any(|p| p.keys.iter().any(|k| words(k) == [h.clone()]))
+                .any(|p| p.keys.iter().any(|k| words(k) == [h.as_str()]))
     });
     if thing_head && !of && r.container.is_none() && r.vessel.is_none() {
         r.contents = None;
