@@ -29,6 +29,20 @@ pub struct Intrinsics {
 }
 
 impl Intrinsics {
+    /// A square image `size` pixels across, focal length `f` pixels, the principal point at
+    /// `size / 2`: the camera of the tests' hand-made scenes.
+    #[cfg(test)]
+    pub(crate) fn square(size: u32, f: f64) -> Self {
+        Self {
+            width: size,
+            height: size,
+            fx: f,
+            fy: f,
+            cx: size as f64 / 2.0,
+            cy: size as f64 / 2.0,
+        }
+    }
+
     /// PhysQuantAgent's back-projection: X = (u − cx)·Z/fx, Y = (v − cy)·Z/fy.
     #[inline]
     pub fn back_project(&self, u: f64, v: f64, z: f64) -> Vector3<f64> {

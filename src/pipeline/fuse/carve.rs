@@ -674,14 +674,7 @@ mod tests {
     /// in some views lost the part those views could not see.
     #[test]
     fn a_silhouette_miss_behind_an_occluder_carves_nothing() {
-        let k = Intrinsics {
-            width: 100,
-            height: 100,
-            fx: 100.0,
-            fy: 100.0,
-            cx: 50.0,
-            cy: 50.0,
-        };
+        let k = Intrinsics::square(100, 100.0);
         let x = Vector3::new(-0.1, 0.0, 0.6);
         let (u, v) = k.project(&x).unwrap();
         let (u, v) = (u.round() as u32, v.round() as u32);

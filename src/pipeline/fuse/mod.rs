@@ -406,14 +406,7 @@ mod tests {
     fn the_prompt_bound_allows_an_object_that_recedes_along_the_line_of_sight() {
         use crate::geometry::{DepthMap, Intrinsics};
         use nalgebra::Vector3;
-        let k = Intrinsics {
-            width: 100,
-            height: 100,
-            fx: 100.0,
-            fy: 100.0,
-            cx: 50.0,
-            cy: 50.0,
-        };
+        let k = Intrinsics::square(100, 100.0);
         let mut depth = DepthMap::new(100, 100);
         let mut mask = Mask::new(100, 100);
         // The stick's top, 9 cm under the camera: row v sees it at z = 100 * 0.09 / (v - 50).

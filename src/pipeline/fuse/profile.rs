@@ -162,34 +162,37 @@ mod tests {
         }
     }
 
-    /// The front half of a round thing's surface seen from the origin, `radius(z)` at each
-    /// height, sampled every 2 mm up and every 5 degrees around.
-    fn seen(radius: impl Fn(f64) -> f64, h: f64) -> Vec<[f64; 3]> {
+    /// A round thing's half-surface sampled every 2 mm along its axis over `len` and every 5
+    /// degrees over half a turn: `point(s, r, t)` is the point at place `s`, radius
+    /// `radius(s)` and angle `t`.
+    fn half_rings(
+        len: f64,
+        radius: impl Fn(f64) -> f64,
+        point: impl Fn(f64, f64, f64) -> [f64; 3],
+    ) -> Vec<[f64; 3]> {
         let mut out = Vec::new();
-        for k in 0..(h / 0.002) as usize {
-            let z = k as f64 * 0.002;
-            let r = radius(z);
+        for k in 0..(len / 0.002) as usize {
+            let s = k as f64 * 0.002;
+            let r = radius(s);
             for a in 0..=36 {
-                let t = std::f64::consts::PI * a as f64 / 36.0;
-                out.push([r * t.cos(), 0.5 - r * t.sin(), z]);
+                out.push(point(s, r, std::f64::consts::PI * a as f64 / 36.0));
             }
         }
         out
     }
 
+    /// The front half of an upright round thing's surface seen from the origin, `radius(z)`
+    /// at each height.
+    fn seen(radius: impl Fn(f64) -> f64, h: f64) -> Vec<[f64; 3]> {
+        half_rings(h, radius, |z, r, t| [r * t.cos(), 0.5 - r * t.sin(), z])
+    }
+
     /// The upper half of a bottle lying along x on the plane, its neck on the body's axis:
-    /// `radius(t)` at each place t along it, every 2 mm and every 5 degrees.
+    /// `radius(t)` at each place t along it.
     fn lying(radius: impl Fn(f64) -> f64, l: f64, body: f64) -> Vec<[f64; 3]> {
-        let mut out = Vec::new();
-        for k in 0..(l / 0.002) as usize {
-            let t = k as f64 * 0.002;
-            let r = radius(t);
-            for a in 0..=36 {
-                let q = std::f64::consts::PI * a as f64 / 36.0;
-                out.push([t - l / 2.0, r * q.cos(), body + r * q.sin()]);
-            }
-        }
-        out
+        half_rings(l, radius, |t, r, q| {
+            [t - l / 2.0, r * q.cos(), body + r * q.sin()]
+        })
     }
 
     #[test]
