@@ -13,24 +13,54 @@ use physquant::pipeline::{self, Replay, ReplaySettings};
 /// Frame `n` of the tabletop folder as a one-frame capture in `dir`.
 fn tabletop(dir: &Path, n: usize) -> PathBuf {
     let src = crate::common::fixtures().join("rgbd_frames/uoc_tabletop");
-    let color = src.join(format!("{n:06}-color.png"));
-    let depth = src.join(format!("{n:06}-depth.png"));
+    // camera_params.json of the folder; depth in millimetres.
+    let k = [612.937, 613.173, 322.549, 248.158];
+    one_pair(
+        &src.join(format!("{n:06}-color.png")),
+        &src.join(format!("{n:06}-depth.png")),
+        k,
+        None,
+        &dir.join(format!("tabletop_{n}.mcap")),
+    )
+}
+
+/// The TUM RGB-D benchmark's Kinect frame (an office desk: bottles before a partition, a blue
+/// mug, a toy plane) as a one-frame capture in `dir`: the TUM default intrinsics, depth in
+/// 1/5000 m.
+fn tum_desk(dir: &Path) -> PathBuf {
+    let src = crate::common::fixtures().join("rgbd_frames/tum_single");
+    one_pair(
+        &src.join("TUM_color.png"),
+        &src.join("TUM_depth.png"),
+        [525.0, 525.0, 319.5, 239.5],
+        Some(5000.0),
+        &dir.join("tum_desk.mcap"),
+    )
+}
+
+/// A colour and depth pair as a one-frame capture `out`, with intrinsics `[fx, fy, cx, cy]`.
+fn one_pair(
+    color: &Path,
+    depth: &Path,
+    [fx, fy, cx, cy]: [f64; 4],
+    depth_scale: Option<f64>,
+    out: &Path,
+) -> PathBuf {
     assert!(color.exists(), "missing fixture {}", color.display());
-    let out = dir.join(format!("tabletop_{n}.mcap"));
     let opts = physquant::import::frames::FramesOptions {
-        color: Some(color),
-        depth: Some(depth),
-        // camera_params.json of the folder.
-        fx: Some(612.937),
-        fy: Some(613.173),
-        cx: Some(322.549),
-        cy: Some(248.158),
+        color: Some(color.to_owned()),
+        depth: Some(depth.to_owned()),
+        fx: Some(fx),
+        fy: Some(fy),
+        cx: Some(cx),
+        cy: Some(cy),
+        depth_scale,
         fps: 30.0,
         ..Default::default()
     };
-    physquant::import::frames::import(None, &out, &opts, &mut Warnings::new(), &mut |_, _| {})
+    physquant::import::frames::import(None, out, &opts, &mut Warnings::new(), &mut |_, _| {})
         .unwrap();
-    out
+    out.to_owned()
 }
 
 fn replay(path: &Path, label: &str, roi: [f64; 4]) -> Replay {
@@ -727,4 +757,41 @@ fn a_neighbours_handle_in_front_of_the_target_is_the_neighbours() {
     let e = sorted_size(&r);
     // Measured: 11.3 x 10.2 x 9.9 cm (a mug with its handle).
     assert!(e[0] < 0.13, "{e:?}");
+}
+
+#[test]
+fn a_clear_bottle_whose_depth_runs_on_to_the_wall_behind_is_measured_from_its_silhouette() {
+    // The TUM desk's clear water bottle on the table, before the partition: the Kinect reads
+    // its label at 2.56-2.60 m and, through the clear part above, the partition behind at
+    // 2.64-2.79 m. Fitted to those points it was 25.1 x 23.5 x 7.2 cm, 2.95 L (2.7 kg), 24 cm
+    // along the line of sight in a prompt 21 px (10 cm at that range) wide. Its silhouette
+    // on the plane: 25.1 x 9.2 x 9.2 cm, a 1.5 L bottle's.
+    let tmp = crate::common::TempDir::new("clutter-clear-bottle");
+    let cap = tum_desk(tmp.path());
+    let r = replay(&cap, "water bottle", [335.0, 117.0, 356.0, 190.0]);
+    let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
+    assert!(
+        codes.contains(&WarningCode::DepthThroughObject),
+        "{codes:?}"
+    );
+    assert_eq!(
+        r.fused.as_ref().expect("a shape").method,
+        physquant::contracts::FuseMethod::SilhouetteOnPlane
+    );
+    let e = sorted_size(&r);
+    assert!(e[0] > 0.2 && e[0] < 0.32 && e[1] < 0.12, "{e:?}");
+    // An opaque mug on the same desk, and a mug seen from above with its handle toward the
+    // camera (real tabletop frame 8: its handle and inner wall spread 9.5 cm along the line of
+    // sight for its 7.8 cm width), keep their surfaces.
+    let mug = replay(&cap, "blue mug", [530.0, 198.0, 556.0, 228.0]);
+    let cap8 = tabletop(tmp.path(), 8);
+    let handle = replay(&cap8, "mug", [308.0, 206.0, 366.0, 295.0]);
+    for m in [&mug, &handle] {
+        assert_ne!(
+            m.fused.as_ref().expect("a shape").method,
+            physquant::contracts::FuseMethod::SilhouetteOnPlane,
+            "{:?}",
+            m.summary.size_m
+        );
+    }
 }

@@ -206,8 +206,9 @@ pub fn fuse_stage(
                 warnings.warn(
                     WarningStage::Fuse,
                     WarningCode::DepthThroughObject,
-                    "the depth on its top reads well below the height its silhouette gives: the \
-                     depth passes partly through the object (clear or translucent?); it is \
+                    "the depth passes partly through the object (clear or translucent?): on its \
+                     top it reads well below the height its silhouette gives, or it runs deeper \
+                     along the line of sight than a round thing of its width can; it is \
                      measured from its silhouette on the plane"
                         .to_owned(),
                 );

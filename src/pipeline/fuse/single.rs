@@ -322,9 +322,13 @@ fn measure_in(
         if f.through_object {
             return from_silhouette(f, silhouette(f)?, grid);
         }
-        // So is one whose depth reaches only part of the way to its top: a translucent cup
-        // seen partly through, its points a smear between its front wall and the table behind.
-        if let Some(s) = silhouette(f).ok().filter(|s| depth_falls_short(f, &s.1)) {
+        // So is one whose depth reaches only part of the way to its top (a translucent cup
+        // seen partly through, its points a smear between its front wall and the table
+        // behind), or runs on behind it (a clear bottle before a wall).
+        if let Some(s) = silhouette(f)
+            .ok()
+            .filter(|s| depth_falls_short(f, &s.1) || depth_runs_deep(f, s))
+        {
             return from_silhouette(f, s, grid);
         }
     }
@@ -580,6 +584,42 @@ fn depth_falls_short(f: &FuseFrame<'_>, round: &super::silhouette::RoundFit) -> 
 
 /// See [`depth_falls_short`].
 const SHORT_OF_TOP: f64 = 0.75;
+
+/// Whether the depth of a round thing runs deeper along the line of sight than a round
+/// thing's surface can: its points span along the line of sight (on the plane) no more than
+/// its depth, as deep as it is wide, and a handle reaching out toward the camera, up to half
+/// its width ([`ROUND_SPAN`] in all), yet these spread further than that and the sensor's
+/// noise allow. Its depth reads through it: a clear bottle of water before a wall, its label
+/// read at the bottle and the rest at the wall. `s` is the view's silhouette fit.
+fn depth_runs_deep(f: &FuseFrame<'_>, s: &(PlaneFrame, super::silhouette::RoundFit)) -> bool {
+    let (frame, round) = s;
+    let camera = frame.local(&f.view.color_from_depth.translation.vector);
+    let pts = view_points(f);
+    if pts.len() < 30 {
+        return false;
+    }
+    let mut along: Vec<f64> = pts
+        .iter()
+        .map(|p| {
+            let q = frame.local(p);
+            (q[0] - camera[0]).hypot(q[1] - camera[1])
+        })
+        .collect();
+    let mut range: Vec<f64> = pts.iter().map(|p| p.z).collect();
+    let range = quantile(&mut range, 0.5);
+    let spread = quantile(&mut along, 0.98) - quantile(&mut along, 0.02);
+    spread > ROUND_SPAN * round.fit.extents[0] + depth_noise(range)
+}
+
+/// See [`depth_runs_deep`].
+const ROUND_SPAN: f64 = 1.5;
+
+/// A depth camera's noise allowance at range `z` (metres): twice the quantisation step of a
+/// structured-light sensor, 2.85e-3 z² (Khoshelham and Elberink 2012, for the Kinect; RealSense
+/// stereo cameras do better), and a centimetre.
+fn depth_noise(z: f64) -> f64 {
+    0.01 + 2.0 * 2.85e-3 * z * z
+}
 
 /// The fit's extent along the line of sight: at least what is seen, at most what free space
 /// and the prompt box allow, and from the label's shape or the visible top where they tell.
