@@ -47,6 +47,15 @@ pub struct Reading {
     pub full: bool,
 }
 
+impl Reading {
+    /// The vessel weighed as one: an empty vessel; one holding contents is weighed as their
+    /// container ("pudding cup": a tub of pudding).
+    pub fn weighed_vessel(&self) -> Option<&'static str> {
+        self.vessel
+            .filter(|_| self.contents.is_none() || self.empty)
+    }
+}
+
 /// Reads a label as container + contents + material.
 pub fn read_label(label: &str) -> Reading {
     let ws = words(label);
@@ -75,8 +84,31 @@ pub fn read_label(label: &str) -> Reading {
             .iter()
             .find(|m| m.words.iter().any(|k| words(k)[0] == *w))
     };
+    // A run of words that is a key of its own in the table, none of them a container, a
+    // vessel or a material, names one thing ("ice cream", "butter knife", "rice cooker"):
+    // its words say nothing of contents, as an English compound names its head, not what it
+    // is for or made with. ("water bottle" and "paper towel" keep their reading: a bottle of
+    // water, paper.)
+    let mut compound = vec![false; ws.len()];
+    for key in PRIORS.iter().flat_map(|p| p.keys) {
+        let kw = words(key);
+        let plain = kw.iter().all(|w| {
+            container_of(w).is_none() && wall_of(w).is_none() && !VESSELS.contains(&w.as_str())
+        });
+        if kw.len() < 2 || !plain {
+            continue;
+        }
+        for (at, run) in ws.windows(kw.len()).enumerate() {
+            if run == kw.as_slice() {
+                compound[at..at + kw.len()].fill(true);
+            }
+        }
+    }
     // The last container word is the head noun ("sugar box", "box of sugar" both name a box).
     for (i, w) in ws.iter().enumerate() {
+        if compound[i] {
+            continue;
+        }
         if let Some(c) = container_of(w) {
             r.container = Some(*c);
         }
@@ -101,13 +133,15 @@ pub fn read_label(label: &str) -> Reading {
     // English compounds are right-headed: a vessel named last, with no "of", is what the
     // thing is, and a contents word before it says what the vessel is for, not what fills
     // it ("coffee mug", "soup bowl", "water glass": an empty mug, bowl or glass). A dessert
-    // is sold in its cup ("pudding cup", below).
+    // or a yogurt is sold in its cup ("pudding cup", below; "yogurt cup").
     let of = ws.iter().any(|w| w == "of");
     let last = ws.last().map(String::as_str);
     let drinking_glass = matches!(last, Some("glass" | "tumbler"));
     let vessel_head = last.is_some_and(|w| VESSELS.contains(&w)) || drinking_glass;
     let dessert_mix = |c: Option<Contents>| c.is_some_and(|c| c.name == "dessert mix");
-    if vessel_head && !of && !r.full && !dessert_mix(r.contents) && r.container.is_none() {
+    let yogurt = r.contents.is_some_and(|c| c.name == "yogurt");
+    if vessel_head && !of && !r.full && !dessert_mix(r.contents) && !yogurt && r.container.is_none()
+    {
         r.contents = None;
     }
     // A thing of its own named last is what the label names, and the contents before it say
@@ -172,7 +206,7 @@ pub fn surface_material(label: &str) -> Option<&'static str> {
     if let Some(m) = r.material {
         return Some(m.name);
     }
-    default_wall(r.vessel, r.container).map(|w| w.name)
+    default_wall(r.weighed_vessel(), r.container).map(|w| w.name)
 }
 
 /// The wall a vessel or a container has when the label names no material.
@@ -200,7 +234,7 @@ pub struct Envelope {
 /// neither (the table's priors apply).
 fn walls_and_contents(label: &str, env: &Envelope) -> Option<MassEstimate> {
     let r = read_label(label);
-    let vessel = r.vessel.filter(|_| r.contents.is_none() || r.empty);
+    let vessel = r.weighed_vessel();
     if vessel.is_none() && (r.container.is_none() || (r.contents.is_none() && !r.empty)) {
         // Neither a vessel nor a container whose contents are known: the table's priors
         // ("box", "bottle", "can" of unknown contents) apply.
@@ -573,6 +607,65 @@ mod tests {
             read_label("Clorox bottle").contents.map(|c| c.name),
             Some("household liquid")
         );
+    }
+
+    #[test]
+    fn a_compound_in_the_table_names_its_head_not_its_contents() {
+        // Before, "rice cooker" was a bag of rice (692 kg/m³), "vacuum cleaner", "ice cream"
+        // and "cream cheese" bottles of household liquid (976), "butter knife" butter (911).
+        for (label, material) in [
+            ("rice cooker", "steel pot in a plastic shell"),
+            ("vacuum cleaner", "plastic shell, motor and dust bin"),
+            ("ice cream", "ice cream"),
+            ("tub of ice cream", "ice cream"),
+            ("cream cheese", "cream cheese"),
+            ("butter knife", "stainless steel"),
+        ] {
+            let r = read_label(label);
+            assert_eq!(r.contents, None, "{label}");
+            assert_eq!(prior_for(label).0.material, material, "{label}");
+        }
+        // A compound naming a container or a material keeps its reading.
+        for (label, contents) in [("water bottle", "water"), ("cereal box", "cereal")] {
+            assert_eq!(
+                read_label(label).contents.map(|c| c.name),
+                Some(contents),
+                "{label}"
+            );
+        }
+    }
+
+    #[test]
+    fn foods_weigh_what_their_composition_does() {
+        // 1 / Σ xᵢ/ρᵢ with the component densities of the priors' comment: a check that each
+        // food's prior is the density its composition gives, within a percent.
+        let rho = |x: [f64; 5]| {
+            let components = [998.0, 1320.0, 917.0, 1593.0, 2420.0];
+            1.0 / x.iter().zip(components).map(|(x, r)| x / r).sum::<f64>()
+        };
+        for (label, composition) in [
+            ("cheese", [0.37, 0.25, 0.33, 0.013, 0.039]),
+            ("cream cheese", [0.53, 0.06, 0.34, 0.05, 0.01]),
+            ("chocolate bar", [0.015, 0.076, 0.297, 0.594, 0.015]),
+        ] {
+            let p = prior_for(label).0;
+            let want = rho(composition);
+            assert!(
+                (p.effective_density() / want - 1.0).abs() < 0.01,
+                "{label}: {} for {want:.0}",
+                p.effective_density()
+            );
+        }
+        // Yogurt is sold in its cup, as pudding is, and is not a ceramic cup.
+        let r = read_label("yogurt cup");
+        let yogurt = r.contents.expect("contents");
+        assert_eq!(yogurt.name, "yogurt");
+        let want = rho([0.88, 0.035, 0.033, 0.047, 0.007]);
+        assert!(
+            (yogurt.density_kg_m3 / want - 1.0).abs() < 0.01,
+            "{want:.0}"
+        );
+        assert_eq!(surface_material("yogurt cup"), Some("plastic"));
     }
 
     #[test]

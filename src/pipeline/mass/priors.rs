@@ -131,6 +131,18 @@ pub const PRIORS: &[Prior] = &[
     p!(&["chain", "steel chain", "metal chain"], "steel", 7850.0, 0.3, 1.6),
     p!(&["weight", "dumbbell", "steel weight", "kettlebell"], "cast iron or steel", 7500.0, 1.0, 1.1),
     p!(&["foam", "sponge", "foam cube", "foam block"], "polymer foam", 30.0, 1.0, 1.8),
+    // Foods by their composition: a food's density is 1 / Σ xᵢ/ρᵢ over its mass fractions of
+    // water, protein, fat, carbohydrate and ash (USDA nutrient data), with the densities of
+    // those components at 20 °C (Choi and Okos, 1986): 998, 1320, 917, 1593 and 2420 kg/m³.
+    // Cheddar (37% water, 25 protein, 33 fat, 1.3 carbohydrate, 3.9 ash): 1060.
+    p!(&["cheese", "cheddar", "block of cheese", "wedge of cheese"], "cheese", 1060.0, 1.0, 1.1),
+    // Cream cheese (53, 6, 34, 5, 1): 1015.
+    p!(&["cream cheese"], "cream cheese", 1015.0, 1.0, 1.1),
+    // Milk chocolate (1.5, 7.6, 29.7, 59.4, 1.5): 1290, a solid bar.
+    p!(&["chocolate", "chocolate bar", "bar of chocolate", "candy bar"], "chocolate", 1290.0, 1.0, 1.1),
+    // Ice cream is a mix of about 1100 kg/m³ frozen with 60–120% of its volume in air, its
+    // overrun (Goff and Hartel, Ice Cream, 7th ed., 2013): 500–690 kg/m³.
+    p!(&["ice cream", "tub of ice cream", "pint of ice cream"], "ice cream", 590.0, 1.0, 1.2),
     // Butter: 0.91 g/cm³ (FAO/INFOODS Density Database 2.0), a block in its wrapper.
     p!(&["butter", "stick of butter", "block of butter"], "butter", 911.0, 1.0, 1.1),
     // Crayons and candles are paraffin (900); a box or a handful of crayons is about 60%
@@ -180,7 +192,7 @@ pub const PRIORS: &[Prior] = &[
     p!(&["jar", "glass jar"], "soda-lime glass", 2500.0, 0.17, 1.6),
     p!(&["vase"], "ceramic or glass", 2400.0, 0.17, 2.0),
     // 40 g spoon, bounding 18 x 4 x 2 cm (144 cm³): 280 kg/m³.
-    p!(&["spoon", "fork", "knife", "cutlery"], "stainless steel", 7900.0, 0.035, 2.0),
+    p!(&["spoon", "fork", "knife", "cutlery", "butter knife", "table knife", "steak knife"], "stainless steel", 7900.0, 0.035, 2.0),
 
     // Tools. Hand tools are steel (7850) with plastic or wooden handles; the fill is the
     // typical tool's mass over its bounding envelope, from manufacturers' catalogue data.
@@ -231,6 +243,14 @@ pub const PRIORS: &[Prior] = &[
     p!(&["camera"], "electronics in a metal body", 480.0, 1.0, 1.5),
     // 30 g A60 bulb, D 6 cm x 11 cm (0.3 L).
     p!(&["light bulb", "bulb"], "glass and metal", 100.0, 1.0, 1.8),
+    // Rice cookers: a 5.5-cup induction cooker about 4.5 kg in 26 x 36 x 22 cm (20 L), a
+    // basic 6-cup one about 1.3 kg in 23 x 23 x 22 cm (12 L): 110–230 kg/m³.
+    p!(&["rice cooker", "slow cooker", "pressure cooker", "instant pot"], "steel pot in a plastic shell", 160.0, 1.0, 1.5),
+    // Vacuum cleaners are mostly air: a 1.2 kg handheld one in 43 x 13 x 16 cm (8.9 L),
+    // a 6 kg canister one in 45 x 30 x 30 cm (40 L): 135–150 kg/m³. A robot vacuum is
+    // packed denser: 3.4 kg in D 34 cm x 9.2 cm (8.4 L), 400 kg/m³.
+    p!(&["vacuum", "vacuum cleaner", "handheld vacuum", "hand vacuum", "stick vacuum", "dustbuster"], "plastic shell, motor and dust bin", 145.0, 1.0, 1.6),
+    p!(&["robot vacuum", "robotic vacuum", "roomba"], "plastic shell, motor, battery and brushes", 400.0, 1.0, 1.3),
     // 0.4 kg home router, 20 x 14 x 4 cm (1.1 L).
     p!(&["router", "modem"], "electronics in a plastic case", 360.0, 1.0, 1.6),
 
@@ -401,6 +421,8 @@ pub struct Contents {
 /// 21.3 cm at 2 x 15 g/m², the usual basis weight of a facial tissue ply) holds 210 g in
 /// 24 x 12 x 8.6 cm (2.5 L), 85 kg/m³ of the box, so at the boxes' fill about 100 kg/m³,
 /// with a wide spread (boxes are sold at 50 to 250 sheets).
+/// Yogurt by its composition (see the foods of [`PRIORS`]): plain whole-milk yogurt, 88%
+/// water, 3.5 protein, 3.3 fat, 4.7 carbohydrate and 0.7 ash, is 1025 kg/m³.
 #[rustfmt::skip]
 pub const CONTENTS: &[Contents] = &[
     Contents { words: &["sugar"], name: "granulated sugar", density_kg_m3: 850.0, usual: "box", spread: 1.1 },
@@ -417,6 +439,7 @@ pub const CONTENTS: &[Contents] = &[
     Contents { words: &["water"], name: "water", density_kg_m3: 1000.0, usual: "bottle", spread: 1.05 },
     Contents { words: &["juice", "soda", "cola", "lemonade", "beer", "drink", "beverage"], name: "beverage", density_kg_m3: 1040.0, usual: "bottle", spread: 1.05 },
     Contents { words: &["milk"], name: "milk", density_kg_m3: 1030.0, usual: "carton", spread: 1.05 },
+    Contents { words: &["yogurt", "yoghurt"], name: "yogurt", density_kg_m3: 1025.0, usual: "tub", spread: 1.05 },
     Contents { words: &["oil"], name: "vegetable oil", density_kg_m3: 920.0, usual: "bottle", spread: 1.05 },
     Contents { words: &["vinegar"], name: "vinegar", density_kg_m3: 1010.0, usual: "bottle", spread: 1.05 },
     Contents { words: &["bleach", "liquid", "cleanser", "cleaner", "detergent", "soap", "shampoo", "conditioner", "lotion", "wash", "mouthwash", "cream", "gel", "spray"], name: "household liquid", density_kg_m3: 1060.0, usual: "bottle", spread: 1.1 },
