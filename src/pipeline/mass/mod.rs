@@ -45,14 +45,17 @@ pub struct Reading {
     pub vessel: Option<&'static str>,
     pub empty: bool,
     pub full: bool,
+    /// The vessel holds the contents, served in it ("cup of coffee", "bowl of soup").
+    pub served: bool,
 }
 
 impl Reading {
-    /// The vessel weighed as one: an empty vessel; one holding contents is weighed as their
-    /// container ("pudding cup": a tub of pudding).
+    /// The vessel weighed as one: an empty vessel, or one the contents are served in; one
+    /// sold with its contents is weighed as their container ("pudding cup": a tub of
+    /// pudding).
     pub fn weighed_vessel(&self) -> Option<&'static str> {
         self.vessel
-            .filter(|_| self.contents.is_none() || self.empty)
+            .filter(|_| self.contents.is_none() || self.empty || self.served)
     }
 }
 
@@ -188,7 +191,28 @@ pub fn read_label(label: &str) -> Reading {
     if dessert_mix(r.contents) && (r.vessel.is_some() || r.container.is_some_and(|k| !dry(&k))) {
         r.contents = Some(PREPARED_DESSERT);
     }
-    if r.container.is_none() && !r.empty {
+    // A vessel "of" contents, no container named, holds them as served: a cup of coffee is
+    // the drink in the cup (not ground coffee in its can), a bowl of soup the soup in the
+    // bowl. (A dessert or a yogurt is sold in its cup, a tub.)
+    let sold_in_cup = r
+        .contents
+        .is_some_and(|c| c.name == "prepared dessert" || c.name == "yogurt");
+    // "glass of water": a drinking glass holding it (a material word names no vessel).
+    let glass_of = ws
+        .windows(2)
+        .any(|p| matches!(p[0].as_str(), "glass" | "tumbler") && p[1] == "of");
+    if glass_of && r.vessel.is_none() && r.container.is_none() && r.contents.is_some() {
+        r.vessel = Some("glass");
+    }
+    if r.vessel.is_some() && r.container.is_none() && of && !r.empty && !sold_in_cup {
+        if let Some(c) = r.contents {
+            r.served = true;
+            if c.name == "ground coffee" {
+                r.contents = Some(BREWED);
+            }
+        }
+    }
+    if r.container.is_none() && !r.empty && !r.served {
         if let Some(c) = r.contents {
             r.container = CONTAINERS
                 .iter()
@@ -255,10 +279,12 @@ fn walls_and_contents(label: &str, env: &Envelope) -> Option<MassEstimate> {
     };
     let wall_volume = ((env.surface_m2 - top).max(0.0) * thickness).min(env.volume_m3);
     let wall_kg = wall_volume * material.density_kg_m3;
-    let filled = vessel.is_none() && !r.empty;
+    let filled = (vessel.is_none() || r.served) && !r.empty;
     let contents = r.contents.filter(|_| filled);
     let fill = match (contents, r.container) {
-        (Some(_), Some(c)) if !r.full => c.fill,
+        (Some(_), _) if r.full => 1.0,
+        (Some(_), Some(c)) => c.fill,
+        (Some(_), None) if r.served => SERVED_FILL,
         (Some(_), _) => 1.0,
         _ => 0.0,
     };
@@ -272,6 +298,16 @@ fn walls_and_contents(label: &str, env: &Envelope) -> Option<MassEstimate> {
     let mass = wall_kg + contents_kg;
     let spread = contents.map(|c| c.spread).unwrap_or(1.3);
     let what = match (contents, vessel, r.container) {
+        // "brewed coffee in a ceramic cup (5.0 mm walls)", "water in a glass (3.0 mm walls)".
+        (Some(c), Some(v), None) if v == material.name => {
+            format!("{} in a {v} ({:.1} mm walls)", c.name, thickness * 1000.0)
+        }
+        (Some(c), Some(v), None) => format!(
+            "{} in a {} {v} ({:.1} mm walls)",
+            c.name,
+            material.name,
+            thickness * 1000.0
+        ),
         (Some(c), _, Some(k)) => format!(
             "{} in a {} {} ({:.1} mm walls)",
             c.name,
@@ -317,6 +353,7 @@ fn walls_and_contents(label: &str, env: &Envelope) -> Option<MassEstimate> {
         effective_density_kg_m3: mass / env.volume_m3.max(1e-12),
         // What the label was read as, in the words that matched.
         prior_key: Some(match (contents, vessel, r.container) {
+            (Some(c), Some(v), None) => format!("{v} of {}", c.words[0]),
             (Some(c), _, Some(k)) => format!("{} of {}", k.name, c.words[0]),
             (None, Some(v), _) if v == material.name => v.to_owned(),
             (None, Some(v), _) => format!("{} {v}", material.name),
@@ -632,6 +669,54 @@ mod tests {
                 Some(contents),
                 "{label}"
             );
+        }
+    }
+
+    #[test]
+    fn a_vessel_of_contents_holds_them_as_served() {
+        // Before, "cup of coffee" was ground coffee in a steel can (492 kg/m³), "bowl of soup"
+        // a can of soup and "glass of water" a glass bottle of water: the contents' usual
+        // container, not the vessel named.
+        for (label, vessel, contents) in [
+            ("cup of coffee", "cup", "brewed coffee"),
+            ("mug of coffee", "mug", "brewed coffee"),
+            ("bowl of soup", "bowl", "canned food"),
+            ("glass of water", "glass", "water"),
+        ] {
+            let r = read_label(label);
+            assert!(r.served, "{label}");
+            assert_eq!(r.container, None, "{label}");
+            assert_eq!(r.weighed_vessel(), Some(vessel), "{label}");
+            assert_eq!(r.contents.map(|c| c.name), Some(contents), "{label}");
+        }
+        // A 8.5 cm mug 9.5 cm tall: the coffee is the mug's inside, its walls taken out,
+        // filled to SERVED_FILL, on top of the empty mug's walls.
+        let (r, h) = (0.0425, 0.095);
+        let top = std::f64::consts::PI * r * r;
+        let env = Envelope {
+            volume_m3: top * h,
+            surface_m2: 2.0 * top + 2.0 * std::f64::consts::PI * r * h,
+            height_m: h,
+        };
+        let walls = (env.surface_m2 - top) * wall("ceramic").vessel_m;
+        let coffee = SERVED_FILL * (env.volume_m3 - walls) * 1000.0;
+        let full = estimate(Some("mug of coffee"), &env).mass_kg;
+        let empty = estimate(Some("mug"), &env).mass_kg;
+        assert!(
+            ((full - empty) / coffee - 1.0).abs() < 0.01,
+            "{full} {empty} {coffee}"
+        );
+        // Without "of" the vessel is named for its use, and a dessert or a yogurt is sold
+        // in its cup.
+        assert!(!read_label("coffee mug").served);
+        assert_eq!(read_label("coffee mug").contents, None);
+        for label in [
+            "cup of pudding",
+            "pudding cup",
+            "yogurt cup",
+            "empty cup of coffee",
+        ] {
+            assert!(!read_label(label).served, "{label}");
         }
     }
 

@@ -464,6 +464,21 @@ pub const PREPARED_DESSERT: Contents = Contents {
     spread: 1.1,
 };
 
+/// Coffee served in a cup or a mug is the drink, about as dense as water (brewed coffee is
+/// 1–1.5% dissolved solids), not the ground coffee of a can.
+pub const BREWED: Contents = Contents {
+    words: &["coffee"],
+    name: "brewed coffee",
+    density_kg_m3: 1000.0,
+    usual: "bottle",
+    spread: 1.05,
+};
+
+/// The share of a vessel's inside that what is served in it fills: a drink is poured to
+/// about a centimetre below the rim, 0.89 of a 9.5 cm mug; soup and cereal are served a
+/// little lower, hence the spread of what is served.
+pub const SERVED_FILL: f64 = 0.85;
+
 /// Vessels: open shells whose mass is their walls (the envelope's cavity counts in the
 /// envelope, not in the mass). Material: ceramic unless the label says otherwise.
 pub(super) const VESSELS: &[&str] = &[
