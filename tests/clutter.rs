@@ -795,3 +795,35 @@ fn a_clear_bottle_whose_depth_runs_on_to_the_wall_behind_is_measured_from_its_si
         );
     }
 }
+
+#[test]
+fn a_cut_that_finds_a_small_part_of_its_box_says_so() {
+    // The TUM desk's green bottle on the cabinet: its depth reads the partition behind it but
+    // for a strip of its label, and the cut kept a 12 x 18 px blob of its 30 x 86 px prompt
+    // (5.1 x 4.3 x 12.7 cm for a 1.5 L bottle) without a word.
+    let tmp = crate::common::TempDir::new("clutter-small-part");
+    let cap = tum_desk(tmp.path());
+    let r = replay(&cap, "water bottle", [284.0, 22.0, 314.0, 108.0]);
+    let w = r
+        .summary
+        .warnings
+        .iter()
+        .find(|w| w.code == WarningCode::CutImplausible)
+        .expect("a cut_implausible warning");
+    assert!(
+        w.message.contains("only a part of the object"),
+        "{}",
+        w.message
+    );
+    // The clear bottle before it spans its box, and says nothing of the kind.
+    let whole = replay(&cap, "water bottle", [335.0, 117.0, 356.0, 190.0]);
+    assert!(
+        whole
+            .summary
+            .warnings
+            .iter()
+            .all(|w| w.code != WarningCode::CutImplausible),
+        "{:?}",
+        whole.summary.warnings
+    );
+}

@@ -333,8 +333,10 @@ fn target_from(h: &FrameHint) -> TargetFrom {
 }
 
 /// Why a cut's mask is not to be trusted: it fills its prompt box wall to wall (the cut found
-/// no boundary: the box's contents, not an object), or its box reaches well beyond the
-/// prompt's.
+/// no boundary: the box's contents, not an object), its box reaches well beyond the
+/// prompt's, or it spans under [`SPANS_LITTLE`] of the prompt box both across and down (a
+/// prompt is drawn about the object, so the cut found a part of it: a clear bottle whose
+/// depth reads the wall behind it, all but its label).
 fn implausible_cut(d: &Detection, r: &[f64; 4]) -> Option<String> {
     if d.source == DetectionSource::Roi {
         return None;
@@ -356,10 +358,36 @@ fn implausible_cut(d: &Detection, r: &[f64; 4]) -> Option<String> {
              [{:.0}, {:.0}, {:.0}, {:.0}]",
             b[0], b[1], b[2], b[3], r[0], r[1], r[2], r[3]
         ))
+    } else if spans_little(&b, r) {
+        let (across, down) = spans(&b, r);
+        Some(format!(
+            "the mask spans {:.0}% of the prompt box across and {:.0}% down: the cut may have \
+             found only a part of the object",
+            100.0 * across,
+            100.0 * down
+        ))
     } else {
         None
     }
 }
+
+/// The shares of the box `r` that the box `b` spans across and down.
+fn spans(b: &[f64; 4], r: &[f64; 4]) -> (f64, f64) {
+    (
+        (b[2] - b[0]) / (r[2] - r[0]).max(1.0),
+        (b[3] - b[1]) / (r[3] - r[1]).max(1.0),
+    )
+}
+
+/// Whether a mask's box `b` spans under [`SPANS_LITTLE`] of the prompt box `r` both across
+/// and down.
+fn spans_little(b: &[f64; 4], r: &[f64; 4]) -> bool {
+    let (across, down) = spans(b, r);
+    across < SPANS_LITTLE && down < SPANS_LITTLE
+}
+
+/// See [`implausible_cut`].
+const SPANS_LITTLE: f64 = 0.5;
 
 /// The chosen component as the target when the cut found none; with a box, only one that
 /// reaches its middle (what the box's margin clips of a neighbour beside it is not the
