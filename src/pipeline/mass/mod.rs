@@ -754,6 +754,32 @@ mod tests {
     }
 
     #[test]
+    fn a_backpack_and_a_circuit_board_are_known_things() {
+        // The real RealSense D435 capture's backpack on a chair (40 L measured) came out
+        // 18 kg at the generic prior, and its circuit board was not understood either.
+        let env = Envelope {
+            volume_m3: 0.040,
+            surface_m2: 0.7,
+            height_m: 0.39,
+        };
+        let pack = estimate(Some("backpack"), &env);
+        assert_eq!(prior_for("backpack").1, Some("backpack"));
+        assert!(pack.mass_kg > 1.0 && pack.mass_kg < 5.0, "{pack:?}");
+        // Its load is unknown: the interval spans an empty pack to a full one.
+        assert!(
+            pack.interval_kg[0] < 1.0 && pack.interval_kg[1] > 7.0,
+            "{pack:?}"
+        );
+        for label in ["circuit board", "Arduino board", "raspberry pi"] {
+            assert_eq!(
+                prior_for(label).0.material,
+                "FR-4 board and components",
+                "{label}"
+            );
+        }
+    }
+
+    #[test]
     fn a_container_named_without_its_contents_is_not_the_generic_prior() {
         // Before, these read as the generic 450 kg/m³ (a 1.9 L food container came out
         // 0.86 kg on real tabletop frame 5), and "plastic box" as a cardboard box.

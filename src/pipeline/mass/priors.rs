@@ -182,6 +182,9 @@ pub const PRIORS: &[Prior] = &[
     // 100 g roll of tape, D 10 cm H 2.5 cm with its hole filled (196 cm³): 510 kg/m³.
     p!(&["tape", "roll of tape", "tape roll"], "plastic film on cardboard", 1000.0, 0.51, 1.5),
     p!(&["plush", "stuffed animal", "teddy bear", "plush toy"], "fabric and fibre fill", 60.0, 1.0, 1.8),
+    // A backpack's load is unknown: an empty 25 L daypack weighs 0.4–0.8 kg, one packed for
+    // school 4–7 kg, in a 30–40 L envelope: 15–230 kg/m³, about 60 with a wide spread.
+    p!(&["backpack", "rucksack", "daypack", "knapsack", "school bag", "schoolbag"], "fabric pack, its load unknown", 1000.0, 0.06, 3.0),
     // 350 g shoe, ≈ 3 L: 120 kg/m³.
     p!(&["shoe", "sneaker"], "leather, rubber and foam", 120.0, 1.0, 1.6),
     // 400 g bowl, D 15 cm H 7 cm ≈ 1.2 L: 330 kg/m³.
@@ -251,6 +254,10 @@ pub const PRIORS: &[Prior] = &[
     // packed denser: 3.4 kg in D 34 cm x 9.2 cm (8.4 L), 400 kg/m³.
     p!(&["vacuum", "vacuum cleaner", "handheld vacuum", "hand vacuum", "stick vacuum", "dustbuster"], "plastic shell, motor and dust bin", 145.0, 1.0, 1.6),
     p!(&["robot vacuum", "robotic vacuum", "roomba"], "plastic shell, motor, battery and brushes", 400.0, 1.0, 1.3),
+    // Circuit boards with their parts: a Raspberry Pi 4, 46 g in 8.5 x 5.6 x 1.7 cm (81 cm³);
+    // an Arduino Uno, 25 g in 6.9 x 5.3 x 1.5 cm (55 cm³): 450–570 kg/m³ (FR-4 laminate
+    // itself is 1850).
+    p!(&["circuit board", "printed circuit board", "pcb", "arduino", "raspberry pi", "motherboard", "development board", "dev board"], "FR-4 board and components", 1850.0, 0.27, 1.6),
     // 0.4 kg home router, 20 x 14 x 4 cm (1.1 L).
     p!(&["router", "modem"], "electronics in a plastic case", 360.0, 1.0, 1.6),
 
