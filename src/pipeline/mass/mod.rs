@@ -87,26 +87,7 @@ pub fn read_label(label: &str) -> Reading {
             .iter()
             .find(|m| m.words.iter().any(|k| words(k)[0] == *w))
     };
-    // A run of words that is a key of its own in the table, none of them a container, a
-    // vessel or a material, names one thing ("ice cream", "butter knife", "rice cooker"):
-    // its words say nothing of contents, as an English compound names its head, not what it
-    // is for or made with. ("water bottle" and "paper towel" keep their reading: a bottle of
-    // water, paper.)
-    let mut compound = vec![false; ws.len()];
-    for key in PRIORS.iter().flat_map(|p| p.keys) {
-        let kw = words(key);
-        let plain = kw.iter().all(|w| {
-            container_of(w).is_none() && wall_of(w).is_none() && !VESSELS.contains(&w.as_str())
-        });
-        if kw.len() < 2 || !plain {
-            continue;
-        }
-        for (at, run) in ws.windows(kw.len()).enumerate() {
-            if run == kw.as_slice() {
-                compound[at..at + kw.len()].fill(true);
-            }
-        }
-    }
+    let compound = compounds(&ws);
     // The last container word is the head noun ("sugar box", "box of sugar" both name a box).
     for (i, w) in ws.iter().enumerate() {
         if compound[i] {
@@ -191,27 +172,7 @@ pub fn read_label(label: &str) -> Reading {
     if dessert_mix(r.contents) && (r.vessel.is_some() || r.container.is_some_and(|k| !dry(&k))) {
         r.contents = Some(PREPARED_DESSERT);
     }
-    // A vessel "of" contents, no container named, holds them as served: a cup of coffee is
-    // the drink in the cup (not ground coffee in its can), a bowl of soup the soup in the
-    // bowl. (A dessert or a yogurt is sold in its cup, a tub.)
-    let sold_in_cup = r
-        .contents
-        .is_some_and(|c| c.name == "prepared dessert" || c.name == "yogurt");
-    // "glass of water": a drinking glass holding it (a material word names no vessel).
-    let glass_of = ws
-        .windows(2)
-        .any(|p| matches!(p[0].as_str(), "glass" | "tumbler") && p[1] == "of");
-    if glass_of && r.vessel.is_none() && r.container.is_none() && r.contents.is_some() {
-        r.vessel = Some("glass");
-    }
-    if r.vessel.is_some() && r.container.is_none() && of && !r.empty && !sold_in_cup {
-        if let Some(c) = r.contents {
-            r.served = true;
-            if c.name == "ground coffee" {
-                r.contents = Some(BREWED);
-            }
-        }
-    }
+    serve(&mut r, &ws);
     if r.container.is_none() && !r.empty && !r.served {
         if let Some(c) = r.contents {
             r.container = CONTAINERS
@@ -221,6 +182,58 @@ pub fn read_label(label: &str) -> Reading {
         }
     }
     r
+}
+
+/// Which of the label's words `ws` belong to a run that is a key of its own in the table,
+/// none of its words a container, a vessel or a material: such a run names one thing ("ice
+/// cream", "butter knife", "rice cooker") and its words say nothing of contents, as an
+/// English compound names its head, not what it is for or made with. ("water bottle" and
+/// "paper towel" keep their reading: a bottle of water, paper.)
+fn compounds(ws: &[String]) -> Vec<bool> {
+    let named = |w: &String| {
+        let first = |k: &&str| words(k)[0] == *w;
+        CONTAINERS.iter().any(|c| c.words.iter().any(first))
+            || WALLS.iter().any(|m| m.words.iter().any(first))
+            || VESSELS.contains(&w.as_str())
+    };
+    let mut compound = vec![false; ws.len()];
+    for key in PRIORS.iter().flat_map(|p| p.keys) {
+        let kw = words(key);
+        if kw.len() < 2 || kw.iter().any(named) {
+            continue;
+        }
+        for (at, run) in ws.windows(kw.len()).enumerate() {
+            if run == kw.as_slice() {
+                compound[at..at + kw.len()].fill(true);
+            }
+        }
+    }
+    compound
+}
+
+/// A vessel "of" contents, no container named, holds them as served: a cup of coffee is the
+/// drink in the cup (not ground coffee in its can), a bowl of soup the soup in the bowl. (A
+/// dessert or a yogurt is sold in its cup, a tub.) "glass of water": a drinking glass
+/// holding it (a material word names no vessel). `ws` are the label's words.
+fn serve(r: &mut Reading, ws: &[String]) {
+    let of = ws.iter().any(|w| w == "of");
+    let glass_of = ws
+        .windows(2)
+        .any(|p| matches!(p[0].as_str(), "glass" | "tumbler") && p[1] == "of");
+    if glass_of && r.vessel.is_none() && r.container.is_none() && r.contents.is_some() {
+        r.vessel = Some("glass");
+    }
+    let sold_in_cup = r
+        .contents
+        .is_some_and(|c| c.name == "prepared dessert" || c.name == "yogurt");
+    if r.vessel.is_some() && r.container.is_none() && of && !r.empty && !sold_in_cup {
+        if let Some(c) = r.contents {
+            r.served = true;
+            if c.name == "ground coffee" {
+                r.contents = Some(BREWED);
+            }
+        }
+    }
 }
 
 /// The outer surface's material a label implies ("sugar box" → paperboard, "mug" →
