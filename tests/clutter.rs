@@ -827,3 +827,36 @@ fn a_cut_that_finds_a_small_part_of_its_box_says_so() {
         whole.summary.warnings
     );
 }
+
+#[test]
+fn a_can_is_as_wide_as_the_rays_that_graze_its_sides() {
+    // A circular thing's fit to its visible arc ran narrow, its flanks' depth thin at a
+    // grazing angle: real tabletop frame 3's soup can (a 6.7 cm can) was 5.9 x 5.8 cm and
+    // 0.29 kg, the development set's pepper shaker 3.8 x 3.5 cm (4.3 across). Each mask
+    // row's outermost rays graze its sides, and pass its axis at its radius.
+    let tmp = crate::common::TempDir::new("clutter-can-width");
+    let cap = tabletop(tmp.path(), 3);
+    let can = replay(&cap, "tomato soup can", [103.0, 130.0, 190.0, 232.0]);
+    // Measured: 6.3 x 6.3 cm.
+    let e = sorted_size(&can);
+    assert!(e[1] > 0.062 && e[2] > 0.062 && e[1] < 0.07, "{e:?}");
+    let real = crate::common::fixtures().join("real_dev");
+    let pepper = replay(
+        &real.join("pepper.mcap"),
+        "pepper shaker",
+        [403.0, 332.0, 461.0, 443.0],
+    );
+    // Measured: 4.0 x 4.0 cm.
+    let e = sorted_size(&pepper);
+    assert!(e[1] > 0.039 && e[2] > 0.039 && e[1] < 0.045, "{e:?}");
+    // A mug's handle widens nothing (the narrower side's rays count): the red mug's body is
+    // 9.9 cm across and it measured 10.0 before.
+    let mug = replay(
+        &real.join("red_mug.mcap"),
+        "red mug",
+        [242.0, 187.0, 411.0, 340.0],
+    );
+    let p = mug.summary.primitive.as_ref().expect("a primitive");
+    let body = p.extents_m[0].min(p.extents_m[1]);
+    assert!(body < 0.104, "{:?}", p.extents_m);
+}

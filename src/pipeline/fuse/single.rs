@@ -36,6 +36,22 @@ const ROUND: &[&str] = &[
     "vase", "bowl", "pot", "bucket", "thermos", "flask", "candle",
 ];
 
+/// Labels of things made round about the vertical (their cross-section a circle, as a can's,
+/// a mug's or a glass's is): [`ROUND`] but for bottles, jugs, vases, flasks and bowls, which
+/// come oval or tapering.
+const CIRCULAR: &[&str] = &[
+    "can", "tin", "jar", "mug", "cup", "glass", "tumbler", "canister", "shaker", "candle",
+];
+
+fn circular_label(label: Option<&str>) -> bool {
+    label.is_some_and(|l| {
+        let words = crate::pipeline::words::words(l);
+        words.iter().any(|w| CIRCULAR.contains(&w.as_str()))
+            && !words.iter().any(|w| RECTANGULAR.contains(&w.as_str()))
+            && round_label(Some(l))
+    })
+}
+
 fn round_label(label: Option<&str>) -> bool {
     label.is_some_and(|l| {
         let words = crate::pipeline::words::words(l);
@@ -396,6 +412,7 @@ fn measure_in(
         }
     }
     let fit = choose(&valid, label.and_then(hint_from_label)).ok_or(FuseError::NoPrimitive)?;
+    let fit = as_wide_as_its_silhouette(fit, &evidence, camera, label);
     let (mut fit, hidden, mut range) = hidden_extent(&fit, &local, camera, &evidence, label);
     // A bottle's neck and cap do not fill the cylinder up to the cap's top, nor, lying, to
     // its end. (An open vessel is widest at its rim, and keeps its cylinder.)
@@ -584,6 +601,73 @@ fn depth_falls_short(f: &FuseFrame<'_>, round: &super::silhouette::RoundFit) -> 
 
 /// See [`depth_falls_short`].
 const SHORT_OF_TOP: f64 = 0.75;
+
+/// An upright cylinder of a circular thing ([`CIRCULAR`]) as wide as its silhouette says:
+/// the fit to the visible arc runs narrow where the depth of its flanks, seen at a grazing
+/// angle, is thin or smoothed, while the silhouette's edges are where the view's rays graze
+/// the sides ([`silhouette_radius`]). Kept as fitted when the silhouette says it is no wider,
+/// the view is cut by the image edge, or the wider cylinder leaves the prompt box.
+fn as_wide_as_its_silhouette(
+    fit: Fit,
+    ev: &Evidence<'_>,
+    camera: [f64; 3],
+    label: Option<&str>,
+) -> Fit {
+    if fit.kind != PrimitiveKind::UprightCylinder
+        || !circular_label(label)
+        || ev.frame.mask.touches_border()
+    {
+        return fit;
+    }
+    let Some(r) = silhouette_radius(ev.frame, &ev.plane, fit.centre) else {
+        return fit;
+    };
+    if 2.0 * r <= fit.extents[0] {
+        return fit;
+    }
+    let mut wide = fit.clone();
+    wide.extents[0] = 2.0 * r;
+    // The volume and surface follow (the depth kept, its near side in place).
+    let wide = wide.with_depth(1, fit.extents[1], camera);
+    if ev.outside_box(&wide) > OUTSIDE_BOX {
+        return fit;
+    }
+    wide
+}
+
+/// The radius of an upright round thing about its axis at `centre` (plane frame), from its
+/// silhouette: each mask row's outermost pixels see past its sides along rays that graze
+/// it, and a ray grazing an upright cylinder lies in a vertical plane tangent to it, so on
+/// the plane the ray passes the axis at the radius. The median over the rows of each side
+/// (the outer edges of its pixels), the narrower side's: a mug's handle widens nothing.
+/// None with fewer than ten rows.
+fn silhouette_radius(f: &FuseFrame<'_>, frame: &PlaneFrame, centre: [f64; 2]) -> Option<f64> {
+    let m = f.mask;
+    let k = f.view.depth_k;
+    let rotation = f.view.color_from_depth.rotation;
+    let cam = frame.local(&f.view.color_from_depth.translation.vector);
+    let to_axis = [centre[0] - cam[0], centre[1] - cam[1]];
+    // The distance on the plane between the axis and the ray through pixel (x, y).
+    let passes = |x: f64, y: f64| {
+        let d = rotation * k.back_project(x, y, 1.0);
+        let (dx, dy) = (d.dot(&frame.u), d.dot(&frame.v));
+        let n = dx.hypot(dy);
+        (n > 1e-9).then(|| (dx * to_axis[1] - dy * to_axis[0]).abs() / n)
+    };
+    let (mut left, mut right) = (Vec::new(), Vec::new());
+    for y in 0..m.height {
+        let Some(x0) = (0..m.width).find(|&x| m.get(x, y)) else {
+            continue;
+        };
+        let x1 = (x0..m.width).rev().find(|&x| m.get(x, y)).unwrap_or(x0);
+        left.extend(passes(x0 as f64 - 0.5, y as f64));
+        right.extend(passes(x1 as f64 + 0.5, y as f64));
+    }
+    if left.len() < 10 || right.len() < 10 {
+        return None;
+    }
+    Some(quantile(&mut left, 0.5).min(quantile(&mut right, 0.5)))
+}
 
 /// Whether the depth of a round thing runs deeper along the line of sight than a round
 /// thing's surface can: its points span along the line of sight (on the plane) no more than
