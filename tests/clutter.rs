@@ -97,6 +97,11 @@ fn synthetic_scene(
     (path, truth, ids)
 }
 
+/// Whether the replay warned with `code`.
+fn warned(r: &Replay, code: WarningCode) -> bool {
+    r.summary.warnings.iter().any(|w| w.code == code)
+}
+
 fn sorted_size(r: &Replay) -> [f64; 3] {
     let s = r.summary.size_m.expect("a size");
     let mut v = [s.length, s.width, s.height];
@@ -169,10 +174,7 @@ fn a_two_coloured_drill_keeps_both_colours_and_its_length() {
     assert!(size[0] >= 0.15, "{size:?}");
     // A drill is now a label the table knows.
     assert!(
-        !r.summary
-            .warnings
-            .iter()
-            .any(|w| w.code == WarningCode::UnknownObjectLabel),
+        !warned(&r, WarningCode::UnknownObjectLabel),
         "{:?}",
         r.summary.warnings
     );
@@ -818,11 +820,7 @@ fn a_cut_that_finds_a_small_part_of_its_box_says_so() {
     // The clear bottle before it spans its box, and says nothing of the kind.
     let whole = replay(&cap, "water bottle", [335.0, 117.0, 356.0, 190.0]);
     assert!(
-        whole
-            .summary
-            .warnings
-            .iter()
-            .all(|w| w.code != WarningCode::CutImplausible),
+        !warned(&whole, WarningCode::CutImplausible),
         "{:?}",
         whole.summary.warnings
     );
