@@ -835,9 +835,13 @@ fn a_can_is_as_wide_as_the_rays_that_graze_its_sides() {
     let tmp = crate::common::TempDir::new("clutter-can-width");
     let cap = tabletop(tmp.path(), 3);
     let can = replay(&cap, "tomato soup can", [103.0, 130.0, 190.0, 232.0]);
-    // Measured: 6.3 x 6.3 cm.
+    // Measured: 6.3 x 6.3 cm, from a fit 5.5 cm wide; the primitive says so.
     let e = sorted_size(&can);
     assert!(e[1] > 0.062 && e[2] > 0.062 && e[1] < 0.07, "{e:?}");
+    let p = can.summary.primitive.as_ref().expect("a primitive");
+    let w = p.widened.expect("widened to its silhouette");
+    assert!(w.silhouette_m > w.fitted_m, "{w:?}");
+    assert!((w.silhouette_m - p.extents_m[0]).abs() < 1e-9, "{w:?}");
     let real = crate::common::fixtures().join("real_dev");
     let pepper = replay(
         &real.join("pepper.mcap"),
@@ -857,4 +861,5 @@ fn a_can_is_as_wide_as_the_rays_that_graze_its_sides() {
     let p = mug.summary.primitive.as_ref().expect("a primitive");
     let body = p.extents_m[0].min(p.extents_m[1]);
     assert!(body < 0.104, "{:?}", p.extents_m);
+    assert_eq!(p.widened, None);
 }

@@ -145,6 +145,19 @@ pub struct Primitive {
     /// does not narrow.
     #[serde(default)]
     pub profile_widths: Option<Vec<f64>>,
+    /// For a circular thing's upright cylinder widened to its silhouette, the width its fit to
+    /// the visible arc gave and the width the rays grazing its sides give; null otherwise.
+    #[serde(default)]
+    pub widened: Option<Widened>,
+}
+
+/// An upright cylinder widened to its silhouette ([`Primitive::widened`]).
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct Widened {
+    /// The width of the fit to the visible arc.
+    pub fitted_m: f64,
+    /// The width the rays grazing its sides give, the one used.
+    pub silhouette_m: f64,
 }
 
 named_enum! {

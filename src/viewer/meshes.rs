@@ -138,6 +138,7 @@ mod tests {
             refused: Vec::new(),
             profile_fill: None,
             profile_widths: None,
+            widened: None,
         }
     }
 

@@ -147,6 +147,13 @@ pub fn estimate_markdown(replay: &Replay) -> String {
                 h.bound_m.map(length_text).unwrap_or_else(|| "unbounded".into()),
             ));
         }
+        if let Some(w) = &p.widened {
+            md.push_str(&format!(
+                "- **Width**: {} from the rays grazing its sides (the fit to its visible arc: {}).\n",
+                length_text(w.silhouette_m),
+                length_text(w.fitted_m),
+            ));
+        }
         if let Some(share) = p.profile_fill.filter(|s| *s < 0.995) {
             md.push_str(&format!(
                 "- **Profile**: it narrows beyond its body (a shoulder, a neck, a cap): it fills {:.0}% of its cylinder.\n",

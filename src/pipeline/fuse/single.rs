@@ -18,7 +18,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::primitive::{choose, fit_all, hint_from_label, thinner_than_seen, Fit, RECTANGULAR};
 use super::{FuseError, FuseFrame};
-use crate::contracts::stages::{HiddenExtent, HiddenFrom, RefusedFit};
+use crate::contracts::stages::{HiddenExtent, HiddenFrom, RefusedFit, Widened};
 use crate::contracts::{FuseMethod, Fused, Primitive, PrimitiveKind};
 use crate::geometry::{quantile, Plane, VoxelGrid};
 
@@ -412,7 +412,7 @@ fn measure_in(
         }
     }
     let fit = choose(&valid, label.and_then(hint_from_label)).ok_or(FuseError::NoPrimitive)?;
-    let fit = as_wide_as_its_silhouette(fit, &evidence, camera, label);
+    let (fit, widened) = as_wide_as_its_silhouette(fit, &evidence, camera, label);
     let (mut fit, hidden, mut range) = hidden_extent(&fit, &local, camera, &evidence, label);
     // A bottle's neck and cap do not fill the cylinder up to the cap's top, nor, lying, to
     // its end. (An open vessel is widest at its rim, and keeps its cylinder.)
@@ -431,6 +431,7 @@ fn measure_in(
         range,
         refused,
         profile,
+        widened,
         method: FuseMethod::SingleView,
     };
     Ok(shaped(shape, &frame, plane, &pts, grid))
@@ -444,6 +445,8 @@ struct Shape {
     refused: Vec<RefusedFit>,
     /// How much of a cylinder its profile fills ([`super::profile`]).
     profile: Option<super::profile::Profile>,
+    /// The width before and after [`as_wide_as_its_silhouette`] widened it.
+    widened: Option<Widened>,
     method: FuseMethod,
 }
 
@@ -462,6 +465,7 @@ fn shaped(
         range,
         refused,
         profile,
+        widened,
         method,
     } = shape;
     let (u0, v0, n) = (frame.u, frame.v, frame.n);
@@ -492,6 +496,7 @@ fn shaped(
             refused,
             profile_fill: profile.as_ref().map(|p| p.fill),
             profile_widths: profile.map(|p| p.widths).filter(|w| !w.is_empty()),
+            widened,
         }),
         surface_m2: fit.surface_m2,
         volume_m3: fit.volume_m3,
@@ -527,6 +532,7 @@ fn from_silhouette(
         range: Some(round.range),
         refused: Vec::new(),
         profile: None,
+        widened: None,
         method: FuseMethod::SilhouetteOnPlane,
     };
     Ok(shaped(shape, &frame, f.plane, &feet, grid))
@@ -605,34 +611,39 @@ const SHORT_OF_TOP: f64 = 0.75;
 /// An upright cylinder of a circular thing ([`CIRCULAR`]) as wide as its silhouette says:
 /// the fit to the visible arc runs narrow where the depth of its flanks, seen at a grazing
 /// angle, is thin or smoothed, while the silhouette's edges are where the view's rays graze
-/// the sides ([`silhouette_radius`]). Kept as fitted when the silhouette says it is no wider,
-/// the view is cut by the image edge, or the wider cylinder leaves the prompt box.
+/// the sides ([`silhouette_radius`]). Kept as fitted (and None) when the silhouette says it
+/// is no wider, the view is cut by the image edge, or the wider cylinder leaves the prompt
+/// box; else the widths before and after.
 fn as_wide_as_its_silhouette(
     fit: Fit,
     ev: &Evidence<'_>,
     camera: [f64; 3],
     label: Option<&str>,
-) -> Fit {
+) -> (Fit, Option<Widened>) {
     if fit.kind != PrimitiveKind::UprightCylinder
         || !circular_label(label)
         || ev.frame.mask.touches_border()
     {
-        return fit;
+        return (fit, None);
     }
     let Some(r) = silhouette_radius(ev.frame, &ev.plane, fit.centre) else {
-        return fit;
+        return (fit, None);
     };
     if 2.0 * r <= fit.extents[0] {
-        return fit;
+        return (fit, None);
     }
     let mut wide = fit.clone();
     wide.extents[0] = 2.0 * r;
     // The volume and surface follow (the depth kept, its near side in place).
     let wide = wide.with_depth(1, fit.extents[1], camera);
     if ev.outside_box(&wide) > OUTSIDE_BOX {
-        return fit;
+        return (fit, None);
     }
-    wide
+    let widened = Widened {
+        fitted_m: fit.extents[0],
+        silhouette_m: 2.0 * r,
+    };
+    (wide, Some(widened))
 }
 
 /// The radius of an upright round thing about its axis at `centre` (plane frame), from its
