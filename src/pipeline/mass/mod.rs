@@ -793,6 +793,20 @@ mod tests {
     }
 
     #[test]
+    fn a_glasses_case_is_no_glass() {
+        // Before, "glasses case" read as soda-lime glass (588 kg/m³): the plural singularises
+        // to the material's word. Its own key, longer, wins; a glass is still a glass.
+        for label in ["glasses case", "eyeglass case", "spectacle case"] {
+            assert_eq!(
+                prior_for(label).0.material,
+                "plastic or metal shell, lined",
+                "{label}"
+            );
+        }
+        assert_eq!(read_label("wine glasses").vessel, Some("glass"));
+    }
+
+    #[test]
     fn a_container_named_without_its_contents_is_not_the_generic_prior() {
         // Before, these read as the generic 450 kg/m³ (a 1.9 L food container came out
         // 0.86 kg on real tabletop frame 5), and "plastic box" as a cardboard box.

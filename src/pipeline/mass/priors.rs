@@ -301,6 +301,8 @@ pub const PRIORS: &[Prior] = &[
     // 49 kg/m³, 0.033 of fibre.
     p!(&["toilet paper", "toilet roll", "toilet tissue", "roll of toilet paper"], "rolled tissue paper", 1500.0, 0.053, 1.4),
     p!(&["paper towel", "kitchen roll", "roll of paper towel"], "rolled tissue paper", 1500.0, 0.033, 1.5),
+    // A hard spectacle case: about 60 g in 16 x 6.5 x 4 cm (0.42 L), a shell around air.
+    p!(&["glasses case", "eyeglass case", "spectacle case", "sunglasses case"], "plastic or metal shell, lined", 145.0, 1.0, 1.6),
     // 0.1 kg pocket calculator, 15 x 8 x 1.5 cm (0.18 L).
     p!(&["calculator"], "electronics and plastic", 550.0, 1.0, 1.4),
     // Vinyl erasers: PVC about 1400 kg/m³.
