@@ -62,30 +62,11 @@ impl Reading {
 /// Reads a label as container + contents + material.
 pub fn read_label(label: &str) -> Reading {
     let ws = words(label);
-    let has = |list: &[&str]| {
-        ws.iter()
-            .any(|w| list.iter().any(|k| words(k).first() == Some(w)))
-    };
+    let has = |list: &[&str]| ws.iter().any(|w| names(list, w));
     let mut r = Reading {
         empty: has(&["empty"]),
         full: has(&["full", "filled"]),
         ..Reading::default()
-    };
-    // The table entry a label word names, for each table.
-    let container_of = |w: &String| {
-        CONTAINERS
-            .iter()
-            .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
-    };
-    let contents_of = |w: &String| {
-        CONTENTS
-            .iter()
-            .find(|c| c.words.iter().any(|k| words(k)[0] == *w))
-    };
-    let wall_of = |w: &String| {
-        WALLS
-            .iter()
-            .find(|m| m.words.iter().any(|k| words(k)[0] == *w))
     };
     let compound = compounds(&ws);
     // The last container word is the head noun ("sugar box", "box of sugar" both name a box).
@@ -123,9 +104,7 @@ pub fn read_label(label: &str) -> Reading {
     let drinking_glass = matches!(last, Some("glass" | "tumbler"));
     let vessel_head = last.is_some_and(|w| VESSELS.contains(&w)) || drinking_glass;
     let dessert_mix = |c: Option<Contents>| c.is_some_and(|c| c.name == "dessert mix");
-    let yogurt = r.contents.is_some_and(|c| c.name == "yogurt");
-    if vessel_head && !of && !r.full && !dessert_mix(r.contents) && !yogurt && r.container.is_none()
-    {
+    if vessel_head && !of && !r.full && !sold_in_its_cup(r.contents) && r.container.is_none() {
         r.contents = None;
     }
     // A thing of its own named last is what the label names, and the contents before it say
@@ -157,9 +136,7 @@ pub fn read_label(label: &str) -> Reading {
         })
     };
     let things_alone = ws.iter().all(|w| {
-        !CONTENTS
-            .iter()
-            .any(|c| c.words.iter().any(|k| words(k)[0] == *w))
+        contents_of(w).is_none()
             || PRIORS
                 .iter()
                 .any(|p| !packaged(p) && p.keys.iter().any(|k| words(k) == [w.clone()]))
@@ -184,6 +161,30 @@ pub fn read_label(label: &str) -> Reading {
     r
 }
 
+/// The table entry a label word names, in each table (a key's first word).
+fn container_of(w: &String) -> Option<&'static Container> {
+    CONTAINERS.iter().find(|c| names(c.words, w))
+}
+
+fn contents_of(w: &String) -> Option<&'static Contents> {
+    CONTENTS.iter().find(|c| names(c.words, w))
+}
+
+fn wall_of(w: &String) -> Option<&'static Wall> {
+    WALLS.iter().find(|m| names(m.words, w))
+}
+
+/// Whether a key of `keys` starts with the word `w`.
+fn names(keys: &[&str], w: &String) -> bool {
+    keys.iter().any(|k| words(k)[0] == *w)
+}
+
+/// Contents sold in their own cup, weighed as a tub of them: a dessert (a mix before it is
+/// known to be made up) or a yogurt ("pudding cup", "yogurt cup").
+fn sold_in_its_cup(c: Option<Contents>) -> bool {
+    c.is_some_and(|c| matches!(c.name, "dessert mix" | "prepared dessert" | "yogurt"))
+}
+
 /// Which of the label's words `ws` belong to a run that is a key of its own in the table,
 /// none of its words a container, a vessel or a material: such a run names one thing ("ice
 /// cream", "butter knife", "rice cooker") and its words say nothing of contents, as an
@@ -191,10 +192,7 @@ pub fn read_label(label: &str) -> Reading {
 /// "paper towel" keep their reading: a bottle of water, paper.)
 fn compounds(ws: &[String]) -> Vec<bool> {
     let named = |w: &String| {
-        let first = |k: &&str| words(k)[0] == *w;
-        CONTAINERS.iter().any(|c| c.words.iter().any(first))
-            || WALLS.iter().any(|m| m.words.iter().any(first))
-            || VESSELS.contains(&w.as_str())
+        container_of(w).is_some() || wall_of(w).is_some() || VESSELS.contains(&w.as_str())
     };
     let mut compound = vec![false; ws.len()];
     for key in PRIORS.iter().flat_map(|p| p.keys) {
@@ -223,10 +221,8 @@ fn serve(r: &mut Reading, ws: &[String]) {
     if glass_of && r.vessel.is_none() && r.container.is_none() && r.contents.is_some() {
         r.vessel = Some("glass");
     }
-    let sold_in_cup = r
-        .contents
-        .is_some_and(|c| c.name == "prepared dessert" || c.name == "yogurt");
-    if r.vessel.is_some() && r.container.is_none() && of && !r.empty && !sold_in_cup {
+    if r.vessel.is_some() && r.container.is_none() && of && !r.empty && !sold_in_its_cup(r.contents)
+    {
         if let Some(c) = r.contents {
             r.served = true;
             if c.name == "ground coffee" {
