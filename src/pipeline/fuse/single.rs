@@ -80,6 +80,17 @@ impl PlaneFrame {
     fn camera(&self, q: [f64; 3]) -> Vector3<f64> {
         self.origin + self.u * q[0] + self.v * q[1] + self.n * (q[2] + self.base)
     }
+
+    /// The centre of `f`'s depth camera, in this frame.
+    fn depth_camera(&self, f: &FuseFrame<'_>) -> [f64; 3] {
+        self.local(&f.view.color_from_depth.translation.vector)
+    }
+
+    /// The direction, in this frame, of `f`'s depth camera ray through depth pixel (x, y).
+    fn depth_ray(&self, f: &FuseFrame<'_>, x: f64, y: f64) -> Vector3<f64> {
+        let d = f.view.color_from_depth.rotation * f.view.depth_k.back_project(x, y, 1.0);
+        Vector3::new(d.dot(&self.u), d.dot(&self.v), d.dot(&self.n))
+    }
 }
 
 /// What the view says about where the object can be: the depth it measured (free space in
@@ -334,6 +345,7 @@ fn measure_in(
     // silhouette on the plane. (A flat thing too low to stand out of the plane's noise is
     // flagged the same way, but the points on the plane inside its mask are its footprint.
     // A silhouette cut by the image's edge does not show its foot.)
+    let mut pts = view_points(f);
     if hull.is_none() && round_label(label) && !f.mask.touches_border() {
         if f.through_object {
             return from_silhouette(f, silhouette(f)?, grid);
@@ -343,14 +355,13 @@ fn measure_in(
         // behind), or runs on behind it (a clear bottle before a wall).
         if let Some(s) = silhouette(f)
             .ok()
-            .filter(|s| depth_falls_short(f, &s.1) || depth_runs_deep(f, s))
+            .filter(|s| depth_falls_short(f, &s.1) || depth_runs_deep(f, s, &pts))
         {
             return from_silhouette(f, s, grid);
         }
     }
     let plane = f.plane;
     let (u0, v0, n) = plane.basis();
-    let mut pts = view_points(f);
     if let Some(hull) = hull {
         pts.extend(other_views_points(frames, f, hull));
     }
@@ -551,16 +562,11 @@ fn silhouette(f: &FuseFrame<'_>) -> Result<(PlaneFrame, super::silhouette::Round
         n,
         base: 0.0,
     };
-    let k = f.view.depth_k;
-    let rotation = f.view.color_from_depth.rotation;
-    let local = |x: u32, y: u32| {
-        let d = rotation * k.back_project(x as f64, y as f64, 1.0);
-        Vector3::new(d.dot(&u), d.dot(&v), d.dot(&n))
-    };
+    let local = |x: u32, y: u32| frame.depth_ray(f, x as f64, y as f64);
     let m = f.mask;
     let step = ((m.count() / 4000) as f64).sqrt().ceil().max(1.0) as usize;
     let mut rays = super::silhouette::Rays {
-        camera: frame.local(&centre),
+        camera: frame.depth_camera(f),
         lowest: Vec::new(),
         all: Vec::new(),
     };
@@ -654,14 +660,12 @@ fn as_wide_as_its_silhouette(
 /// None with fewer than ten rows.
 fn silhouette_radius(f: &FuseFrame<'_>, frame: &PlaneFrame, centre: [f64; 2]) -> Option<f64> {
     let m = f.mask;
-    let k = f.view.depth_k;
-    let rotation = f.view.color_from_depth.rotation;
-    let cam = frame.local(&f.view.color_from_depth.translation.vector);
+    let cam = frame.depth_camera(f);
     let to_axis = [centre[0] - cam[0], centre[1] - cam[1]];
     // The distance on the plane between the axis and the ray through pixel (x, y).
     let passes = |x: f64, y: f64| {
-        let d = rotation * k.back_project(x, y, 1.0);
-        let (dx, dy) = (d.dot(&frame.u), d.dot(&frame.v));
+        let d = frame.depth_ray(f, x, y);
+        let (dx, dy) = (d.x, d.y);
         let n = dx.hypot(dy);
         (n > 1e-9).then(|| (dx * to_axis[1] - dy * to_axis[0]).abs() / n)
     };
@@ -685,11 +689,14 @@ fn silhouette_radius(f: &FuseFrame<'_>, frame: &PlaneFrame, centre: [f64; 2]) ->
 /// its depth, as deep as it is wide, and a handle reaching out toward the camera, up to half
 /// its width ([`ROUND_SPAN`] in all), yet these spread further than that and the sensor's
 /// noise allow. Its depth reads through it: a clear bottle of water before a wall, its label
-/// read at the bottle and the rest at the wall. `s` is the view's silhouette fit.
-fn depth_runs_deep(f: &FuseFrame<'_>, s: &(PlaneFrame, super::silhouette::RoundFit)) -> bool {
+/// read at the bottle and the rest at the wall. `s` is the view's silhouette fit, `pts` its points.
+fn depth_runs_deep(
+    f: &FuseFrame<'_>,
+    s: &(PlaneFrame, super::silhouette::RoundFit),
+    pts: &[Vector3<f64>],
+) -> bool {
     let (frame, round) = s;
-    let camera = frame.local(&f.view.color_from_depth.translation.vector);
-    let pts = view_points(f);
+    let camera = frame.depth_camera(f);
     if pts.len() < 30 {
         return false;
     }
