@@ -346,6 +346,9 @@ fn implausible_cut(d: &Detection, r: &[f64; 4]) -> Option<String> {
     let b = d.bbox_px;
     let (mw, mh) = (0.15 * (r[2] - r[0]) + 4.0, 0.15 * (r[3] - r[1]) + 4.0);
     let spills = b[0] < r[0] - mw || b[1] < r[1] - mh || b[2] > r[2] + mw || b[3] > r[3] + mh;
+    // The shares of the prompt box the mask's box spans.
+    let across = (b[2] - b[0]) / (r[2] - r[0]).max(1.0);
+    let down = (b[3] - b[1]) / (r[3] - r[1]).max(1.0);
     if filled > 0.97 {
         Some(format!(
             "the mask fills {:.0}% of the prompt box: the cut found no boundary in it, so the box's \
@@ -358,8 +361,7 @@ fn implausible_cut(d: &Detection, r: &[f64; 4]) -> Option<String> {
              [{:.0}, {:.0}, {:.0}, {:.0}]",
             b[0], b[1], b[2], b[3], r[0], r[1], r[2], r[3]
         ))
-    } else if spans_little(&b, r) {
-        let (across, down) = spans(&b, r);
+    } else if across < SPANS_LITTLE && down < SPANS_LITTLE {
         Some(format!(
             "the mask spans {:.0}% of the prompt box across and {:.0}% down: the cut may have \
              found only a part of the object",
@@ -369,21 +371,6 @@ fn implausible_cut(d: &Detection, r: &[f64; 4]) -> Option<String> {
     } else {
         None
     }
-}
-
-/// The shares of the box `r` that the box `b` spans across and down.
-fn spans(b: &[f64; 4], r: &[f64; 4]) -> (f64, f64) {
-    (
-        (b[2] - b[0]) / (r[2] - r[0]).max(1.0),
-        (b[3] - b[1]) / (r[3] - r[1]).max(1.0),
-    )
-}
-
-/// Whether a mask's box `b` spans under [`SPANS_LITTLE`] of the prompt box `r` both across
-/// and down.
-fn spans_little(b: &[f64; 4], r: &[f64; 4]) -> bool {
-    let (across, down) = spans(b, r);
-    across < SPANS_LITTLE && down < SPANS_LITTLE
 }
 
 /// See [`implausible_cut`].
