@@ -102,6 +102,20 @@ fn warned(r: &Replay, code: WarningCode) -> bool {
     r.summary.warnings.iter().any(|w| w.code == code)
 }
 
+/// Asserts that the replay's depth was found to pass through the object, which was then
+/// measured from its silhouette on the plane.
+fn assert_from_silhouette(r: &Replay) {
+    assert!(
+        warned(r, WarningCode::DepthThroughObject),
+        "{:?}",
+        r.summary.warnings
+    );
+    assert_eq!(
+        r.fused.as_ref().expect("a shape").method,
+        physquant::contracts::FuseMethod::SilhouetteOnPlane
+    );
+}
+
 fn sorted_size(r: &Replay) -> [f64; 3] {
     let s = r.summary.size_m.expect("a size");
     let mut v = [s.length, s.width, s.height];
@@ -657,16 +671,7 @@ fn a_clear_cup_is_measured_from_its_silhouette_not_the_table_behind_it() {
     let tmp = crate::common::TempDir::new("clutter-clear-cup");
     let cap = tabletop(tmp.path(), 6);
     let r = replay(&cap, "plastic cup", [338.0, 138.0, 396.0, 212.0]);
-    let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
-    assert!(
-        codes.contains(&WarningCode::DepthThroughObject),
-        "{codes:?}"
-    );
-    let fused = r.fused.as_ref().expect("a shape");
-    assert_eq!(
-        fused.method,
-        physquant::contracts::FuseMethod::SilhouetteOnPlane
-    );
+    assert_from_silhouette(&r);
     let e = sorted_size(&r);
     // Measured: 7.5 x 7.4 x 6.4 cm.
     for (got, want) in e.iter().zip([0.084, 0.071, 0.071]) {
@@ -721,15 +726,7 @@ fn a_translucent_cup_whose_depth_falls_short_of_its_rim_is_measured_from_its_sil
     let tmp = crate::common::TempDir::new("clutter-short-cup");
     let cap = tabletop(tmp.path(), 6);
     let r = replay(&cap, "plastic cup", [487.0, 330.0, 572.0, 428.0]);
-    let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
-    assert!(
-        codes.contains(&WarningCode::DepthThroughObject),
-        "{codes:?}"
-    );
-    assert_eq!(
-        r.fused.as_ref().expect("a shape").method,
-        physquant::contracts::FuseMethod::SilhouetteOnPlane
-    );
+    assert_from_silhouette(&r);
     let e = sorted_size(&r);
     // Measured: 8.6 x 7.7 x 6.2 cm.
     assert!(e[0] < 0.095 && e[0] > 0.07, "{e:?}");
@@ -771,15 +768,7 @@ fn a_clear_bottle_whose_depth_runs_on_to_the_wall_behind_is_measured_from_its_si
     let tmp = crate::common::TempDir::new("clutter-clear-bottle");
     let cap = tum_desk(tmp.path());
     let r = replay(&cap, "water bottle", [335.0, 117.0, 356.0, 190.0]);
-    let codes: Vec<WarningCode> = r.summary.warnings.iter().map(|w| w.code).collect();
-    assert!(
-        codes.contains(&WarningCode::DepthThroughObject),
-        "{codes:?}"
-    );
-    assert_eq!(
-        r.fused.as_ref().expect("a shape").method,
-        physquant::contracts::FuseMethod::SilhouetteOnPlane
-    );
+    assert_from_silhouette(&r);
     let e = sorted_size(&r);
     assert!(e[0] > 0.2 && e[0] < 0.32 && e[1] < 0.12, "{e:?}");
     // An opaque mug on the same desk, and a mug seen from above with its handle toward the
