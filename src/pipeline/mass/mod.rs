@@ -95,6 +95,11 @@ pub fn read_label(label: &str) -> Reading {
             r.vessel = Some(v);
         }
     }
+    // A spray in a can is an aerosol, its product and a liquefied propellant ("spray can",
+    // "can of spray paint"), not a can brimful of liquid; a spray bottle's pump holds liquid.
+    if r.container.is_some_and(|c| c.name == "can") && ws.iter().any(|w| w == "spray") {
+        r.contents = CONTENTS.iter().find(|c| c.name == AEROSOL).copied();
+    }
     // English compounds are right-headed: a vessel named last, with no "of", is what the
     // thing is, and a contents word before it says what the vessel is for, not what fills
     // it ("coffee mug", "soup bowl", "water glass": an empty mug, bowl or glass). A dessert
@@ -800,6 +805,73 @@ mod tests {
             );
         }
         assert_eq!(read_label("wine glasses").vessel, Some("glass"));
+    }
+
+    #[test]
+    fn pipe_cleaners_are_no_bottle_of_cleaner() {
+        // The development set's shelf holds a pack of chenille stems: "chenille stems" was
+        // not understood (the generic 450 kg/m³) and "pipe cleaners" read as a bottle of
+        // cleaning liquid (976 kg/m³).
+        for label in ["chenille stems", "pipe cleaners", "pack of pipe cleaners"] {
+            assert_eq!(label_warning(Some(label)), None, "{label}");
+            assert_eq!(read_label(label).contents, None, "{label}");
+            let (p, _) = prior_for(label);
+            assert_eq!(p.material, "steel wire in polyester pile", "{label}");
+            assert!((60.0..150.0).contains(&p.effective_density()), "{p:?}");
+        }
+    }
+
+    #[test]
+    fn a_spray_in_a_can_is_an_aerosol() {
+        // A 400 mL aerosol in a 65 x 195 mm can (0.65 L) weighs 0.3-0.45 kg full; read as a
+        // can brimful of household liquid it came out 0.72 kg.
+        let can = Envelope {
+            volume_m3: std::f64::consts::PI * 0.0325f64.powi(2) * 0.195,
+            surface_m2: 2.0 * std::f64::consts::PI * 0.0325 * (0.195 + 0.0325),
+            height_m: 0.195,
+        };
+        for label in [
+            "spray can",
+            "can of spray paint",
+            "aerosol can",
+            "hairspray",
+        ] {
+            assert_eq!(
+                read_label(label).contents.map(|c| c.name),
+                Some(AEROSOL),
+                "{label}"
+            );
+            let m = estimate(Some(label), &can).mass_kg;
+            assert!((0.3..0.5).contains(&m), "{label}: {m}");
+        }
+        // A spray bottle's pump holds liquid.
+        assert_eq!(
+            read_label("spray bottle").contents.map(|c| c.name),
+            Some("household liquid")
+        );
+    }
+
+    #[test]
+    fn personal_and_desk_things_are_known() {
+        for (label, material) in [
+            ("deodorant", "wax stick in a plastic case"),
+            ("toothbrush", "polypropylene handle and nylon bristles"),
+            (
+                "electric toothbrush",
+                "plastic handle around a motor and battery",
+            ),
+            ("comb", "plastic"),
+            ("hairbrush", "plastic handle and bristles"),
+            ("wallet", "leather and cards"),
+            ("glue stick", "soap-gel stick in a plastic tube"),
+            ("spirit level", "aluminium profile and vials"),
+            ("soldering iron", "steel tip, heater and plastic grip"),
+            ("globe", "hollow plastic sphere on a stand"),
+            ("snow globe", "water in a glass dome on a resin base"),
+        ] {
+            assert_eq!(label_warning(Some(label)), None, "{label}");
+            assert_eq!(prior_for(label).0.material, material, "{label}");
+        }
     }
 
     #[test]

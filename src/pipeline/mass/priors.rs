@@ -312,6 +312,39 @@ pub const PRIORS: &[Prior] = &[
     // Pads of paper: paper at about 750 kg/m³ (a 76 mm pad of 100 sheets, 45 g, 7.6 x 7.6 x 1 cm).
     p!(&["sticky notes", "notepad", "post it"], "paper", 750.0, 1.0, 1.2),
 
+    // Craft things. A chenille stem (a pipe cleaner) is two twisted steel wires holding a
+    // polyester pile: a 100-stem pack of 30 cm x 6 mm stems weighs about 100 g, 1 g a stem
+    // in its own 8.5 cm³ cylinder (118 kg/m³); bundled in their bag, the pile's loose ends
+    // and the bag's slack leave about a fifth air: 95 kg/m³, with a wide spread (the pile
+    // compresses, and packs are sold at 25 to 300 stems).
+    p!(&["pipe cleaner", "chenille stem", "fuzzy stick"], "steel wire in polyester pile", 118.0, 0.8, 1.8),
+
+    // Personal things: mass over the outer envelope of typical products.
+    // A deodorant stick, 85 g of product in a 20 g case of 7 x 3.5 x 13 cm (0.32 L).
+    p!(&["deodorant", "antiperspirant", "deodorant stick"], "wax stick in a plastic case", 330.0, 1.0, 1.5),
+    // A manual toothbrush, 18 g in 19 x 1.5 x 2.5 cm (71 cm³); an electric one, 120 g with
+    // its battery in 25 x 3 x 3 cm (0.23 L).
+    p!(&["toothbrush"], "polypropylene handle and nylon bristles", 250.0, 1.0, 1.6),
+    p!(&["electric toothbrush"], "plastic handle around a motor and battery", 530.0, 1.0, 1.3),
+    // A 15 g comb in 18 x 4.5 x 0.5 cm (40 cm³): its teeth leave the rest air. A paddle
+    // hairbrush, 80 g in 24 x 7 x 4.5 cm (0.76 L), is mostly the air among its bristles.
+    p!(&["comb"], "plastic", 375.0, 1.0, 1.7),
+    p!(&["hairbrush", "hair brush", "paddle brush"], "plastic handle and bristles", 105.0, 1.0, 1.8),
+    // A leather bifold wallet with cards, about 150 g in 11.5 x 9 x 2 cm (0.21 L).
+    p!(&["wallet", "card holder"], "leather and cards", 700.0, 1.0, 1.5),
+    // A 40 g glue stick: the stick and its tube, 50 g in D 3.2 x 11.5 cm (92 cm³).
+    p!(&["glue stick"], "soap-gel stick in a plastic tube", 540.0, 1.0, 1.2),
+    // A 60 cm aluminium spirit level, 0.4 kg in 60 x 5.5 x 2.5 cm (0.83 L).
+    p!(&["spirit level", "bubble level", "torpedo level"], "aluminium profile and vials", 480.0, 1.0, 1.5),
+    // A 60 W pen soldering iron, 50 g without its cord in 20 x 2.5 x 2.5 cm (125 cm³).
+    p!(&["soldering iron"], "steel tip, heater and plastic grip", 400.0, 1.0, 1.6),
+    // A 30 cm desk globe: a hollow plastic sphere on a stand, about 1 kg in 30 x 30 x 40 cm
+    // (36 L).
+    p!(&["globe", "desk globe"], "hollow plastic sphere on a stand", 28.0, 1.0, 2.0),
+    // A snow globe is a glass dome full of water on a resin base: a 10 cm one, about 0.9 kg
+    // in 10 x 10 x 12 cm (1.2 L).
+    p!(&["snow globe"], "water in a glass dome on a resin base", 750.0, 1.0, 1.3),
+
     // Kitchen things that are not vessels.
     // 2.5 kg 26 cm cast-iron skillet in 26 x 44 x 5 cm (5.7 L); a 1 kg aluminium pan 200.
     p!(&["skillet", "frying pan", "pan"], "cast iron or aluminium", 7200.0, 0.045, 2.0),
@@ -418,6 +451,11 @@ pub struct Contents {
 /// canned vegetables in brine 1020–1060 (FAO/INFOODS; manufacturers' safety data sheets);
 /// body wash, hand cream and mouthwash 1000–1060, toothpaste (specific gravity) 1.3–1.6
 /// (manufacturers' safety data sheets).
+/// An aerosol can's liquid phase, product and liquefied propellant (LPG 510–580 kg/m³ at
+/// 20 °C, water- or solvent-based products 800–1000), about 800 kg/m³, fills no more than
+/// 90% of the can's capacity (EU Aerosol Dispensers Directive 75/324/EEC); a 400 mL fill in
+/// a 65 x 195 mm can of 0.6 L fills two thirds: 0.67 x 800 over the cans' fill of 0.95 is
+/// 560 kg/m³ of contents, with a spread for part-used cans and propellant-rich products.
 /// Dessert mixes (a box of gelatin or pudding) are a dry powder, mostly sugar, the first
 /// ingredient on their labels; instant pudding adds starch, a finer powder that pours lighter
 /// than granulated sugar (800–880): about 730 kg/m³, with a spread from 580 to 910. Made up,
@@ -452,6 +490,7 @@ pub const CONTENTS: &[Contents] = &[
     Contents { words: &["oil"], name: "vegetable oil", density_kg_m3: 920.0, usual: "bottle", spread: 1.05 },
     Contents { words: &["vinegar"], name: "vinegar", density_kg_m3: 1010.0, usual: "bottle", spread: 1.05 },
     Contents { words: &["bleach", "liquid", "cleanser", "cleaner", "detergent", "soap", "shampoo", "conditioner", "lotion", "wash", "mouthwash", "cream", "gel", "spray"], name: "household liquid", density_kg_m3: 1060.0, usual: "bottle", spread: 1.1 },
+    Contents { words: &["aerosol", "hairspray"], name: AEROSOL, density_kg_m3: 560.0, usual: "can", spread: 1.3 },
     Contents { words: &["toothpaste"], name: "toothpaste", density_kg_m3: 1400.0, usual: "tube", spread: 1.15 },
     Contents { words: &["mustard"], name: "prepared mustard", density_kg_m3: 1075.0, usual: "bottle", spread: 1.08 },
     Contents { words: &["ketchup", "sauce", "dressing"], name: "sauce", density_kg_m3: 1100.0, usual: "bottle", spread: 1.08 },
@@ -463,6 +502,9 @@ pub const CONTENTS: &[Contents] = &[
     Contents { words: &["gelatin", "pudding", "jello"], name: "dessert mix", density_kg_m3: 730.0, usual: "box", spread: 1.25 },
     Contents { words: &["pepper", "spice", "cinnamon", "paprika"], name: "ground spice", density_kg_m3: 500.0, usual: "tub", spread: 1.3 },
 ];
+
+/// The name of [`CONTENTS`]' aerosol entry, which a spray in a can reads as.
+pub const AEROSOL: &str = "aerosol product and propellant";
 
 /// A gelatin or pudding dessert made up, in a cup, tub or jar (see [`CONTENTS`]).
 pub const PREPARED_DESSERT: Contents = Contents {
