@@ -875,6 +875,33 @@ mod tests {
     }
 
     #[test]
+    fn a_baseball_cap_is_no_baseball() {
+        // "baseball cap" read as a baseball (690 kg/m³: 3.7 kg for a 5.4 L cap); these others
+        // were not understood (the generic 450).
+        assert_eq!(prior_for("baseball cap").0.material, "fabric shell");
+        assert_eq!(prior_for("baseball").0.material, "cork, yarn and leather");
+        for (label, lo, hi) in [
+            ("baseball cap", 8.0, 25.0),
+            ("pillow", 8.0, 25.0),
+            ("blanket", 50.0, 150.0),
+            ("magazine", 500.0, 900.0),
+            ("die", 1000.0, 1400.0),
+            ("monitor", 50.0, 120.0),
+            ("croissant", 80.0, 180.0),
+            ("sandwich", 150.0, 350.0),
+            ("broccoli", 120.0, 300.0),
+            ("cabbage", 600.0, 950.0),
+            ("watermelon", 900.0, 1050.0),
+            ("pineapple", 250.0, 500.0),
+            ("coconut", 600.0, 950.0),
+        ] {
+            assert_eq!(label_warning(Some(label)), None, "{label}");
+            let rho = prior_for(label).0.effective_density();
+            assert!((lo..hi).contains(&rho), "{label}: {rho}");
+        }
+    }
+
+    #[test]
     fn a_container_named_without_its_contents_is_not_the_generic_prior() {
         // Before, these read as the generic 450 kg/m³ (a 1.9 L food container came out
         // 0.86 kg on real tabletop frame 5), and "plastic box" as a cardboard box.

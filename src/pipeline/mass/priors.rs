@@ -85,6 +85,8 @@ pub const PRIORS: &[Prior] = &[
     p!(&["box of crackers", "cracker box", "cereal box", "box of cereal", "crackers", "cereal"], "packaged dry food", 600.0, 0.19, 1.5),
     // 400 g paperback, 18 x 11 x 3 cm ≈ 0.6 L: 670 kg/m³.
     p!(&["book", "notebook", "paperback"], "paper", 900.0, 0.75, 1.3),
+    // A 100-page magazine of coated paper, 0.25 kg in 27.5 x 21 x 0.6 cm (0.35 L).
+    p!(&["magazine", "catalog", "catalogue", "comic", "comic book"], "coated paper", 720.0, 1.0, 1.3),
     // Apples float: 0.8–0.9 g/cm³.
     p!(&["apple"], "apple flesh", 840.0, 1.0, 1.2),
     p!(&["orange", "lemon", "lime", "grapefruit"], "citrus", 950.0, 1.0, 1.2),
@@ -104,8 +106,26 @@ pub const PRIORS: &[Prior] = &[
     p!(&["potato"], "potato", 1080.0, 1.0, 1.15),
     p!(&["egg"], "egg", 1030.0, 1.0, 1.1),
     p!(&["tomato", "onion"], "vegetable", 970.0, 1.0, 1.2),
-    // Bread: 0.2–0.3 g/cm³.
-    p!(&["bread", "loaf"], "bread", 250.0, 1.0, 1.4),
+    // Bread: 0.2–0.3 g/cm³. A sandwich (200 g in 12 x 12 x 5 cm) or a ring doughnut (60 g
+    // in D 9 cm x 3.5 cm, its hole included) is about as dense; a baguette's crust holds
+    // more air (250 g in 65 x 6 x 5 cm, 130 kg/m³), a croissant's layers more still (45 g in
+    // 12 x 7 x 5 cm, 110).
+    p!(&["bread", "loaf", "sandwich", "donut", "doughnut", "bun"], "bread", 250.0, 1.0, 1.4),
+    p!(&["baguette", "croissant", "pastry"], "bread with an open crumb", 120.0, 1.0, 1.4),
+    // Heads of leaves hold air among them: a 0.9 kg white cabbage is tightly packed in D 13 cm
+    // (1.15 L sphere, 780 kg/m³), a 0.6 kg iceberg lettuce looser in D 15 cm (1.8 L, 340), a
+    // 0.5 kg head of broccoli looser again, florets on stalks in about 15 x 15 x 12 cm
+    // (2.7 L, 185).
+    p!(&["cabbage", "red cabbage"], "packed leaves", 780.0, 1.0, 1.2),
+    p!(&["lettuce", "iceberg lettuce"], "leaves", 340.0, 1.0, 1.4),
+    p!(&["broccoli", "cauliflower"], "florets on stalks", 185.0, 1.0, 1.5),
+    // Melons are about 92% water (USDA) and float a little: about 960 kg/m³; a pineapple's
+    // flesh the same, its crown a fifth of its length and little of its mass (1.0 kg fruit in
+    // D 11 x 30 cm with the crown, 2.9 L: 350 kg/m³ of the envelope); a coconut, a hard shell
+    // around water and meat, 0.7 kg in D 12 cm (0.9 L sphere): 770.
+    p!(&["watermelon", "melon", "cantaloupe"], "fruit flesh", 960.0, 1.0, 1.15),
+    p!(&["pineapple"], "fruit flesh and its crown", 960.0, 0.37, 1.4),
+    p!(&["coconut"], "shell, meat and water", 770.0, 1.0, 1.25),
     // ITTF: 2.7 g, 40 mm (33.5 cm³): 81 kg/m³.
     p!(&["ping pong ball", "table tennis ball"], "celluloid shell", 1350.0, 0.06, 1.15),
     // ITF: 57 g, 6.7 cm (157 cm³): 363 kg/m³.
@@ -122,7 +142,7 @@ pub const PRIORS: &[Prior] = &[
     // A glass marble is solid soda-lime glass; marble the stone is 2560–2750.
     p!(&["marble", "glass marble"], "glass or stone", 2550.0, 1.0, 1.1),
     // Dice: solid cellulose acetate, PMMA or ABS, 1040–1300.
-    p!(&["dice"], "cellulose acetate or acrylic", 1200.0, 1.0, 1.12),
+    p!(&["dice", "die"], "cellulose acetate or acrylic", 1200.0, 1.0, 1.12),
     // A padlock's body is solid steel or brass (7850–8500) around a keyway and a pin
     // cylinder; the shackle, a loop of rod, fills little of the box above the body (about a
     // third of its height): about two thirds of the envelope is metal.
@@ -185,6 +205,22 @@ pub const PRIORS: &[Prior] = &[
     // A backpack's load is unknown: an empty 25 L daypack weighs 0.4–0.8 kg, one packed for
     // school 4–7 kg, in a 30–40 L envelope: 15–230 kg/m³, about 60 with a wide spread.
     p!(&["backpack", "rucksack", "daypack", "knapsack", "school bag", "schoolbag"], "fabric pack, its load unknown", 1000.0, 0.06, 3.0),
+    // Pillows and cushions are polyester fibre fill (1380 kg/m³) in a cover: a 0.6 kg bed
+    // pillow in 50 x 70 x 15 cm (52 L), a 0.4 kg sofa cushion in 45 x 45 x 12 cm (24 L):
+    // 12–17 kg/m³. A folded 1.5 kg fleece blanket, 40 x 30 x 15 cm (18 L): 83.
+    p!(&["pillow", "cushion"], "polyester fibre fill", 15.0, 1.0, 1.8),
+    p!(&["blanket", "duvet", "quilt"], "folded fabric", 85.0, 1.0, 1.8),
+    // Hats and caps are fabric shells around air: a 80 g baseball cap in 25 x 18 x 12 cm
+    // (5.4 L), a 100 g felt hat in 30 x 25 x 12 cm (9 L): 11–15 kg/m³.
+    p!(&["hat", "baseball cap", "beanie", "sun hat"], "fabric shell", 14.0, 1.0, 1.8),
+    // A 50 g knitted glove lying flat, 25 x 11 x 2 cm (0.55 L).
+    p!(&["glove", "mitten"], "knitted fabric", 90.0, 1.0, 1.6),
+    // Sunglasses folded, 30 g in 14 x 5 x 4 cm (0.28 L).
+    p!(&["sunglasses", "eyeglasses", "spectacles"], "plastic frame and lenses", 107.0, 1.0, 1.6),
+    // A 24" monitor on its stand, 3.5 kg in 54 x 20 x 42 cm (45 L).
+    p!(&["monitor", "computer monitor"], "panel, electronics and stand", 78.0, 1.0, 1.6),
+    // A 20 x 25 cm picture frame with its glass, 0.4 kg in 20 x 25 x 2 cm (1 L).
+    p!(&["picture frame", "photo frame"], "glass, board and a frame", 400.0, 1.0, 1.5),
     // 350 g shoe, ≈ 3 L: 120 kg/m³.
     p!(&["shoe", "sneaker"], "leather, rubber and foam", 120.0, 1.0, 1.6),
     // 400 g bowl, D 15 cm H 7 cm ≈ 1.2 L: 330 kg/m³.
