@@ -788,6 +788,28 @@ fn a_clear_bottle_whose_depth_runs_on_to_the_wall_behind_is_measured_from_its_si
 }
 
 #[test]
+fn a_flat_thing_within_the_planes_noise_is_as_thin_as_its_points_allow() {
+    // The TUM desk's magazine at 2.3 m: its points lie within the Kinect's noise of the desk
+    // (flagged as depth through the object) and its hull took the noise's top: 32.3 x 20.9 x
+    // 4.9 cm, 2.2 kg (1.6-3.6) for a magazine of about 0.25 kg. Its thickness now lies
+    // between a sheet's and where the noise carries its points, and the interval holds it.
+    let tmp = crate::common::TempDir::new("clutter-flat-magazine");
+    let cap = tum_desk(tmp.path());
+    let r = replay(&cap, "magazine", [236.0, 203.0, 310.0, 247.0]);
+    assert!(
+        warned(&r, WarningCode::DepthThroughObject),
+        "{:?}",
+        r.summary.warnings
+    );
+    let e = sorted_size(&r);
+    assert!(e[0] > 0.25 && e[1] > 0.17 && e[2] < 0.012, "{e:?}");
+    let m = r.summary.mass_kg.expect("a mass");
+    let [lo, hi] = r.summary.mass_interval_kg.expect("an interval");
+    assert!((0.06..0.5).contains(&m), "{m}");
+    assert!(lo < 0.25 && hi > 0.25, "{lo}..{hi}");
+}
+
+#[test]
 fn a_cut_that_finds_a_small_part_of_its_box_says_so() {
     // The TUM desk's green bottle on the cabinet: its depth reads the partition behind it but
     // for a strip of its label, and the cut kept a 12 x 18 px blob of its 30 x 86 px prompt

@@ -392,6 +392,18 @@ fn measure_in(
     if local.len() < 30 {
         return Err(FuseError::TooFewPointsAboveSupport);
     }
+    // A thing flagged through the object that is not round is flat, too low to stand out of
+    // the plane's noise (a magazine, a sheet): its points are its top, their heights spread
+    // by the sensor's noise about its thickness.
+    let flat =
+        (hull.is_none() && f.through_object && !round_label(label)).then(|| flat_thickness(&local));
+    let local: Vec<[f64; 3]> = match flat {
+        Some(t) => local
+            .iter()
+            .map(|q| [q[0], q[1], q[2].min(t.thickness)])
+            .collect(),
+        None => local,
+    };
     let camera = frame.local(&Vector3::zeros());
     let evidence = Evidence {
         frame: f,
@@ -436,6 +448,11 @@ fn measure_in(
         fit.volume_m3 *= share;
         range = range.map(|r| r.map(|v| v * share));
     }
+    if let Some(t) = flat {
+        let r = range.unwrap_or([fit.volume_m3; 2]);
+        let h = fit.extents[2].max(1e-6);
+        range = Some([r[0] * t.low / h, r[1] * t.high / h]);
+    }
     let shape = Shape {
         fit,
         hidden,
@@ -447,6 +464,35 @@ fn measure_in(
     };
     Ok(shaped(shape, &frame, plane, &pts, grid))
 }
+
+/// The thickness of a flat thing from its points' heights above the plane (plane frame).
+#[derive(Debug, Clone, Copy, PartialEq)]
+struct Flat {
+    thickness: f64,
+    /// The range it is known to lie in, which the volume's range follows.
+    low: f64,
+    high: f64,
+}
+
+/// A flat thing's thickness. Its points are its top, their heights spread by the noise: at
+/// least their median (none when the plane was fitted through the thing itself, so at least
+/// a sheet of card), at most as high as the noise carries them (their 90th percentile). A
+/// scale known only within bounds is taken at their geometric middle (log-uniform between
+/// them): a magazine at 2.3 m from a Kinect, its points within the noise of the desk, is
+/// 3 mm, between 1 mm and the 9 mm the noise reaches (its hull's top was 49 mm).
+fn flat_thickness(local: &[[f64; 3]]) -> Flat {
+    let mut h: Vec<f64> = local.iter().map(|q| q[2]).collect();
+    let low = quantile(&mut h, 0.5).max(FLAT_MIN_M);
+    let high = quantile(&mut h, 0.9).max(low);
+    Flat {
+        thickness: (low * high).sqrt(),
+        low,
+        high,
+    }
+}
+
+/// The thinnest flat thing: a sheet of card.
+const FLAT_MIN_M: f64 = 0.001;
 
 /// A single view's fit with what was decided about it.
 struct Shape {
