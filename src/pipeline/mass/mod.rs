@@ -383,15 +383,19 @@ fn walls_and_contents(label: &str, env: &Envelope) -> Option<MassEstimate> {
 /// names what the thing is made of or what kind of thing it is ("foam brick", "toy brick",
 /// "foam ball"), the head noun only its shape. A wall material's word comes before all
 /// ("wooden box"), then a container's word whatever stands before it (an "egg carton" is a
-/// carton). What follows "of" is read first ("a bowl of cherries" as "cherries bowl"). Then
-/// the longer key.
+/// carton), unless "of" follows it. What follows "of" is read first ("a bowl of cherries" as
+/// "cherries bowl", "a bag of apples" as apples). Then the longer key.
 pub fn prior_for(label: &str) -> (Prior, Option<&'static str>) {
     let lw = words(label);
     let of = lw.iter().position(|w| w == "of");
     let names = |list: &[&str], kw: &[String]| list.iter().any(|k| words(k) == kw);
+    let container = |kw: &[String]| CONTAINERS.iter().any(|c| names(c.words, kw));
     let rank = |at: usize, kw: &[String]| match of {
         _ if WALLS.iter().any(|w| names(w.words, kw)) => 0,
-        _ if CONTAINERS.iter().any(|c| names(c.words, kw)) => 1,
+        // A container before "of" holds what follows, which the prior weighs ("bag of
+        // apples": apples).
+        Some(k) if at < k && container(kw) => 2 + at + lw.len() - k,
+        _ if container(kw) => 1,
         Some(k) if at > k => 1 + at - k,
         Some(k) => 2 + at + lw.len() - k,
         None => 2 + at,
@@ -899,6 +903,44 @@ mod tests {
             let rho = prior_for(label).0.effective_density();
             assert!((lo..hi).contains(&rho), "{label}: {rho}");
         }
+    }
+
+    #[test]
+    fn a_bag_named_alone_holds_an_unknown_load() {
+        // The TUM desk's carrier bag (28 L measured) came out 12.4 kg at the generic prior
+        // (3.7-131 kg), and "paper bag" was a ream of paper (800 kg/m³).
+        let env = Envelope {
+            volume_m3: 0.028,
+            surface_m2: 0.6,
+            height_m: 0.45,
+        };
+        for label in [
+            "plastic bag",
+            "paper bag",
+            "shopping bag",
+            "handbag",
+            "sandwich bag",
+        ] {
+            assert_eq!(
+                prior_for(label).0.material,
+                "a bag, its load unknown",
+                "{label}"
+            );
+            let e = estimate(Some(label), &env);
+            assert!((1.5..5.0).contains(&e.mass_kg), "{label}: {e:?}");
+            // From a few light things to a full grocery bag.
+            assert!(e.interval_kg[0] < 1.0 && e.interval_kg[1] > 8.0, "{e:?}");
+        }
+        // A bag or a box "of" things holds them: the prior weighs what follows ("box of
+        // apples" was an empty cardboard box, 45 kg/m³).
+        assert_eq!(prior_for("box of apples").1, Some("apple"));
+        assert_eq!(prior_for("bag of marbles").1, Some("marble"));
+        assert_eq!(prior_for("box of dice").1, Some("dice"));
+        // Named contents keep their container's reading: a bag of flour, a box of crackers.
+        assert_eq!(
+            read_label("bag of flour").contents.map(|c| c.name),
+            Some("flour")
+        );
     }
 
     #[test]

@@ -202,6 +202,12 @@ pub const PRIORS: &[Prior] = &[
     // 100 g roll of tape, D 10 cm H 2.5 cm with its hole filled (196 cm³): 510 kg/m³.
     p!(&["tape", "roll of tape", "tape roll"], "plastic film on cardboard", 1000.0, 0.51, 1.5),
     p!(&["plush", "stuffed animal", "teddy bear", "plush toy"], "fabric and fibre fill", 60.0, 1.0, 1.8),
+    // A bag named alone (a carrier bag, a handbag) holds an unknown load: empty, a plastic
+    // carrier bag weighs 5-30 g, a paper one 50 g; a full grocery bag 5-8 kg in its 20-25 L
+    // (up to 350 kg/m³), one holding a few light things about 30. 100 kg/m³, the geometric
+    // middle of those two, with the spread of the backpack's load. (A bag whose contents the
+    // label names is weighed as that bag of them.)
+    p!(&["bag", "plastic bag", "paper bag", "shopping bag", "grocery bag", "carrier bag", "tote bag", "tote", "handbag", "purse", "garbage bag", "trash bag", "bin bag"], "a bag, its load unknown", 100.0, 1.0, 3.0),
     // A backpack's load is unknown: an empty 25 L daypack weighs 0.4–0.8 kg, one packed for
     // school 4–7 kg, in a 30–40 L envelope: 15–230 kg/m³, about 60 with a wide spread.
     p!(&["backpack", "rucksack", "daypack", "knapsack", "school bag", "schoolbag"], "fabric pack, its load unknown", 1000.0, 0.06, 3.0),
