@@ -96,8 +96,15 @@ pub fn read_label(label: &str) -> Reading {
         }
     }
     // A spray in a can is an aerosol, its product and a liquefied propellant ("spray can",
-    // "can of spray paint"), not a can brimful of liquid; a spray bottle's pump holds liquid.
-    if r.container.is_some_and(|c| c.name == "can") && ws.iter().any(|w| w == "spray") {
+    // "can of spray paint"), not a can brimful of liquid, and so is a spray of a kind sold in
+    // aerosol cans named without its container ("spray paint", "deodorant spray"); a spray
+    // bottle's pump holds liquid.
+    let can = |c: &Container| c.name == "can";
+    let aerosol_kind = ws.iter().any(|w| AEROSOL_SPRAYS.contains(&w.as_str()));
+    if ws.iter().any(|w| w == "spray")
+        && (r.container.is_some_and(|c| can(&c)) || (r.container.is_none() && aerosol_kind))
+    {
+        r.container = CONTAINERS.iter().find(|c| can(c)).copied();
         r.contents = CONTENTS.iter().find(|c| c.name == AEROSOL).copied();
     }
     // English compounds are right-headed: a vessel named last, with no "of", is what the
@@ -165,6 +172,20 @@ pub fn read_label(label: &str) -> Reading {
     }
     r
 }
+
+/// What comes sprayed from an aerosol can ("spray paint", "hair spray", "bug spray").
+const AEROSOL_SPRAYS: &[&str] = &[
+    "paint",
+    "hair",
+    "hairspray",
+    "deodorant",
+    "antiperspirant",
+    "body",
+    "insect",
+    "bug",
+    "cooking",
+    "sunscreen",
+];
 
 /// The table entry a label word names, in each table (a key's first word).
 fn container_of(w: &String) -> Option<&'static Container> {
@@ -839,6 +860,11 @@ mod tests {
             "can of spray paint",
             "aerosol can",
             "hairspray",
+            "spray paint",
+            "deodorant spray",
+            "spray deodorant",
+            "hair spray",
+            "bug spray",
         ] {
             assert_eq!(
                 read_label(label).contents.map(|c| c.name),
@@ -848,11 +874,14 @@ mod tests {
             let m = estimate(Some(label), &can).mass_kg;
             assert!((0.3..0.5).contains(&m), "{label}: {m}");
         }
-        // A spray bottle's pump holds liquid.
-        assert_eq!(
-            read_label("spray bottle").contents.map(|c| c.name),
-            Some("household liquid")
-        );
+        // A spray bottle's pump holds liquid, and so does a cleaner's trigger.
+        for label in ["spray bottle", "hair spray bottle", "cleaning spray"] {
+            assert_eq!(
+                read_label(label).contents.map(|c| c.name),
+                Some("household liquid"),
+                "{label}"
+            );
+        }
     }
 
     #[test]
