@@ -901,6 +901,12 @@ mod tests {
             ("soldering iron", "steel tip, heater and plastic grip"),
             ("globe", "hollow plastic sphere on a stand"),
             ("snow globe", "water in a glass dome on a resin base"),
+            ("keys", "brass or nickel silver"),
+            ("umbrella", "fabric on a steel frame"),
+            ("watch", "steel case and strap"),
+            ("desk lamp", "base, arm and shade"),
+            ("belt", "leather"),
+            ("paint brush", "bristles in a wooden handle"),
         ] {
             assert_eq!(label_warning(Some(label)), None, "{label}");
             assert_eq!(prior_for(label).0.material, material, "{label}");

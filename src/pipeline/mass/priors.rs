@@ -225,6 +225,23 @@ pub const PRIORS: &[Prior] = &[
     p!(&["sunglasses", "eyeglasses", "spectacles"], "plastic frame and lenses", 107.0, 1.0, 1.6),
     // A 24" monitor on its stand, 3.5 kg in 54 x 20 x 42 cm (45 L).
     p!(&["monitor", "computer monitor"], "panel, electronics and stand", 78.0, 1.0, 1.6),
+    // Keys are brass or nickel silver (8400-8700 kg/m³) cut thin: a 6 g house key fills a
+    // fifth of its 5.5 x 2.2 x 0.25 cm box (3 cm³, 2000 kg/m³); a 50 g bunch on a ring lies
+    // in 8 x 5 x 2 cm (80 cm³, 625). "keys" reads as "key", so one prior spans both: 1100.
+    p!(&["key", "key ring", "keyring", "keychain", "bunch of keys", "car key"], "brass or nickel silver", 8500.0, 0.13, 2.0),
+    // A compact umbrella folded, 0.35 kg in 25 x 6 x 6 cm (0.9 L: 390 kg/m³); a long stick
+    // umbrella, 0.5 kg in 85 x 8 x 8 cm (5.4 L: 90): 190, between them.
+    p!(&["umbrella"], "fabric on a steel frame", 190.0, 1.0, 2.0),
+    // A 50 g wristwatch, its strap closed, in 7 x 6 x 4.5 cm (0.19 L: 260 kg/m³); laid flat,
+    // 24 x 4.5 x 1.2 cm (0.13 L: 385).
+    p!(&["watch", "wristwatch", "smartwatch"], "steel case and strap", 320.0, 1.0, 1.6),
+    // A 1 kg desk lamp, its arm up, in 40 x 15 x 40 cm (24 L).
+    p!(&["lamp", "desk lamp", "table lamp"], "base, arm and shade", 42.0, 1.0, 2.0),
+    // A 150 g leather belt rolled up, 9 x 9 x 4 cm (0.32 L: 470 kg/m³); laid out,
+    // 110 x 3.5 x 0.4 cm (0.15 L: 970).
+    p!(&["belt"], "leather", 650.0, 1.0, 1.6),
+    // A 50 mm paint brush, 40 g in 22 x 5 x 2 cm (0.22 L).
+    p!(&["paint brush", "paintbrush"], "bristles in a wooden handle", 180.0, 1.0, 1.6),
     // A 20 x 25 cm picture frame with its glass, 0.4 kg in 20 x 25 x 2 cm (1 L).
     p!(&["picture frame", "photo frame"], "glass, board and a frame", 400.0, 1.0, 1.5),
     // 350 g shoe, ≈ 3 L: 120 kg/m³.
