@@ -807,6 +807,15 @@ fn a_flat_thing_within_the_planes_noise_is_as_thin_as_its_points_allow() {
     let [lo, hi] = r.summary.mass_interval_kg.expect("an interval");
     assert!((0.06..0.5).contains(&m), "{m}");
     assert!(lo < 0.25 && hi > 0.25, "{lo}..{hi}");
+    // The primitive says how: the thickness used and the range it lies in.
+    let p = r.summary.primitive.as_ref().expect("a primitive");
+    let t = p.flat.expect("a flat thickness");
+    assert!(t.low_m < t.thickness_m && t.thickness_m < t.high_m, "{t:?}");
+    assert!((p.extents_m[2] - t.thickness_m).abs() < 1e-9, "{p:?}");
+    // An opaque mug on the same desk stands out of the plane: no flat thickness.
+    let mug = replay(&cap, "blue mug", [530.0, 198.0, 556.0, 228.0]);
+    let p = mug.summary.primitive.as_ref().expect("a primitive");
+    assert_eq!(p.flat, None, "{p:?}");
 }
 
 #[test]

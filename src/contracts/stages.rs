@@ -149,6 +149,21 @@ pub struct Primitive {
     /// the visible arc gave and the width the rays grazing its sides give; null otherwise.
     #[serde(default)]
     pub widened: Option<Widened>,
+    /// For a flat thing within the support plane's noise (its depth flagged as passing
+    /// through it, its label not round), the thickness used and the range it lies in; null
+    /// otherwise.
+    #[serde(default)]
+    pub flat: Option<FlatThickness>,
+}
+
+/// The thickness of a flat thing whose points lie within the plane's noise
+/// ([`Primitive::flat`]): between their median height (at least a millimetre) and their 90th
+/// percentile, taken at the geometric middle.
+#[derive(Debug, Clone, Copy, PartialEq, Serialize, Deserialize)]
+pub struct FlatThickness {
+    pub thickness_m: f64,
+    pub low_m: f64,
+    pub high_m: f64,
 }
 
 /// An upright cylinder widened to its silhouette ([`Primitive::widened`]).

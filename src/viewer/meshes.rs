@@ -139,6 +139,7 @@ mod tests {
             profile_fill: None,
             profile_widths: None,
             widened: None,
+            flat: None,
         }
     }
 

@@ -154,6 +154,14 @@ pub fn estimate_markdown(replay: &Replay) -> String {
                 length_text(w.fitted_m),
             ));
         }
+        if let Some(t) = &p.flat {
+            md.push_str(&format!(
+                "- **Thickness**: {}, between {} and {}: its points lie within the support plane's noise (a flat thing), so it is the geometric middle of their median height and how high the noise carries them.\n",
+                length_text(t.thickness_m),
+                length_text(t.low_m),
+                length_text(t.high_m),
+            ));
+        }
         if let Some(share) = p.profile_fill.filter(|s| *s < 0.995) {
             md.push_str(&format!(
                 "- **Profile**: it narrows beyond its body (a shoulder, a neck, a cap): it fills {:.0}% of its cylinder.\n",

@@ -18,7 +18,7 @@ use nalgebra::{Isometry3, Point3, Vector3};
 
 use super::primitive::{choose, fit_all, hint_from_label, thinner_than_seen, Fit, RECTANGULAR};
 use super::{FuseError, FuseFrame};
-use crate::contracts::stages::{HiddenExtent, HiddenFrom, RefusedFit, Widened};
+use crate::contracts::stages::{FlatThickness, HiddenExtent, HiddenFrom, RefusedFit, Widened};
 use crate::contracts::{FuseMethod, Fused, Primitive, PrimitiveKind};
 use crate::geometry::{quantile, Plane, VoxelGrid};
 
@@ -400,7 +400,7 @@ fn measure_in(
     let local: Vec<[f64; 3]> = match flat {
         Some(t) => local
             .iter()
-            .map(|q| [q[0], q[1], q[2].min(t.thickness)])
+            .map(|q| [q[0], q[1], q[2].min(t.thickness_m)])
             .collect(),
         None => local,
     };
@@ -448,11 +448,15 @@ fn measure_in(
         fit.volume_m3 *= share;
         range = range.map(|r| r.map(|v| v * share));
     }
-    if let Some(t) = flat {
+    let flat = flat.map(|t| {
         let r = range.unwrap_or([fit.volume_m3; 2]);
         let h = fit.extents[2].max(1e-6);
-        range = Some([r[0] * t.low / h, r[1] * t.high / h]);
-    }
+        range = Some([r[0] * t.low_m / h, r[1] * t.high_m / h]);
+        FlatThickness {
+            thickness_m: fit.extents[2],
+            ..t
+        }
+    });
     let shape = Shape {
         fit,
         hidden,
@@ -460,18 +464,10 @@ fn measure_in(
         refused,
         profile,
         widened,
+        flat,
         method: FuseMethod::SingleView,
     };
     Ok(shaped(shape, &frame, plane, &pts, grid))
-}
-
-/// The thickness of a flat thing from its points' heights above the plane (plane frame).
-#[derive(Debug, Clone, Copy, PartialEq)]
-struct Flat {
-    thickness: f64,
-    /// The range it is known to lie in, which the volume's range follows.
-    low: f64,
-    high: f64,
 }
 
 /// A flat thing's thickness. Its points are its top, their heights spread by the noise: at
@@ -479,15 +475,16 @@ struct Flat {
 /// a sheet of card), at most as high as the noise carries them (their 90th percentile). A
 /// scale known only within bounds is taken at their geometric middle (log-uniform between
 /// them): a magazine at 2.3 m from a Kinect, its points within the noise of the desk, is
-/// 3 mm, between 1 mm and the 9 mm the noise reaches (its hull's top was 49 mm).
-fn flat_thickness(local: &[[f64; 3]]) -> Flat {
+/// 2.6 mm, between 1 mm and the 6.7 mm the noise reaches (its hull's top was 49 mm).
+/// The volume's range follows the range. `local`: the points in the plane frame.
+fn flat_thickness(local: &[[f64; 3]]) -> FlatThickness {
     let mut h: Vec<f64> = local.iter().map(|q| q[2]).collect();
     let low = quantile(&mut h, 0.5).max(FLAT_MIN_M);
     let high = quantile(&mut h, 0.9).max(low);
-    Flat {
-        thickness: (low * high).sqrt(),
-        low,
-        high,
+    FlatThickness {
+        thickness_m: (low * high).sqrt(),
+        low_m: low,
+        high_m: high,
     }
 }
 
@@ -504,6 +501,8 @@ struct Shape {
     profile: Option<super::profile::Profile>,
     /// The width before and after [`as_wide_as_its_silhouette`] widened it.
     widened: Option<Widened>,
+    /// A flat thing's thickness within the plane's noise ([`flat_thickness`]).
+    flat: Option<FlatThickness>,
     method: FuseMethod,
 }
 
@@ -523,6 +522,7 @@ fn shaped(
         refused,
         profile,
         widened,
+        flat,
         method,
     } = shape;
     let (u0, v0, n) = (frame.u, frame.v, frame.n);
@@ -554,6 +554,7 @@ fn shaped(
             profile_fill: profile.as_ref().map(|p| p.fill),
             profile_widths: profile.map(|p| p.widths).filter(|w| !w.is_empty()),
             widened,
+            flat,
         }),
         surface_m2: fit.surface_m2,
         volume_m3: fit.volume_m3,
@@ -590,6 +591,7 @@ fn from_silhouette(
         refused: Vec::new(),
         profile: None,
         widened: None,
+        flat: None,
         method: FuseMethod::SilhouetteOnPlane,
     };
     Ok(shaped(shape, &frame, f.plane, &feet, grid))
