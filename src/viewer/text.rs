@@ -2,7 +2,7 @@
 
 use crate::contracts::model::{Exchange, Stage};
 use crate::contracts::units::{format_kg, length_text, truncate};
-use crate::contracts::FuseMethod;
+use crate::contracts::{FuseMethod, Primitive};
 use crate::pipeline::agent::answers;
 use crate::pipeline::summary::{geometry_answer, min_ratio};
 use crate::pipeline::Replay;
@@ -132,49 +132,7 @@ pub fn estimate_markdown(replay: &Replay) -> String {
         md.push_str(&format!("- **Target**: {sep}.\n"));
     }
     if let Some(p) = replay.fused.as_ref().and_then(|f| f.primitive.as_ref()) {
-        if p.base_height_m > 0.0 {
-            md.push_str(&format!(
-                "- **Support**: it stands on another object, {} above the plane; measured from there.\n",
-                length_text(p.base_height_m)
-            ));
-        }
-        if let Some(h) = &p.hidden {
-            md.push_str(&format!(
-                "- **Unseen depth**: {} used ({}); {} seen, at most {} by free space (grey wireframe).\n",
-                length_text(h.chosen_m),
-                h.from.name().replace('_', " "),
-                length_text(h.seen_m),
-                h.bound_m.map(length_text).unwrap_or_else(|| "unbounded".into()),
-            ));
-        }
-        if let Some(w) = &p.widened {
-            md.push_str(&format!(
-                "- **Width**: {} from the rays grazing its sides (the fit to its visible arc: {}).\n",
-                length_text(w.silhouette_m),
-                length_text(w.fitted_m),
-            ));
-        }
-        if let Some(t) = &p.flat {
-            md.push_str(&format!(
-                "- **Thickness**: {}, between {} and {}: its points lie within the support plane's noise (a flat thing), so it is the geometric middle of their median height and how high the noise carries them.\n",
-                length_text(t.thickness_m),
-                length_text(t.low_m),
-                length_text(t.high_m),
-            ));
-        }
-        if let Some(share) = p.profile_fill.filter(|s| *s < 0.995) {
-            md.push_str(&format!(
-                "- **Profile**: it narrows beyond its body (a shoulder, a neck, a cap): it fills {:.0}% of its cylinder.\n",
-                100.0 * share
-            ));
-        }
-        for r in &p.refused {
-            md.push_str(&format!(
-                "- **Refused fit**: {} — {}.\n",
-                r.kind.name().replace('_', " "),
-                r.reason
-            ));
-        }
+        primitive_lines(&mut md, p);
     }
     if let Some(e) = &replay.estimate {
         md.push_str(&format!(
@@ -233,6 +191,54 @@ pub fn estimate_markdown(replay: &Replay) -> String {
         md.push_str(&format!("\n> {a}\n"));
     }
     md
+}
+
+/// The estimate panel's lines on how a single view's primitive was completed: what it stands
+/// on, its unseen depth, its width, thickness and profile, and the fits refused.
+fn primitive_lines(md: &mut String, p: &Primitive) {
+    if p.base_height_m > 0.0 {
+        md.push_str(&format!(
+            "- **Support**: it stands on another object, {} above the plane; measured from there.\n",
+            length_text(p.base_height_m)
+        ));
+    }
+    if let Some(h) = &p.hidden {
+        md.push_str(&format!(
+            "- **Unseen depth**: {} used ({}); {} seen, at most {} by free space (grey wireframe).\n",
+            length_text(h.chosen_m),
+            h.from.name().replace('_', " "),
+            length_text(h.seen_m),
+            h.bound_m.map(length_text).unwrap_or_else(|| "unbounded".into()),
+        ));
+    }
+    if let Some(w) = &p.widened {
+        md.push_str(&format!(
+            "- **Width**: {} from the rays grazing its sides (the fit to its visible arc: {}).\n",
+            length_text(w.silhouette_m),
+            length_text(w.fitted_m),
+        ));
+    }
+    if let Some(t) = &p.flat {
+        md.push_str(&format!(
+            "- **Thickness**: {}, between {} and {}: its points lie within the support plane's noise (a flat thing), so it is the geometric middle of their median height and how high the noise carries them.\n",
+            length_text(t.thickness_m),
+            length_text(t.low_m),
+            length_text(t.high_m),
+        ));
+    }
+    if let Some(share) = p.profile_fill.filter(|s| *s < 0.995) {
+        md.push_str(&format!(
+            "- **Profile**: it narrows beyond its body (a shoulder, a neck, a cap): it fills {:.0}% of its cylinder.\n",
+            100.0 * share
+        ));
+    }
+    for r in &p.refused {
+        md.push_str(&format!(
+            "- **Refused fit**: {} — {}.\n",
+            r.kind.name().replace('_', " "),
+            r.reason
+        ));
+    }
 }
 
 #[cfg(test)]
