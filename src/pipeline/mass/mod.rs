@@ -874,8 +874,14 @@ mod tests {
             let m = estimate(Some(label), &can).mass_kg;
             assert!((0.3..0.5).contains(&m), "{label}: {m}");
         }
-        // A spray bottle's pump holds liquid, and so does a cleaner's trigger.
-        for label in ["spray bottle", "hair spray bottle", "cleaning spray"] {
+        // A spray bottle's pump holds liquid, and so does a cleaner's trigger; sunscreen
+        // named alone is a lotion in its bottle.
+        for label in [
+            "spray bottle",
+            "hair spray bottle",
+            "cleaning spray",
+            "sunscreen",
+        ] {
             assert_eq!(
                 read_label(label).contents.map(|c| c.name),
                 Some("household liquid"),
@@ -907,6 +913,7 @@ mod tests {
             ("desk lamp", "base, arm and shade"),
             ("belt", "leather"),
             ("paint brush", "bristles in a wooden handle"),
+            ("lava lamp", "glass bottle of wax and water on a base"),
         ] {
             assert_eq!(label_warning(Some(label)), None, "{label}");
             assert_eq!(prior_for(label).0.material, material, "{label}");

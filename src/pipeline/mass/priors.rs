@@ -237,6 +237,9 @@ pub const PRIORS: &[Prior] = &[
     p!(&["watch", "wristwatch", "smartwatch"], "steel case and strap", 320.0, 1.0, 1.6),
     // A 1 kg desk lamp, its arm up, in 40 x 15 x 40 cm (24 L).
     p!(&["lamp", "desk lamp", "table lamp"], "base, arm and shade", 42.0, 1.0, 2.0),
+    // A lava lamp is a glass bottle of wax and water on a metal base: 1.4 kg in D 11 x 37 cm
+    // (3.5 L).
+    p!(&["lava lamp"], "glass bottle of wax and water on a base", 400.0, 1.0, 1.3),
     // A 150 g leather belt rolled up, 9 x 9 x 4 cm (0.32 L: 470 kg/m³); laid out,
     // 110 x 3.5 x 0.4 cm (0.15 L: 970).
     p!(&["belt"], "leather", 650.0, 1.0, 1.6),
@@ -508,7 +511,7 @@ pub struct Contents {
 /// detergent 1010–1050; household bleach (5–8% hypochlorite) 1080–1110; prepared mustard
 /// 1050–1100; ketchup 1100–1150; mayonnaise ~910; honey ~1420; syrup ~1330; soups and
 /// canned vegetables in brine 1020–1060 (FAO/INFOODS; manufacturers' safety data sheets);
-/// body wash, hand cream and mouthwash 1000–1060, toothpaste (specific gravity) 1.3–1.6
+/// body wash, hand cream, sunscreen and mouthwash 1000–1060, toothpaste (specific gravity) 1.3–1.6
 /// (manufacturers' safety data sheets).
 /// An aerosol can's liquid phase, product and liquefied propellant (LPG 510–580 kg/m³ at
 /// 20 °C, water- or solvent-based products 800–1000), about 800 kg/m³, fills no more than
@@ -548,7 +551,7 @@ pub const CONTENTS: &[Contents] = &[
     Contents { words: &["yogurt", "yoghurt"], name: "yogurt", density_kg_m3: 1025.0, usual: "tub", spread: 1.05 },
     Contents { words: &["oil"], name: "vegetable oil", density_kg_m3: 920.0, usual: "bottle", spread: 1.05 },
     Contents { words: &["vinegar"], name: "vinegar", density_kg_m3: 1010.0, usual: "bottle", spread: 1.05 },
-    Contents { words: &["bleach", "liquid", "cleanser", "cleaner", "detergent", "soap", "shampoo", "conditioner", "lotion", "wash", "mouthwash", "cream", "gel", "spray"], name: "household liquid", density_kg_m3: 1060.0, usual: "bottle", spread: 1.1 },
+    Contents { words: &["bleach", "liquid", "cleanser", "cleaner", "detergent", "soap", "shampoo", "conditioner", "lotion", "sunscreen", "sunblock", "wash", "mouthwash", "cream", "gel", "spray"], name: "household liquid", density_kg_m3: 1060.0, usual: "bottle", spread: 1.1 },
     Contents { words: &["aerosol", "hairspray"], name: AEROSOL, density_kg_m3: 560.0, usual: "can", spread: 1.3 },
     Contents { words: &["toothpaste"], name: "toothpaste", density_kg_m3: 1400.0, usual: "tube", spread: 1.15 },
     Contents { words: &["mustard"], name: "prepared mustard", density_kg_m3: 1075.0, usual: "bottle", spread: 1.08 },
