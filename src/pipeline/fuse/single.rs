@@ -448,15 +448,16 @@ fn measure_in(
         fit.volume_m3 *= share;
         range = range.map(|r| r.map(|v| v * share));
     }
-    let flat = flat.map(|t| {
-        let r = range.unwrap_or([fit.volume_m3; 2]);
-        let h = fit.extents[2].max(1e-6);
-        range = Some([r[0] * t.low_m / h, r[1] * t.high_m / h]);
-        FlatThickness {
-            thickness_m: fit.extents[2],
-            ..t
-        }
+    // A flat thing's record holds the thickness its fit took; its volume spans the range.
+    let flat = flat.map(|t| FlatThickness {
+        thickness_m: fit.extents[2],
+        ..t
     });
+    if let Some(t) = flat {
+        let r = range.unwrap_or([fit.volume_m3; 2]);
+        let h = t.thickness_m.max(1e-6);
+        range = Some([r[0] * t.low_m / h, r[1] * t.high_m / h]);
+    }
     let shape = Shape {
         fit,
         hidden,
@@ -476,7 +477,7 @@ fn measure_in(
 /// scale known only within bounds is taken at their geometric middle (log-uniform between
 /// them): a magazine at 2.3 m from a Kinect, its points within the noise of the desk, is
 /// 2.6 mm, between 1 mm and the 6.7 mm the noise reaches (its hull's top was 49 mm).
-/// The volume's range follows the range. `local`: the points in the plane frame.
+/// `local`: the points in the plane frame.
 fn flat_thickness(local: &[[f64; 3]]) -> FlatThickness {
     let mut h: Vec<f64> = local.iter().map(|q| q[2]).collect();
     let low = quantile(&mut h, 0.5).max(FLAT_MIN_M);
